@@ -1,0 +1,493 @@
+//! Incompressible Navier–Stokes on the periodic MAC grid (seed eqs. 2.2.1–2.2.2).
+//!
+//! One step from `t^n` to `t^{n+1}`:
+//!
+//! ```text
+//! ρ (u* − u^n)/Δt + ρ N^{n+1/2} = μ L (u* + u^n)/2 + f^{n+1/2}
+//! u^{n+1} = u* − G (D G)^{-1} D u*
+//! ```
+//!
+//! with `N^{n+1/2} = 3/2 N(u^n) − 1/2 N(u^{n−1})` (Adams–Bashforth; forward Euler on the
+//! first step), `N` the conservative centred MAC convection term `∇·(u u)` (it sums to zero
+//! over the box, so the total momentum changes only through the net body force), `L` the
+//! standard 2d+1 point Laplacian, `D` the face-to-centre divergence and `G` the
+//! centre-to-face gradient. On a periodic box every one of these operators is diagonal in
+//! Fourier space, so the Crank–Nicolson solve and the projection are exact: one forward
+//! and one inverse FFT per velocity component per step, nothing iterative. Pressure has
+//! mean zero.
+
+use crate::fft::PeriodicFft;
+use crate::grid::{Grid, Wrap};
+use rustfft::num_complex::Complex64;
+use serde::{Deserialize, Serialize};
+
+/// Physical parameters of the fluid.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FluidParams {
+    /// Density ρ.
+    pub rho: f64,
+    /// Dynamic viscosity μ.
+    pub mu: f64,
+    /// Whether the convection term is included (off gives the unsteady Stokes equations).
+    pub convection: bool,
+}
+
+impl FluidParams {
+    /// Checks that ρ > 0 and μ ≥ 0 are finite.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.rho.is_finite() && self.rho > 0.0) {
+            return Err(format!("density must be positive, got {}", self.rho));
+        }
+        if !(self.mu.is_finite() && self.mu >= 0.0) {
+            return Err(format!("viscosity must be non-negative, got {}", self.mu));
+        }
+        Ok(())
+    }
+}
+
+/// The part of the fluid state that a checkpoint must hold to resume bit for bit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FluidState {
+    /// Face velocities, one array per component.
+    pub u: Vec<Vec<f64>>,
+    /// Convection term of the previous step (for Adams–Bashforth).
+    pub conv_prev: Vec<Vec<f64>>,
+    /// Whether `conv_prev` holds a real previous step.
+    pub have_prev: bool,
+}
+
+/// Diagonal symbols of the discrete operators along one axis, per wave number index.
+struct AxisSymbols {
+    /// Eigenvalue of the 1D second difference, `−(2 − 2 cos θ)/h²`.
+    lap: Vec<f64>,
+    /// Symbol of the forward difference face → centre, `(e^{iθ} − 1)/h`.
+    div: Vec<Complex64>,
+}
+
+impl AxisSymbols {
+    fn new(n: usize, h: f64, count: usize) -> Self {
+        let theta = |m: usize| 2.0 * std::f64::consts::PI * m as f64 / n as f64;
+        AxisSymbols {
+            lap: (0..count)
+                .map(|m| -(2.0 - 2.0 * theta(m).cos()) / (h * h))
+                .collect(),
+            div: (0..count)
+                .map(|m| (Complex64::from_polar(1.0, theta(m)) - 1.0) / h)
+                .collect(),
+        }
+    }
+}
+
+/// Row offsets of the 3 × 3 neighbouring (y, z) rows of one grid row, and the x neighbours
+/// of one point: enough to address any offset in {−1, 0, 1}³.
+struct Neighbours {
+    xi: [usize; 3],
+    rows: [[usize; 3]; 3],
+}
+
+impl Neighbours {
+    #[inline(always)]
+    fn at(&self, o: [isize; 3]) -> usize {
+        self.rows[(o[1] + 1) as usize][(o[2] + 1) as usize] + self.xi[(o[0] + 1) as usize]
+    }
+}
+
+#[inline(always)]
+fn unit(a: usize) -> [isize; 3] {
+    let mut e = [0isize; 3];
+    e[a] = 1;
+    e
+}
+
+#[inline(always)]
+fn add(a: [isize; 3], b: [isize; 3]) -> [isize; 3] {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+
+#[inline(always)]
+fn neg(a: [isize; 3]) -> [isize; 3] {
+    [-a[0], -a[1], -a[2]]
+}
+
+/// The Navier–Stokes integrator with its state and preallocated work space.
+pub struct FluidSolver {
+    grid: Grid,
+    params: FluidParams,
+    fft: PeriodicFft,
+    wraps: [Wrap; 3],
+    symbols: [AxisSymbols; 3],
+    u: Vec<Vec<f64>>,
+    force: Vec<Vec<f64>>,
+    conv_prev: Vec<Vec<f64>>,
+    have_prev: bool,
+    rhs: Vec<Vec<f64>>,
+    spec: Vec<Vec<Complex64>>,
+    pressure: Option<(Vec<Complex64>, Vec<f64>)>,
+    max_speed: [f64; 3],
+    finite: bool,
+}
+
+impl FluidSolver {
+    /// A fluid at rest on `grid`.
+    pub fn new(grid: &Grid, params: FluidParams) -> Self {
+        let fft = PeriodicFft::new(grid);
+        let n = grid.n();
+        let h = grid.h();
+        let counts = [fft.nxh(), n[1], n[2]];
+        let symbols = [0, 1, 2].map(|a| AxisSymbols::new(n[a], h[a], counts[a]));
+        let spec = (0..grid.dim()).map(|_| fft.zeros_spectrum()).collect();
+        FluidSolver {
+            grid: grid.clone(),
+            params,
+            wraps: [0, 1, 2].map(|a| Wrap::new(n[a])),
+            symbols,
+            u: grid.zeros_vector(),
+            force: grid.zeros_vector(),
+            conv_prev: grid.zeros_vector(),
+            have_prev: false,
+            rhs: grid.zeros_vector(),
+            spec,
+            fft,
+            pressure: None,
+            max_speed: [0.0; 3],
+            finite: true,
+        }
+    }
+
+    /// The grid.
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+
+    /// The fluid parameters.
+    pub fn params(&self) -> &FluidParams {
+        &self.params
+    }
+
+    /// Face velocities, one array per component.
+    pub fn velocity(&self) -> &[Vec<f64>] {
+        &self.u
+    }
+
+    /// Sets the velocity (e.g. an initial condition) and forgets the convection history.
+    pub fn set_velocity(&mut self, u: Vec<Vec<f64>>) {
+        assert_eq!(u.len(), self.grid.dim());
+        assert!(u.iter().all(|c| c.len() == self.grid.cells()));
+        self.u = u;
+        self.have_prev = false;
+        self.update_speed();
+    }
+
+    /// The body force of the next step, one array per component. Spread into it before
+    /// calling [`FluidSolver::step`]; the step consumes it and leaves it zeroed.
+    pub fn force_mut(&mut self) -> &mut [Vec<f64>] {
+        &mut self.force
+    }
+
+    /// The body force accumulated for the next step.
+    pub fn force(&self) -> &[Vec<f64>] {
+        &self.force
+    }
+
+    /// Computes the pressure every step from now on (one more inverse FFT per step).
+    pub fn enable_pressure(&mut self) {
+        if self.pressure.is_none() {
+            self.pressure = Some((self.fft.zeros_spectrum(), self.grid.zeros()));
+        }
+    }
+
+    /// The mean-zero cell-centred pressure of the last step, if enabled.
+    pub fn pressure(&self) -> Option<&[f64]> {
+        self.pressure.as_ref().map(|(_, p)| p.as_slice())
+    }
+
+    /// Largest |u_d| per component after the last step or `set_velocity`.
+    pub fn max_speed(&self) -> [f64; 3] {
+        self.max_speed
+    }
+
+    /// Whether every velocity value is finite.
+    pub fn is_finite(&self) -> bool {
+        self.finite
+    }
+
+    /// Kinetic energy `ρ/2 Σ |u|² h^d`.
+    pub fn kinetic_energy(&self) -> f64 {
+        let sum: f64 = self.u.iter().flatten().map(|v| v * v).sum();
+        0.5 * self.params.rho * sum * self.grid.cell_volume()
+    }
+
+    /// Total momentum `ρ Σ u h^d` per component.
+    pub fn momentum(&self) -> [f64; 3] {
+        let mut m = [0.0; 3];
+        for (d, c) in self.u.iter().enumerate() {
+            m[d] = self.params.rho * c.iter().sum::<f64>() * self.grid.cell_volume();
+        }
+        m
+    }
+
+    /// The discrete divergence at cell centres (for checks; allocates).
+    pub fn divergence(&self) -> Vec<f64> {
+        let n = self.grid.n();
+        let h = self.grid.h();
+        let mut div = self.grid.zeros();
+        for k in 0..n[2] {
+            for j in 0..n[1] {
+                for i in 0..n[0] {
+                    let idx = [i, j, k];
+                    let mut s = 0.0;
+                    for a in 0..self.grid.dim() {
+                        let mut p = idx;
+                        p[a] = (p[a] + 1) % n[a];
+                        s += (self.u[a][self.grid.index(p[0], p[1], p[2])]
+                            - self.u[a][self.grid.index(i, j, k)])
+                            / h[a];
+                    }
+                    div[self.grid.index(i, j, k)] = s;
+                }
+            }
+        }
+        div
+    }
+
+    /// A copy of the state a checkpoint needs.
+    pub fn state(&self) -> FluidState {
+        FluidState {
+            u: self.u.clone(),
+            conv_prev: self.conv_prev.clone(),
+            have_prev: self.have_prev,
+        }
+    }
+
+    /// Restores a state taken by [`FluidSolver::state`].
+    pub fn restore(&mut self, s: FluidState) {
+        assert_eq!(s.u.len(), self.grid.dim());
+        self.u = s.u;
+        self.conv_prev = s.conv_prev;
+        self.have_prev = s.have_prev;
+        self.update_speed();
+    }
+
+    /// Advances the velocity by `dt` with the body force in [`FluidSolver::force_mut`],
+    /// which is zeroed on return.
+    pub fn step(&mut self, dt: f64) {
+        self.explicit_rhs(dt);
+        for d in 0..self.grid.dim() {
+            self.fft.forward(&mut self.rhs[d], &mut self.spec[d]);
+        }
+        self.solve_in_fourier_space(dt);
+        for d in 0..self.grid.dim() {
+            self.fft.inverse(&mut self.spec[d], &mut self.u[d]);
+        }
+        if let Some((pspec, p)) = self.pressure.as_mut() {
+            self.fft.inverse(pspec, p);
+        }
+        self.have_prev = self.params.convection;
+        self.update_speed();
+    }
+
+    fn update_speed(&mut self) {
+        let mut finite = true;
+        for d in 0..self.grid.dim() {
+            let mut m = 0.0f64;
+            let mut poison = 0.0f64;
+            for v in &self.u[d] {
+                m = m.max(v.abs());
+                poison += v * 0.0;
+            }
+            self.max_speed[d] = m;
+            finite &= poison == 0.0;
+        }
+        self.finite = finite;
+    }
+
+    /// `rhs_d = u_d + Δt/ρ (f_d − N_d^{n+1/2}) + νΔt/2 L u_d`, storing `N(u^n)` for the next
+    /// step and zeroing the force, in one sweep per component.
+    fn explicit_rhs(&mut self, dt: f64) {
+        let dim = self.grid.dim();
+        let [nx, ny, nz] = self.grid.n();
+        let h = self.grid.h();
+        let nu = self.params.mu / self.params.rho;
+        let half_nu_dt = 0.5 * nu * dt;
+        let dt_rho = dt / self.params.rho;
+        let convection = self.params.convection;
+        let (w_now, w_prev) = if self.have_prev {
+            (1.5, -0.5)
+        } else {
+            (1.0, 0.0)
+        };
+        let inv_h = h.map(|x| 1.0 / x);
+        let inv_h2 = h.map(|x| 1.0 / (x * x));
+        let [wx, wy, wz] = &self.wraps;
+        let u = &self.u;
+        for d in 0..dim {
+            let ed = unit(d);
+            let ud = &u[d];
+            let rhs = &mut self.rhs[d];
+            let force = &mut self.force[d];
+            let prev = &mut self.conv_prev[d];
+            for k in 0..nz {
+                let kk = [wz.minus[k], k, wz.plus[k]];
+                for j in 0..ny {
+                    let jj = [wy.minus[j], j, wy.plus[j]];
+                    let mut nb = Neighbours {
+                        xi: [0; 3],
+                        rows: [[0; 3]; 3],
+                    };
+                    for (a, &jv) in jj.iter().enumerate() {
+                        for (b, &kv) in kk.iter().enumerate() {
+                            nb.rows[a][b] = nx * (jv + ny * kv);
+                        }
+                    }
+                    for i in 0..nx {
+                        nb.xi = [wx.minus[i], i, wx.plus[i]];
+                        let c = nb.at([0, 0, 0]);
+                        let uc = ud[c];
+                        let mut lap = 0.0;
+                        for a in 0..dim {
+                            let ea = unit(a);
+                            lap += (ud[nb.at(ea)] - 2.0 * uc + ud[nb.at(neg(ea))]) * inv_h2[a];
+                        }
+                        let mut conv = 0.0;
+                        if convection {
+                            let up = 0.5 * (uc + ud[nb.at(ed)]);
+                            let um = 0.5 * (uc + ud[nb.at(neg(ed))]);
+                            conv += (up * up - um * um) * inv_h[d];
+                            for e in 0..dim {
+                                if e == d {
+                                    continue;
+                                }
+                                let ee = unit(e);
+                                let ue = &u[e];
+                                let flux_hi = 0.5
+                                    * (ud[nb.at(ee)] + uc)
+                                    * 0.5
+                                    * (ue[nb.at(ee)] + ue[nb.at(add(ee, neg(ed)))]);
+                                let flux_lo = 0.5
+                                    * (uc + ud[nb.at(neg(ee))])
+                                    * 0.5
+                                    * (ue[c] + ue[nb.at(neg(ed))]);
+                                conv += (flux_hi - flux_lo) * inv_h[e];
+                            }
+                        }
+                        let n_half = w_now * conv + w_prev * prev[c];
+                        prev[c] = conv;
+                        rhs[c] =
+                            uc + dt_rho * (force[c] - self.params.rho * n_half) + half_nu_dt * lap;
+                        force[c] = 0.0;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Crank–Nicolson solve and exact projection, mode by mode.
+    fn solve_in_fourier_space(&mut self, dt: f64) {
+        let dim = self.grid.dim();
+        let [_, ny, nz] = self.grid.n();
+        let nxh = self.fft.nxh();
+        let half_nu_dt = 0.5 * self.params.mu / self.params.rho * dt;
+        let p_scale = self.params.rho / dt;
+        let [sx, sy, sz] = &self.symbols;
+        let mut pspec = self.pressure.as_mut().map(|(s, _)| s);
+        for k in 0..nz {
+            for j in 0..ny {
+                let base = nxh * (j + ny * k);
+                let lap_yz = sy.lap[j] + if dim == 3 { sz.lap[k] } else { 0.0 };
+                for i in 0..nxh {
+                    let m = base + i;
+                    let lap = sx.lap[i] + lap_yz;
+                    // The explicit half of Crank–Nicolson is in the rhs; λ ≤ 0.
+                    let inv_a = 1.0 / (1.0 - half_nu_dt * lap);
+                    let dsym = [sx.div[i], sy.div[j], sz.div[k]];
+                    let mut div = Complex64::new(0.0, 0.0);
+                    for (d, spec) in self.spec.iter_mut().enumerate() {
+                        spec[m] = spec[m] * inv_a;
+                        div += dsym[d] * spec[m];
+                    }
+                    let phi = if lap != 0.0 {
+                        div / lap
+                    } else {
+                        Complex64::new(0.0, 0.0)
+                    };
+                    for (d, spec) in self.spec.iter_mut().enumerate() {
+                        // G = −conj(D): the centre-to-face difference.
+                        spec[m] += dsym[d].conj() * phi;
+                    }
+                    if let Some(ps) = pspec.as_mut() {
+                        ps[m] = phi * p_scale;
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    fn taylor_green(grid: &Grid) -> Vec<Vec<f64>> {
+        // Amplitudes 1/s_a, s_a = 2 sin(k_a h_a/2)/h_a, make the field discretely
+        // divergence-free on any cell aspect ratio.
+        let l = grid.len();
+        let h = grid.h();
+        let (kx, ky) = (2.0 * PI / l[0], 2.0 * PI / l[1]);
+        let sx = 2.0 * (0.5 * kx * h[0]).sin() / h[0];
+        let sy = 2.0 * (0.5 * ky * h[1]).sin() / h[1];
+        vec![
+            grid.sample(Some(0), |x| (kx * x[0]).sin() * (ky * x[1]).cos() / sx),
+            grid.sample(Some(1), |x| -(kx * x[0]).cos() * (ky * x[1]).sin() / sy),
+        ]
+    }
+
+    #[test]
+    fn projection_leaves_a_discretely_divergence_free_field() {
+        let grid = Grid::new_2d(16, 8, 1.0, 0.5).unwrap();
+        let mut fluid = FluidSolver::new(
+            &grid,
+            FluidParams {
+                rho: 1.0,
+                mu: 0.1,
+                convection: true,
+            },
+        );
+        // A force with divergence drives a divergence-free flow after the projection.
+        let f = grid.sample(Some(0), |x| {
+            (2.0 * PI * x[0]).sin() + (4.0 * PI * x[1]).cos()
+        });
+        fluid.force_mut()[0].copy_from_slice(&f);
+        fluid.step(0.01);
+        let div = fluid.divergence();
+        let max_div = div.iter().cloned().fold(0.0, |a: f64, b| a.max(b.abs()));
+        assert!(max_div < 1e-12, "divergence {max_div}");
+        assert!(fluid.force()[0].iter().all(|&v| v == 0.0));
+        assert!(fluid.max_speed()[0] > 1e-4);
+    }
+
+    #[test]
+    fn stokes_decay_matches_crank_nicolson_factor() {
+        let grid = Grid::new_2d(32, 16, 2.0, 1.0).unwrap();
+        let params = FluidParams {
+            rho: 2.0,
+            mu: 0.05,
+            convection: false,
+        };
+        let mut fluid = FluidSolver::new(&grid, params.clone());
+        let u0 = taylor_green(&grid);
+        fluid.set_velocity(u0.clone());
+        let dt = 0.02;
+        fluid.step(dt);
+        let h = grid.h();
+        let lam = -(2.0 - 2.0 * (2.0 * PI / 32.0).cos()) / (h[0] * h[0])
+            - (2.0 - 2.0 * (2.0 * PI / 16.0).cos()) / (h[1] * h[1]);
+        let nu = params.mu / params.rho;
+        let g = (1.0 + 0.5 * nu * dt * lam) / (1.0 - 0.5 * nu * dt * lam);
+        for d in 0..2 {
+            for (a, b) in fluid.velocity()[d].iter().zip(&u0[d]) {
+                assert!((a - g * b).abs() < 1e-13);
+            }
+        }
+    }
+}

@@ -1,0 +1,208 @@
+//! The periodic staggered (MAC) grid in two or three dimensions.
+//!
+//! Cell `(i, j, k)` is the box `[i hx, (i+1) hx) × [j hy, (j+1) hy) × [k hz, (k+1) hz)`.
+//! Pressure lives at cell centres. Velocity component `d` lives on the faces normal
+//! to axis `d`: the value with index `(i, j, k)` sits on the *lower* face of cell
+//! `(i, j, k)`, i.e. at coordinate `i h_d` along axis `d` and at the cell centre
+//! along the other axes. All fields use the same linear layout, x fastest.
+
+use serde::{Deserialize, Serialize};
+
+/// A periodic box `[0, Lx) × [0, Ly) (× [0, Lz))` split into `Nx × Ny (× Nz)` cells.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Grid {
+    dim: usize,
+    n: [usize; 3],
+    len: [f64; 3],
+}
+
+/// Errors in a grid description.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GridError {
+    /// Only 2 and 3 dimensions are supported.
+    Dimension(usize),
+    /// Every axis needs at least 4 cells (the delta kernel is 4 cells wide) and an even count
+    /// (the real-to-complex FFT halves the x axis).
+    Cells(usize),
+    /// Lengths must be positive and finite.
+    Length(f64),
+}
+
+impl std::fmt::Display for GridError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            GridError::Dimension(d) => write!(f, "grid dimension must be 2 or 3, got {d}"),
+            GridError::Cells(n) => {
+                write!(f, "cell counts must be even and at least 4, got {n}")
+            }
+            GridError::Length(l) => write!(f, "box lengths must be positive and finite, got {l}"),
+        }
+    }
+}
+
+impl std::error::Error for GridError {}
+
+impl Grid {
+    /// A 2D grid of `nx × ny` cells over `lx × ly`.
+    pub fn new_2d(nx: usize, ny: usize, lx: f64, ly: f64) -> Result<Self, GridError> {
+        Self::new(&[nx, ny], &[lx, ly])
+    }
+
+    /// A 3D grid of `nx × ny × nz` cells over `lx × ly × lz`.
+    pub fn new_3d(n: [usize; 3], len: [f64; 3]) -> Result<Self, GridError> {
+        Self::new(&n, &len)
+    }
+
+    /// A grid with `n.len()` (2 or 3) axes.
+    pub fn new(n: &[usize], len: &[f64]) -> Result<Self, GridError> {
+        let dim = n.len();
+        if !(2..=3).contains(&dim) || len.len() != dim {
+            return Err(GridError::Dimension(dim));
+        }
+        let mut nn = [1usize; 3];
+        let mut ll = [1.0f64; 3];
+        for a in 0..dim {
+            if n[a] < 4 || n[a] % 2 != 0 {
+                return Err(GridError::Cells(n[a]));
+            }
+            if !(len[a].is_finite() && len[a] > 0.0) {
+                return Err(GridError::Length(len[a]));
+            }
+            nn[a] = n[a];
+            ll[a] = len[a];
+        }
+        Ok(Grid {
+            dim,
+            n: nn,
+            len: ll,
+        })
+    }
+
+    /// Number of spatial dimensions (2 or 3).
+    #[inline]
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Cells per axis; the third entry is 1 in 2D.
+    #[inline]
+    pub fn n(&self) -> [usize; 3] {
+        self.n
+    }
+
+    /// Box length per axis; the third entry is 1 in 2D.
+    #[inline]
+    pub fn len(&self) -> [f64; 3] {
+        self.len
+    }
+
+    /// Grid spacing per axis.
+    #[inline]
+    pub fn h(&self) -> [f64; 3] {
+        [
+            self.len[0] / self.n[0] as f64,
+            self.len[1] / self.n[1] as f64,
+            self.len[2] / self.n[2] as f64,
+        ]
+    }
+
+    /// The smallest spacing over the active axes.
+    pub fn h_min(&self) -> f64 {
+        let h = self.h();
+        h[..self.dim].iter().cloned().fold(f64::INFINITY, f64::min)
+    }
+
+    /// Volume (area in 2D) of one cell.
+    pub fn cell_volume(&self) -> f64 {
+        self.h()[..self.dim].iter().product()
+    }
+
+    /// Number of cells, which is also the length of every scalar field.
+    #[inline]
+    pub fn cells(&self) -> usize {
+        self.n[0] * self.n[1] * self.n[2]
+    }
+
+    /// Linear index of cell or face `(i, j, k)`.
+    #[inline]
+    pub fn index(&self, i: usize, j: usize, k: usize) -> usize {
+        i + self.n[0] * (j + self.n[1] * k)
+    }
+
+    /// Coordinates of the point where component `comp` of a face field with index
+    /// `(i, j, k)` lives (`comp = None` gives the cell centre).
+    pub fn position(&self, comp: Option<usize>, i: usize, j: usize, k: usize) -> [f64; 3] {
+        let h = self.h();
+        let idx = [i, j, k];
+        let mut x = [0.0; 3];
+        for a in 0..self.dim {
+            let shift = if comp == Some(a) { 0.0 } else { 0.5 };
+            x[a] = (idx[a] as f64 + shift) * h[a];
+        }
+        x
+    }
+
+    /// A new zeroed field (one value per cell or face).
+    pub fn zeros(&self) -> Vec<f64> {
+        vec![0.0; self.cells()]
+    }
+
+    /// A zeroed staggered vector field: one array per component.
+    pub fn zeros_vector(&self) -> Vec<Vec<f64>> {
+        (0..self.dim).map(|_| self.zeros()).collect()
+    }
+
+    /// Fills component `comp` of a face field (or a cell field, `comp = None`) from a function
+    /// of position.
+    pub fn sample(&self, comp: Option<usize>, f: impl Fn([f64; 3]) -> f64) -> Vec<f64> {
+        let [nx, ny, nz] = self.n;
+        let mut out = Vec::with_capacity(self.cells());
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    out.push(f(self.position(comp, i, j, k)));
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Periodic neighbour tables for one axis: `plus[i] = (i + 1) mod n`, `minus[i] = (i - 1) mod n`.
+#[derive(Clone, Debug)]
+pub(crate) struct Wrap {
+    pub plus: Vec<usize>,
+    pub minus: Vec<usize>,
+}
+
+impl Wrap {
+    pub fn new(n: usize) -> Self {
+        Wrap {
+            plus: (0..n).map(|i| (i + 1) % n).collect(),
+            minus: (0..n).map(|i| (i + n - 1) % n).collect(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rejects_bad_grids() {
+        assert_eq!(Grid::new_2d(3, 8, 1.0, 1.0), Err(GridError::Cells(3)));
+        assert_eq!(Grid::new_2d(8, 8, 0.0, 1.0), Err(GridError::Length(0.0)));
+        assert_eq!(Grid::new(&[8], &[1.0]), Err(GridError::Dimension(1)));
+    }
+
+    #[test]
+    fn staggered_positions() {
+        let g = Grid::new_2d(4, 8, 2.0, 1.0).unwrap();
+        assert_eq!(g.h(), [0.5, 0.125, 1.0]);
+        assert_eq!(g.position(Some(0), 1, 2, 0), [0.5, 0.3125, 0.0]);
+        assert_eq!(g.position(Some(1), 1, 2, 0), [0.75, 0.25, 0.0]);
+        assert_eq!(g.position(None, 1, 2, 0), [0.75, 0.3125, 0.0]);
+        assert_eq!(g.cells(), 32);
+        assert!((g.cell_volume() - 0.0625).abs() < 1e-15);
+    }
+}
