@@ -20,7 +20,6 @@
 //! element.
 
 use crate::coupling::{interpolate, spread};
-use crate::fluid::FluidParams;
 use crate::grid::Grid;
 use crate::guard::{Divergence, GuardLimits};
 use crate::structure::Immersed;
@@ -140,8 +139,20 @@ pub struct FiberModel {
     beams: Vec<Beam>,
     targets: Vec<Target>,
     external: Vec<Box<dyn ExternalForce>>,
-    min_spacing: f64,
     forces: Vec<Vec2>,
+}
+
+/// Elastic properties of a curve of markers for [`FiberBuilder::curve`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CurveSpec {
+    /// Whether the last marker joins the first.
+    pub closed: bool,
+    /// Spring stiffness per unit length (force).
+    pub k_s: f64,
+    /// Beam stiffness (force · length²); 0 for no beams.
+    pub k_b: f64,
+    /// Material spacing of the markers.
+    pub dq: f64,
 }
 
 /// Collects the elements of a [`FiberModel`].
@@ -153,24 +164,16 @@ impl FiberBuilder {
     /// A spring with continuum stiffness `k_s` (force), rest length `rest`, over a piece of
     /// material of length `dq`.
     pub fn spring(&mut self, a: usize, b: usize, k_s: f64, rest: f64, dq: f64) -> &mut Self {
-        self.push_spring(a, b, k_s / dq, rest, dq, true)
+        self.push_spring(a, b, k_s / dq, rest, true)
     }
 
     /// A spring that does not join structural neighbours (the spacing guard ignores it),
     /// with a per-marker stiffness given directly.
     pub fn spring_across(&mut self, a: usize, b: usize, k: f64, rest: f64) -> &mut Self {
-        self.push_spring(a, b, k, rest, f64::INFINITY, false)
+        self.push_spring(a, b, k, rest, false)
     }
 
-    fn push_spring(
-        &mut self,
-        a: usize,
-        b: usize,
-        k: f64,
-        rest: f64,
-        dq: f64,
-        neighbour: bool,
-    ) -> &mut Self {
+    fn push_spring(&mut self, a: usize, b: usize, k: f64, rest: f64, neighbour: bool) -> &mut Self {
         self.touch(a.max(b));
         self.model.springs.push(Spring {
             a: a as u32,
@@ -179,7 +182,6 @@ impl FiberBuilder {
             rest,
             neighbour,
         });
-        self.model.min_spacing = self.model.min_spacing.min(dq);
         self
     }
 
@@ -192,7 +194,6 @@ impl FiberBuilder {
             stiffness: k_b / (dq * dq * dq),
             curvature,
         });
-        self.model.min_spacing = self.model.min_spacing.min(dq);
         self
     }
 
@@ -216,30 +217,27 @@ impl FiberBuilder {
 
     /// Springs between consecutive points of a curve (closed: also last to first) with rest
     /// lengths `rest(initial length)`, and, if `k_b > 0`, beams preferring the initial shape.
-    /// `dq` is the material spacing.
+    /// Node `q` of the curve is marker `offset + q`.
     pub fn curve(
         &mut self,
         points: &[Vec2],
         offset: usize,
-        closed: bool,
-        k_s: f64,
+        spec: &CurveSpec,
         rest: impl Fn(f64) -> f64,
-        k_b: f64,
-        dq: f64,
     ) -> &mut Self {
         let n = points.len();
-        let links = if closed { n } else { n - 1 };
+        let links = if spec.closed { n } else { n - 1 };
         for q in 0..links {
             let r = (q + 1) % n;
             let len = dist(points[q], points[r]);
-            self.spring(offset + q, offset + r, k_s, rest(len), dq);
+            self.spring(offset + q, offset + r, spec.k_s, rest(len), spec.dq);
         }
-        if k_b > 0.0 {
-            let (first, last) = if closed { (0, n) } else { (1, n - 1) };
+        if spec.k_b > 0.0 {
+            let (first, last) = if spec.closed { (0, n) } else { (1, n - 1) };
             for q in first..last {
                 let (p, r) = ((q + n - 1) % n, (q + 1) % n);
                 let c = second_difference(points[p], points[q], points[r]);
-                self.beam([offset + p, offset + q, offset + r], k_b, dq, c);
+                self.beam([offset + p, offset + q, offset + r], spec.k_b, spec.dq, c);
             }
         }
         self
@@ -275,7 +273,6 @@ impl FiberModel {
                 beams: Vec::new(),
                 targets: Vec::new(),
                 external: Vec::new(),
-                min_spacing: f64::INFINITY,
                 forces: Vec::new(),
             },
         }
@@ -346,19 +343,6 @@ impl FiberModel {
     }
 }
 
-/// Fourier transform of the four-point kernel, `φ̂(ξ) = ∫ φ(r) e^{−iξr} dr` (real, even).
-fn kernel_transform(xi: f64) -> f64 {
-    // The kernel is smooth on each unit piece; 64 midpoint samples per piece are plenty.
-    let m = 256;
-    let dr = 4.0 / m as f64;
-    (0..m)
-        .map(|s| {
-            let r = -2.0 + (s as f64 + 0.5) * dr;
-            crate::delta::phi(r) * (xi * r).cos() * dr
-        })
-        .sum()
-}
-
 impl Immersed<2> for FiberModel {
     fn node_count(&self) -> usize {
         self.nodes
@@ -409,50 +393,6 @@ impl Immersed<2> for FiberModel {
         }
         Ok(())
     }
-
-    /// The explicit coupling is a mass–spring system whose mass is the fluid the kernel
-    /// touches. A force mode `e^{iκq}` along a fibre of spacing Δq moves the markers, per
-    /// step, by `Δt² F (3/8) φ̂(κh)² / (ρ h Δq)` (inertial regime, projection ignored),
-    /// while the fibre resists with `k(2 − 2cos κΔq) + κ_b (2 − 2cos κΔq)² + κ_t` per unit
-    /// displacement. The largest `ω(κ)` over the resolved modes sets `Δt < 2/ω`; modes the
-    /// kernel cannot see (φ̂ ≈ 0) do not limit the step. Viscosity only adds mass, so the
-    /// inertial bound is the safe one.
-    fn stable_dt(&self, grid: &Grid, fluid: &FluidParams) -> f64 {
-        let k = self
-            .springs
-            .iter()
-            .map(|s| s.stiffness)
-            .fold(0.0f64, f64::max);
-        let kb = self
-            .beams
-            .iter()
-            .map(|b| b.stiffness)
-            .fold(0.0f64, f64::max);
-        let kt = self
-            .targets
-            .iter()
-            .map(|t| t.stiffness)
-            .fold(0.0f64, f64::max);
-        if k == 0.0 && kb == 0.0 && kt == 0.0 {
-            return f64::INFINITY;
-        }
-        let h = grid.h_min();
-        let dq = if self.min_spacing.is_finite() {
-            self.min_spacing
-        } else {
-            h / 2.0
-        };
-        let samples = 200;
-        let mut omega2 = 0.0f64;
-        for s in 1..=samples {
-            let kappa = std::f64::consts::PI / dq * s as f64 / samples as f64;
-            let c = 2.0 - 2.0 * (kappa * dq).cos();
-            let stiff = k * c + kb * c * c + kt;
-            let seen = kernel_transform(kappa * h).powi(2);
-            omega2 = omega2.max(stiff * 0.375 * seen / (fluid.rho * h * dq));
-        }
-        2.0 / omega2.sqrt()
-    }
 }
 
 #[cfg(test)]
@@ -472,7 +412,17 @@ mod tests {
     fn model(points: &[Vec2]) -> FiberModel {
         let dq = 0.01;
         let mut b = FiberModel::builder();
-        b.curve(points, 0, true, 2.0, |l| 0.9 * l, 0.3, dq);
+        b.curve(
+            points,
+            0,
+            &CurveSpec {
+                closed: true,
+                k_s: 2.0,
+                k_b: 0.3,
+                dq,
+            },
+            |l| 0.9 * l,
+        );
         b.target(3, 50.0, dq, [0.4, 0.45]);
         b.spring_across(0, 10, 5.0, 0.1);
         b.build(points.len())
@@ -535,7 +485,17 @@ mod tests {
     fn rest_shape_has_zero_beam_force() {
         let x0 = wobbly_curve(30);
         let mut b = FiberModel::builder();
-        b.curve(&x0, 0, true, 1.0, |l| l, 2.0, 0.01);
+        b.curve(
+            &x0,
+            0,
+            &CurveSpec {
+                closed: true,
+                k_s: 1.0,
+                k_b: 2.0,
+                dq: 0.01,
+            },
+            |l| l,
+        );
         let m = b.build(30);
         let mut f = vec![[0.0; 2]; 30];
         m.elastic_forces(&x0, &mut f);

@@ -344,9 +344,9 @@ impl FluidSolver {
                         let c = nb.at([0, 0, 0]);
                         let uc = ud[c];
                         let mut lap = 0.0;
-                        for a in 0..dim {
+                        for (a, ih2) in inv_h2.iter().enumerate().take(dim) {
                             let ea = unit(a);
-                            lap += (ud[nb.at(ea)] - 2.0 * uc + ud[nb.at(neg(ea))]) * inv_h2[a];
+                            lap += (ud[nb.at(ea)] - 2.0 * uc + ud[nb.at(neg(ea))]) * ih2;
                         }
                         let mut conv = 0.0;
                         if convection {
@@ -381,13 +381,28 @@ impl FluidSolver {
         }
     }
 
+    /// Replaces `field` (one array per component) by its divergence-free part `P field`
+    /// (for the stable-step estimate; not part of a time step).
+    pub fn project(&mut self, field: &mut [Vec<f64>]) {
+        for (d, c) in field.iter_mut().enumerate() {
+            self.rhs[d].copy_from_slice(c);
+            self.fft.forward(&mut self.rhs[d], &mut self.spec[d]);
+        }
+        let saved = self.pressure.take();
+        self.solve_in_fourier_space(0.0);
+        self.pressure = saved;
+        for (d, c) in field.iter_mut().enumerate() {
+            self.fft.inverse(&mut self.spec[d], c);
+        }
+    }
+
     /// Crank–Nicolson solve and exact projection, mode by mode.
     fn solve_in_fourier_space(&mut self, dt: f64) {
         let dim = self.grid.dim();
         let [_, ny, nz] = self.grid.n();
         let nxh = self.fft.nxh();
         let half_nu_dt = 0.5 * self.params.mu / self.params.rho * dt;
-        let p_scale = self.params.rho / dt;
+        let p_scale = if dt > 0.0 { self.params.rho / dt } else { 0.0 };
         let [sx, sy, sz] = &self.symbols;
         let mut pspec = self.pressure.as_mut().map(|(s, _)| s);
         for k in 0..nz {
@@ -402,7 +417,7 @@ impl FluidSolver {
                     let dsym = [sx.div[i], sy.div[j], sz.div[k]];
                     let mut div = Complex64::new(0.0, 0.0);
                     for (d, spec) in self.spec.iter_mut().enumerate() {
-                        spec[m] = spec[m] * inv_a;
+                        spec[m] *= inv_a;
                         div += dsym[d] * spec[m];
                     }
                     let phi = if lap != 0.0 {

@@ -62,7 +62,7 @@ impl Grid {
         let mut nn = [1usize; 3];
         let mut ll = [1.0f64; 3];
         for a in 0..dim {
-            if n[a] < 4 || n[a] % 2 != 0 {
+            if n[a] < 4 || !n[a].is_multiple_of(2) {
                 return Err(GridError::Cells(n[a]));
             }
             if !(len[a].is_finite() && len[a] > 0.0) {

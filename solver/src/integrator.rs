@@ -24,6 +24,16 @@ pub struct StepParams {
     pub limits: GuardLimits,
 }
 
+impl StepParams {
+    /// A step of `dt` with the default guard limits.
+    pub fn new(dt: f64) -> Self {
+        StepParams {
+            dt,
+            limits: GuardLimits::default(),
+        }
+    }
+}
+
 /// Something that wants to look at the simulation every few steps.
 pub trait Observer<S: Immersed<D>, const D: usize> {
     /// Called after every `interval()` steps (and at step 0).
@@ -233,7 +243,7 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
         for _ in 0..steps {
             self.step()?;
             for o in observers.iter_mut() {
-                if self.step % o.interval().max(1) == 0 {
+                if self.step.is_multiple_of(o.interval().max(1)) {
                     o.observe(self);
                 }
             }
@@ -242,20 +252,130 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
     }
 }
 
-/// A stable time step for `structure` on `grid`: the structural estimate and the advective
-/// CFL bound for an expected peak speed `speed`, times `safety` (≤ 1).
-pub fn stable_dt<S: Immersed<D>, const D: usize>(
-    structure: &S,
-    grid: &Grid,
-    fluid: &FluidParams,
-    speed: f64,
-    cfl: f64,
-    safety: f64,
-) -> f64 {
-    let advective = if speed > 0.0 {
-        cfl * grid.h_min() / speed
-    } else {
-        f64::INFINITY
-    };
-    safety * structure.stable_dt(grid, fluid).min(advective)
+/// The time-step limits of a run.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DtEstimate {
+    /// Largest step the explicit structure coupling tolerates (`2/ω_max`).
+    pub structural: f64,
+    /// `cfl · h / speed` for the expected peak speed.
+    pub advective: f64,
+    /// The largest coupled frequency `ω_max` found.
+    pub omega_max: f64,
+}
+
+impl DtEstimate {
+    /// The binding limit.
+    pub fn limit(&self) -> f64 {
+        self.structural.min(self.advective)
+    }
+}
+
+/// Fraction of `2/ω_max` that the structural estimate returns: the measured stability
+/// boundary lies at 0.75–1.5 times `2/ω_max`, so the estimate sits 1–2× below it.
+pub const STRUCTURAL_SAFETY: f64 = 0.75;
+
+/// Power iterations of the stable-step estimate (converged to 3 digits by 40 on fibres).
+const POWER_ITERATIONS: usize = 60;
+
+/// A deterministic start vector for power iterations.
+fn start_vector<const D: usize>(n: usize) -> Vec<[f64; D]> {
+    let mut s = 0x9E37_79B9_7F4A_7C15u64;
+    (0..n)
+        .map(|_| {
+            std::array::from_fn(|_| {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            })
+        })
+        .collect()
+}
+
+impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
+    /// Sets the time step (e.g. after [`Simulation::estimate_dt`]).
+    pub fn set_dt(&mut self, dt: f64) {
+        self.params.dt = dt;
+    }
+
+    /// Estimates the largest stable step at the current configuration.
+    ///
+    /// The explicit midpoint rule couples structure and fluid like `X'' = −A X` with
+    /// `A v = −R P S (∂F/∂X) v / ρ`: a nodal displacement changes the structure's force,
+    /// which the fluid (inertia only, `P` the exact projection) turns into an acceleration
+    /// that the markers read back. The step map of `x_h = x + Δt/2 u, u⁺ = u − Δt A x_h,
+    /// x⁺ = x + Δt (u + u⁺)/2` has trace `2 − Δt²ω²` and determinant 1, so it is stable
+    /// for `Δt ω_max ≤ 2`. `ω_max² = λ_max(A)` comes from power iteration with the
+    /// structure's own force (central differences) and the fluid's own projection, so it
+    /// holds for any structure and any stiffness field. Measured boundaries (fibres with
+    /// springs and/or beams, N = 64 and 128, μ = 10⁻⁴ … 1) lie between 0.75 and 1.5 times
+    /// `2/ω_max`; viscosity did not move them, so it is left out. The estimate returned is
+    /// [`STRUCTURAL_SAFETY`]` · 2/ω_max`. `speed` and `cfl` give the advective limit.
+    pub fn estimate_dt(&mut self, speed: f64, cfl: f64) -> DtEstimate {
+        let grid = self.fluid.grid().clone();
+        let advective = if speed > 0.0 {
+            cfl * grid.h_min() / speed
+        } else {
+            f64::INFINITY
+        };
+        let n = self.x.len();
+        if n == 0 {
+            return DtEstimate {
+                structural: f64::INFINITY,
+                advective,
+                omega_max: 0.0,
+            };
+        }
+        let eps = 1e-6 * grid.h_min();
+        let rho = self.fluid.params().rho;
+        let t = self.time;
+        let mut v = start_vector::<D>(n);
+        let mut xp = self.x.clone();
+        let mut xm = self.x.clone();
+        let mut fp = grid.zeros_vector();
+        let mut fm = grid.zeros_vector();
+        let mut av = vec![[0.0; D]; n];
+        let mut apply = |sim: &mut Self, v: &[[f64; D]], out: &mut [[f64; D]]| {
+            for q in 0..n {
+                for d in 0..D {
+                    xp[q][d] = sim.x[q][d] + eps * v[q][d];
+                    xm[q][d] = sim.x[q][d] - eps * v[q][d];
+                }
+            }
+            for c in fp.iter_mut().chain(fm.iter_mut()) {
+                c.iter_mut().for_each(|x| *x = 0.0);
+            }
+            sim.structure.spread_force(&grid, t, &xp, &mut fp);
+            sim.structure.spread_force(&grid, t, &xm, &mut fm);
+            for (a, b) in fp.iter_mut().zip(&fm) {
+                for (x, y) in a.iter_mut().zip(b) {
+                    *x = -(*x - y) / (2.0 * eps * rho);
+                }
+            }
+            sim.fluid.project(&mut fp);
+            sim.structure.interpolate_velocity(&grid, &fp, &sim.x, out);
+        };
+        let norm = |v: &[[f64; D]]| v.iter().flatten().map(|x| x * x).sum::<f64>().sqrt();
+        let mut omega2 = 0.0f64;
+        for _ in 0..POWER_ITERATIONS {
+            let nv = norm(&v);
+            if nv == 0.0 {
+                break;
+            }
+            v.iter_mut().flatten().for_each(|x| *x /= nv);
+            apply(self, &v, &mut av);
+            // With |v| = 1, |A v| converges to |λ_max|, which is what limits the step.
+            omega2 = norm(&av);
+            std::mem::swap(&mut v, &mut av);
+        }
+        DtEstimate {
+            structural: if omega2 > 0.0 {
+                STRUCTURAL_SAFETY * 2.0 / omega2.sqrt()
+            } else {
+                f64::INFINITY
+            },
+            advective,
+            omega_max: omega2.sqrt(),
+        }
+    }
 }

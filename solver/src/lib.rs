@@ -18,6 +18,9 @@
 //! | checkpoints | [`checkpoint`] |
 //! | verification cases with known answers | [`verify`] |
 
+// Index loops over components read more plainly in the tests than iterator chains.
+#![cfg_attr(test, allow(clippy::needless_range_loop))]
+
 pub mod checkpoint;
 pub mod coupling;
 pub mod delta;

@@ -5,7 +5,6 @@
 //! elements spread at quadrature points) and how to read the grid velocity back at its
 //! nodes, with the two operations adjoint to each other.
 
-use crate::fluid::FluidParams;
 use crate::grid::Grid;
 use crate::guard::Divergence;
 
@@ -37,8 +36,4 @@ pub trait Immersed<const D: usize> {
         x: &[[f64; D]],
         limits: &crate::guard::GuardLimits,
     ) -> Result<(), Divergence>;
-
-    /// The largest time step the explicit coupling of this structure tolerates on `grid`
-    /// in `fluid` (before any safety factor is applied by the caller).
-    fn stable_dt(&self, grid: &Grid, fluid: &FluidParams) -> f64;
 }
