@@ -112,6 +112,10 @@ pub const CASES: &[(&str, &str)] = &[
         "Navier-Stokes Taylor-Green vortex, nu = 0.01, T = 1, N = 16..128: second-order velocity error",
     ),
     (
+        "abc-flow",
+        "3D Navier-Stokes: the Arnold-Beltrami-Childress flow decays as exp(-nu t), N = 16..64: second order",
+    ),
+    (
         "ellipse",
         "IBAMR's fibre ellipse (K = 1, mu = 0.01): n = 2 period, decay rate, area conservation",
     ),
@@ -135,6 +139,7 @@ pub fn run(name: &str) -> Result<CaseReport, String> {
     let checks = match name {
         "taylor-green-stokes" => taylor_green_stokes(),
         "taylor-green" => taylor_green(&[16, 32, 64, 128]).1,
+        "abc-flow" => abc_flow(&[16, 32, 64]).1,
         "ellipse" => ellipse(&EllipseCase::default()).checks,
         "adjoint" => adjoint(),
         "momentum" => momentum(64, 400),
@@ -280,20 +285,16 @@ pub fn taylor_green(ns: &[usize]) -> (Vec<f64>, Vec<Check>) {
         for _ in 0..steps {
             fluid.step(dt);
         }
-        let ue = exact(t_end);
-        let err = (0..2)
-            .flat_map(|d| {
-                fluid.velocity()[d]
-                    .iter()
-                    .zip(&ue[d])
-                    .map(|(a, b)| (a - b).abs())
-                    .collect::<Vec<_>>()
-            })
-            .fold(0.0, f64::max);
-        errors.push(err);
+        errors.push(max_error(fluid.velocity(), &exact(t_end)));
     }
+    let checks = order_checks(ns, &errors, 1.9);
+    (errors, checks)
+}
+
+/// Checks on the observed orders of a sequence of errors on grids `ns`.
+fn order_checks(ns: &[usize], errors: &[f64], min_order: f64) -> Vec<Check> {
     let mut checks = Vec::new();
-    for (w, e) in ns.iter().zip(&errors) {
+    for (w, e) in ns.iter().zip(errors) {
         checks.push(Check::at_most(
             &format!("N = {w}: max velocity error"),
             *e,
@@ -306,11 +307,56 @@ pub fn taylor_green(ns: &[usize]) -> (Vec<f64>, Vec<Check>) {
             Check::at_least(
                 &format!("observed order N = {} -> {}", ns[i - 1], ns[i]),
                 order,
-                1.9,
+                min_order,
             )
             .reference(2.0),
         );
     }
+    checks
+}
+
+fn max_error(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
+    a.iter()
+        .zip(b)
+        .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs()))
+        .fold(0.0, f64::max)
+}
+
+/// The Arnold–Beltrami–Childress flow `u = (A sin z + C cos y, B sin x + A cos z,
+/// C sin y + B cos x)` on `[0, 2π]³` is a Beltrami field (`u × ω = 0`), so the convection
+/// term is a pure gradient and `u(t) = e^{−νt} u(0)` solves Navier–Stokes exactly. Each
+/// component is independent of its own coordinate, so the field is also discretely
+/// divergence-free. ν = 0.05, T = 1, `Δt = 1/N`.
+pub fn abc_flow(ns: &[usize]) -> (Vec<f64>, Vec<Check>) {
+    let (a, b, c) = (1.0, 0.7, 0.4);
+    let nu = 0.05;
+    let t_end = 1.0;
+    let mut errors = Vec::new();
+    for &n in ns {
+        let l = 2.0 * PI;
+        let grid = Grid::new_3d([n, n, n], [l, l, l]).unwrap();
+        let field = |s: f64| {
+            vec![
+                grid.sample(Some(0), |x| s * (a * x[2].sin() + c * x[1].cos())),
+                grid.sample(Some(1), |x| s * (b * x[0].sin() + a * x[2].cos())),
+                grid.sample(Some(2), |x| s * (c * x[1].sin() + b * x[0].cos())),
+            ]
+        };
+        let mut fluid = FluidSolver::new(
+            &grid,
+            FluidParams {
+                rho: 1.0,
+                mu: nu,
+                convection: true,
+            },
+        );
+        fluid.set_velocity(field(1.0));
+        for _ in 0..n {
+            fluid.step(t_end / n as f64);
+        }
+        errors.push(max_error(fluid.velocity(), &field((-nu * t_end).exp())));
+    }
+    let checks = order_checks(ns, &errors, 1.9);
     (errors, checks)
 }
 

@@ -1,0 +1,116 @@
+//! A run stopped, checkpointed and resumed ends bit for bit where an uninterrupted run ends.
+
+use solver::checkpoint::{load, save, CheckpointError};
+use solver::fiber::{CurveSpec, FiberModel, PairForce, Waveform};
+use solver::integrator::{Simulation, StepParams};
+use solver::verify::ellipse_markers;
+use solver::{FluidParams, Grid};
+
+fn new_sim() -> Simulation<FiberModel, 2> {
+    let grid = Grid::new_2d(32, 48, 1.0, 1.5).unwrap();
+    let (x0, dq) = ellipse_markers(120, 0.3, 0.2);
+    let x0: Vec<[f64; 2]> = x0.iter().map(|p| [p[0], p[1] + 0.25]).collect();
+    let mut b = FiberModel::builder();
+    b.curve(
+        &x0,
+        0,
+        &CurveSpec {
+            closed: true,
+            k_s: 1.0,
+            k_b: 1e-4,
+            dq,
+        },
+        |l| 0.95 * l,
+    );
+    // A time-dependent external force, so that resuming at the wrong time would show.
+    b.external(Box::new(PairForce {
+        pairs: vec![(5, 55, dq), (10, 50, dq)],
+        waveform: Waveform::Sine {
+            amplitude: 2.0,
+            frequency: 3.0,
+            phase: 0.0,
+        },
+    }));
+    let model = b.build(x0.len());
+    let fluid = FluidParams {
+        rho: 1.0,
+        mu: 0.02,
+        convection: true,
+    };
+    let mut sim = Simulation::new(&grid, fluid, model, x0, StepParams::new(0.0));
+    let dt = 0.5 * sim.estimate_dt(1.0, 0.5).limit();
+    sim.set_dt(dt);
+    sim
+}
+
+fn bits(sim: &Simulation<FiberModel, 2>) -> Vec<u64> {
+    sim.positions()
+        .iter()
+        .flatten()
+        .chain(sim.fluid().velocity().iter().flatten())
+        .map(|v| v.to_bits())
+        .chain([sim.time().to_bits(), sim.steps()])
+        .collect()
+}
+
+#[test]
+fn resumed_run_is_bit_identical() {
+    let dir = std::env::temp_dir().join(format!("jb-ckpt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("state.ckpt");
+
+    let mut straight = new_sim();
+    straight.run(60, &mut []).unwrap();
+
+    let mut first = new_sim();
+    first.run(25, &mut []).unwrap();
+    save(&first, &path, "cfg-1").unwrap();
+    drop(first);
+    let mut resumed = new_sim();
+    load(&mut resumed, &path, "cfg-1").unwrap();
+    assert_eq!(resumed.steps(), 25);
+    resumed.run(35, &mut []).unwrap();
+
+    assert!(
+        straight.fluid().max_speed()[0] > 1e-3,
+        "the flow must be non-trivial"
+    );
+    assert_eq!(bits(&straight), bits(&resumed));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn damaged_or_foreign_checkpoints_are_refused() {
+    let dir = std::env::temp_dir().join(format!("jb-ckpt-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("state.ckpt");
+    let mut sim = new_sim();
+    sim.run(3, &mut []).unwrap();
+    save(&sim, &path, "cfg-a").unwrap();
+    assert!(
+        !dir.join("state.ckpt.tmp").exists(),
+        "temporary file left behind"
+    );
+
+    let mut other = new_sim();
+    assert!(matches!(
+        load(&mut other, &path, "cfg-b"),
+        Err(CheckpointError::Mismatch(_))
+    ));
+    let mut bytes = std::fs::read(&path).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x40;
+    std::fs::write(&path, &bytes).unwrap();
+    assert!(matches!(
+        load(&mut other, &path, "cfg-a"),
+        Err(CheckpointError::Corrupt(_))
+    ));
+    std::fs::write(&path, &bytes[..100]).unwrap();
+    assert!(matches!(
+        load(&mut other, &path, "cfg-a"),
+        Err(CheckpointError::Corrupt(_))
+    ));
+    // A refused checkpoint leaves the simulation untouched.
+    assert_eq!(other.steps(), 0);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

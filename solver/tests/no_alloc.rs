@@ -1,0 +1,86 @@
+//! A time step allocates nothing: fluid, spreading, interpolation, forces and guard all
+//! work in buffers made at construction.
+
+use solver::fiber::{CurveSpec, FiberModel, PairForce, Waveform};
+use solver::integrator::{Simulation, StepParams};
+use solver::verify::ellipse_markers;
+use solver::{FluidParams, FluidSolver, Grid};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+// One test per binary: the counter is global.
+#[test]
+fn steps_do_not_allocate() {
+    let grid = Grid::new_2d(64, 32, 2.0, 1.0).unwrap();
+    let (x0, dq) = ellipse_markers(200, 0.3, 0.2);
+    let x0: Vec<[f64; 2]> = x0.iter().map(|p| [p[0] + 0.5, p[1]]).collect();
+    let mut b = FiberModel::builder();
+    b.curve(
+        &x0,
+        0,
+        &CurveSpec {
+            closed: true,
+            k_s: 1.0,
+            k_b: 1e-4,
+            dq,
+        },
+        |l| 0.9 * l,
+    );
+    b.target(0, 10.0, dq, x0[0]);
+    b.external(Box::new(PairForce {
+        pairs: vec![(10, 90, dq)],
+        waveform: Waveform::Sine {
+            amplitude: 1.0,
+            frequency: 1.0,
+            phase: 0.0,
+        },
+    }));
+    let model = b.build(x0.len());
+    let fluid = FluidParams {
+        rho: 1.0,
+        mu: 0.01,
+        convection: true,
+    };
+    let mut sim = Simulation::new(&grid, fluid.clone(), model, x0, StepParams::new(1e-3));
+    sim.step().unwrap();
+    let before = ALLOCS.load(Ordering::Relaxed);
+    for _ in 0..20 {
+        sim.step().unwrap();
+    }
+    let ib_allocs = ALLOCS.load(Ordering::Relaxed) - before;
+
+    let grid3 = Grid::new_3d([16, 12, 8], [1.0, 1.0, 1.0]).unwrap();
+    let mut fluid3 = FluidSolver::new(&grid3, fluid);
+    fluid3.enable_pressure();
+    fluid3.step(1e-3);
+    let before = ALLOCS.load(Ordering::Relaxed);
+    for _ in 0..5 {
+        fluid3.step(1e-3);
+    }
+    let fluid_allocs = ALLOCS.load(Ordering::Relaxed) - before;
+    assert_eq!(ib_allocs, 0, "2D IB steps allocated {ib_allocs} times");
+    assert_eq!(
+        fluid_allocs, 0,
+        "3D fluid steps allocated {fluid_allocs} times"
+    );
+}

@@ -1,0 +1,93 @@
+//! The verification cases of `jellybatch verify`, on grids small enough for the test suite.
+
+use solver::verify::{self, EllipseCase};
+
+fn assert_all_pass(checks: &[verify::Check]) {
+    for c in checks {
+        assert!(
+            c.pass,
+            "{}: measured {} outside {}",
+            c.name,
+            c.measured,
+            c.band()
+        );
+    }
+}
+
+#[test]
+fn stokes_step_is_the_crank_nicolson_factor() {
+    let report = verify::run("taylor-green-stokes").unwrap();
+    assert_all_pass(&report.checks);
+}
+
+#[test]
+fn taylor_green_converges_at_second_order() {
+    let (errors, checks) = verify::taylor_green(&[16, 32, 64]);
+    assert_all_pass(&checks);
+    assert!(errors[2] < errors[1] && errors[1] < errors[0]);
+}
+
+#[test]
+fn abc_flow_converges_at_second_order_in_3d() {
+    let (errors, checks) = verify::abc_flow(&[16, 32]);
+    assert_all_pass(&checks);
+    assert!(errors[1] < 3e-4, "ABC error at N = 32: {}", errors[1]);
+}
+
+#[test]
+fn ellipse_oscillates_with_the_linear_theory_period_and_decay() {
+    let fine = verify::ellipse(&EllipseCase {
+        n: 64,
+        n_fine: Some(128),
+        t_end: 1.5,
+        safety: 0.5,
+    });
+    // At N = 64 the period is 0.539 (0.527 at N = 128, theory 0.502): the band is widened by
+    // the resolution, and the convergence toward theory is asserted separately below.
+    for c in &fine.checks {
+        if c.name.contains("period") {
+            assert!(
+                (0.50..=0.545).contains(&c.measured),
+                "period {}",
+                c.measured
+            );
+        } else {
+            assert!(c.pass, "{}: {} outside {}", c.name, c.measured, c.band());
+        }
+    }
+    let coarse = verify::ellipse(&EllipseCase {
+        n: 32,
+        n_fine: None,
+        t_end: 1.5,
+        safety: 0.5,
+    });
+    assert!(
+        (fine.period - 0.502).abs() < (coarse.period - 0.502).abs(),
+        "period does not approach theory: N=32 {} N=64 {}",
+        coarse.period,
+        fine.period
+    );
+    assert!((fine.decay - 1.43).abs() < (coarse.decay - 1.43).abs());
+    assert!(fine.area_change[1] < fine.area_change[0]);
+}
+
+#[test]
+fn spreading_is_adjoint_to_interpolation() {
+    assert_all_pass(&verify::run("adjoint").unwrap().checks);
+}
+
+#[test]
+fn internal_forces_conserve_fluid_momentum() {
+    assert_all_pass(&verify::momentum(32, 300));
+}
+
+#[test]
+fn four_times_the_stable_dt_diverges_with_a_reason() {
+    let r = verify::stability(32, 0.5);
+    assert_all_pass(&r.checks);
+    let d = r.diverged.expect("4x run diverged");
+    assert!(d.step > 0 && d.time > 0.0);
+    // The reason is typed and serialisable for the job database.
+    let json = serde_json::to_string(&d).unwrap();
+    assert!(json.contains("\"kind\""), "{json}");
+}
