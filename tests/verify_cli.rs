@@ -12,7 +12,11 @@ fn jellybatch(args: &[&str]) -> std::process::Output {
 #[test]
 fn verify_prints_json_and_exits_zero_when_all_pass() {
     let out = jellybatch(&["verify", "adjoint", "taylor-green-stokes", "--json"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["pass"], true);
     let cases = v["cases"].as_array().unwrap();
@@ -38,14 +42,24 @@ fn unknown_case_is_a_usage_error() {
     let out = jellybatch(&["verify", "no-such-case"]);
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("unknown verification case 'no-such-case'"), "{err}");
-    assert!(err.contains("ellipse"), "the message lists the known cases: {err}");
+    assert!(
+        err.contains("unknown verification case 'no-such-case'"),
+        "{err}"
+    );
+    assert!(
+        err.contains("ellipse"),
+        "the message lists the known cases: {err}"
+    );
 }
 
 #[test]
 fn example_runs_and_reports_json() {
     let out = jellybatch(&["example", "--n", "32", "--t-end", "0.2", "--json"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["outcome"], "completed");
     assert!(v["relative_area_change"].as_f64().unwrap().abs() < 0.01);

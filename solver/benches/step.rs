@@ -1,1 +1,201 @@
-fn main() {}
+//! Time per step of the solver core beside the FFT round trips it needs, in one run.
+//!
+//! * `2d_512`: a 512² periodic fluid with a 1000-marker fibre (springs + beams), one full
+//!   IB step, against 2 real FFT round trips (its floor: one per velocity component);
+//! * `3d_128`: a 128³ fluid step, against 3 round trips;
+//! * `3d_spread_order`: spreading 50 000 points on a sphere in surface order, in random
+//!   order and re-sorted by cell.
+//!
+//! After criterion's report a summary prints each step's ratio to its FFT floor, timed
+//! again in the same process.
+
+use criterion::{criterion_group, Criterion};
+use solver::coupling::{cell_order, spread};
+use solver::fft::{Complex64, PeriodicFft};
+use solver::fiber::{CurveSpec, FiberModel};
+use solver::integrator::{Simulation, StepParams};
+use solver::verify::{ellipse_markers, taylor_green_field};
+use solver::{FluidParams, FluidSolver, Grid};
+use std::hint::black_box;
+use std::time::Instant;
+
+fn fluid_params() -> FluidParams {
+    FluidParams {
+        rho: 1.0,
+        mu: 0.01,
+        convection: true,
+    }
+}
+
+fn ib_2d() -> Simulation<FiberModel, 2> {
+    let grid = Grid::new_2d(512, 512, 1.0, 1.0).unwrap();
+    let (x0, dq) = ellipse_markers(1000, 0.3, 0.2);
+    let mut b = FiberModel::builder();
+    b.curve(
+        &x0,
+        0,
+        &CurveSpec {
+            closed: true,
+            k_s: 1.0,
+            k_b: 1e-4,
+            dq,
+        },
+        |l| l,
+    );
+    let model = b.build(x0.len());
+    let mut sim = Simulation::new(&grid, fluid_params(), model, x0, StepParams::new(0.0));
+    let dt = 0.5 * sim.estimate_dt(1.0, 0.5).limit();
+    sim.set_dt(dt);
+    let (u, _) = taylor_green_field(&grid);
+    sim.fluid_mut().set_velocity(
+        u.iter()
+            .map(|c| c.iter().map(|v| 0.01 * v).collect())
+            .collect(),
+    );
+    sim
+}
+
+fn fluid_3d() -> FluidSolver {
+    let grid = Grid::new_3d([128, 128, 128], [1.0, 1.0, 1.0]).unwrap();
+    let mut f = FluidSolver::new(&grid, fluid_params());
+    let (u, _) = taylor_green_field(&grid);
+    f.set_velocity(u);
+    f
+}
+
+struct RoundTrips {
+    fft: PeriodicFft,
+    real: Vec<Vec<f64>>,
+    spec: Vec<Complex64>,
+}
+
+impl RoundTrips {
+    fn new(grid: &Grid, count: usize) -> Self {
+        let fft = PeriodicFft::new(grid);
+        let spec = fft.zeros_spectrum();
+        RoundTrips {
+            real: (0..count)
+                .map(|_| grid.sample(None, |x| x[0].sin() + x[1]))
+                .collect(),
+            fft,
+            spec,
+        }
+    }
+    fn run(&mut self) {
+        for r in self.real.iter_mut() {
+            self.fft.forward(r, &mut self.spec);
+            self.fft.inverse(&mut self.spec, r);
+        }
+    }
+}
+
+fn sphere_points(n: usize) -> Vec<[f64; 3]> {
+    // A Fibonacci sphere, in the order it is generated (neighbours are close).
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+            let r = (1.0 - z * z).sqrt();
+            let th = golden * i as f64;
+            [
+                0.5 + 0.3 * r * th.cos(),
+                0.5 + 0.3 * r * th.sin(),
+                0.5 + 0.3 * z,
+            ]
+        })
+        .collect()
+}
+
+fn shuffled<T: Clone>(v: &[T]) -> Vec<T> {
+    let mut out = v.to_vec();
+    let mut s = 88172645463325252u64;
+    for i in (1..out.len()).rev() {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        out.swap(i, (s % (i as u64 + 1)) as usize);
+    }
+    out
+}
+
+fn benches(c: &mut Criterion) {
+    let mut g = c.benchmark_group("2d_512");
+    g.sample_size(20);
+    let mut sim = ib_2d();
+    g.bench_function("ib_step_1000_markers", |b| b.iter(|| sim.step().unwrap()));
+    let grid2 = Grid::new_2d(512, 512, 1.0, 1.0).unwrap();
+    let mut rt2 = RoundTrips::new(&grid2, 2);
+    g.bench_function("fft_round_trips_x2", |b| b.iter(|| rt2.run()));
+    g.finish();
+
+    let mut g = c.benchmark_group("3d_128");
+    g.sample_size(10);
+    let mut f3 = fluid_3d();
+    g.bench_function("fluid_step", |b| b.iter(|| f3.step(1e-4)));
+    let grid3 = Grid::new_3d([128, 128, 128], [1.0, 1.0, 1.0]).unwrap();
+    let mut rt3 = RoundTrips::new(&grid3, 3);
+    g.bench_function("fft_round_trips_x3", |b| b.iter(|| rt3.run()));
+    g.finish();
+
+    let mut g = c.benchmark_group("3d_spread_order");
+    g.sample_size(10);
+    let pts = sphere_points(50_000);
+    let random = shuffled(&pts);
+    let order = cell_order(&grid3, &random);
+    let sorted: Vec<[f64; 3]> = order.iter().map(|&q| random[q as usize]).collect();
+    let forces = vec![[1.0, -0.5, 0.25]; pts.len()];
+    let mut field = grid3.zeros_vector();
+    for (name, p) in [
+        ("surface_order", &pts),
+        ("random_order", &random),
+        ("cell_sorted", &sorted),
+    ] {
+        g.bench_function(name, |b| {
+            b.iter(|| spread(&grid3, black_box(p), &forces, &mut field))
+        });
+    }
+    g.finish();
+}
+
+fn median_ms(mut f: impl FnMut(), reps: usize) -> f64 {
+    f();
+    let mut t: Vec<f64> = (0..reps)
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    t.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    t[reps / 2]
+}
+
+fn summary() {
+    let mut sim = ib_2d();
+    let grid2 = Grid::new_2d(512, 512, 1.0, 1.0).unwrap();
+    let mut rt2 = RoundTrips::new(&grid2, 2);
+    let step2 = median_ms(|| sim.step().unwrap(), 31);
+    let fft2 = median_ms(|| rt2.run(), 31);
+    let mut f3 = fluid_3d();
+    let grid3 = Grid::new_3d([128, 128, 128], [1.0, 1.0, 1.0]).unwrap();
+    let mut rt3 = RoundTrips::new(&grid3, 3);
+    let step3 = median_ms(|| f3.step(1e-4), 9);
+    let fft3 = median_ms(|| rt3.run(), 9);
+    println!("\nsummary (medians, same process):");
+    println!(
+        "  2D 512² IB step, 1000 markers: {step2:8.2} ms | 2 FFT round trips {fft2:8.2} ms | ratio {:.2}",
+        step2 / fft2
+    );
+    println!(
+        "  3D 128³ fluid step:            {step3:8.2} ms | 3 FFT round trips {fft3:8.2} ms | ratio {:.2}",
+        step3 / fft3
+    );
+}
+
+criterion_group!(core, benches);
+
+fn main() {
+    core();
+    Criterion::default().configure_from_args().final_summary();
+    summary();
+}

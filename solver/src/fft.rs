@@ -8,7 +8,8 @@
 
 use crate::grid::Grid;
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
-use rustfft::{num_complex::Complex64, Fft, FftPlanner};
+pub use rustfft::num_complex::Complex64;
+use rustfft::{Fft, FftPlanner};
 use std::sync::Arc;
 
 /// How many columns one batched y/z pass gathers (8 × 16 bytes = two cache lines).

@@ -17,7 +17,8 @@
 //! mean zero.
 
 use crate::fft::PeriodicFft;
-use crate::grid::{Grid, Wrap};
+use crate::grid::Grid;
+use crate::momentum_rhs::{sweep, Outputs, RhsCoeffs};
 use rustfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
@@ -78,43 +79,11 @@ impl AxisSymbols {
     }
 }
 
-/// Row offsets of the 3 × 3 neighbouring (y, z) rows of one grid row, and the x neighbours
-/// of one point: enough to address any offset in {−1, 0, 1}³.
-struct Neighbours {
-    xi: [usize; 3],
-    rows: [[usize; 3]; 3],
-}
-
-impl Neighbours {
-    #[inline(always)]
-    fn at(&self, o: [isize; 3]) -> usize {
-        self.rows[(o[1] + 1) as usize][(o[2] + 1) as usize] + self.xi[(o[0] + 1) as usize]
-    }
-}
-
-#[inline(always)]
-fn unit(a: usize) -> [isize; 3] {
-    let mut e = [0isize; 3];
-    e[a] = 1;
-    e
-}
-
-#[inline(always)]
-fn add(a: [isize; 3], b: [isize; 3]) -> [isize; 3] {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
-
-#[inline(always)]
-fn neg(a: [isize; 3]) -> [isize; 3] {
-    [-a[0], -a[1], -a[2]]
-}
-
 /// The Navier–Stokes integrator with its state and preallocated work space.
 pub struct FluidSolver {
     grid: Grid,
     params: FluidParams,
     fft: PeriodicFft,
-    wraps: [Wrap; 3],
     symbols: [AxisSymbols; 3],
     u: Vec<Vec<f64>>,
     force: Vec<Vec<f64>>,
@@ -139,7 +108,6 @@ impl FluidSolver {
         FluidSolver {
             grid: grid.clone(),
             params,
-            wraps: [0, 1, 2].map(|a| Wrap::new(n[a])),
             symbols,
             u: grid.zeros_vector(),
             force: grid.zeros_vector(),
@@ -287,97 +255,58 @@ impl FluidSolver {
     }
 
     fn update_speed(&mut self) {
+        // Eight independent lanes let this vectorise; a NaN or infinity anywhere makes the
+        // lane sums non-finite, which is cheaper than testing every value.
         let mut finite = true;
         for d in 0..self.grid.dim() {
-            let mut m = 0.0f64;
-            let mut poison = 0.0f64;
-            for v in &self.u[d] {
-                m = m.max(v.abs());
-                poison += v * 0.0;
+            let mut m = [0.0f64; 8];
+            let mut s = [0.0f64; 8];
+            let chunks = self.u[d].chunks_exact(8);
+            let tail = chunks.remainder();
+            for ch in chunks {
+                for l in 0..8 {
+                    let a = ch[l].abs();
+                    m[l] = if a > m[l] { a } else { m[l] };
+                    s[l] += ch[l];
+                }
             }
-            self.max_speed[d] = m;
-            finite &= poison == 0.0;
+            for (l, v) in tail.iter().enumerate() {
+                m[l] = m[l].max(v.abs());
+                s[l] += v;
+            }
+            self.max_speed[d] = m.iter().cloned().fold(0.0, f64::max);
+            finite &= s.iter().all(|v| v.is_finite()) && self.max_speed[d].is_finite();
         }
         self.finite = finite;
     }
 
-    /// `rhs_d = u_d + Δt/ρ (f_d − N_d^{n+1/2}) + νΔt/2 L u_d`, storing `N(u^n)` for the next
-    /// step and zeroing the force, in one sweep per component.
+    /// The explicit right-hand side of every component (see [`crate::momentum_rhs`]).
     fn explicit_rhs(&mut self, dt: f64) {
-        let dim = self.grid.dim();
-        let [nx, ny, nz] = self.grid.n();
         let h = self.grid.h();
-        let nu = self.params.mu / self.params.rho;
-        let half_nu_dt = 0.5 * nu * dt;
-        let dt_rho = dt / self.params.rho;
-        let convection = self.params.convection;
         let (w_now, w_prev) = if self.have_prev {
             (1.5, -0.5)
         } else {
             (1.0, 0.0)
         };
-        let inv_h = h.map(|x| 1.0 / x);
-        let inv_h2 = h.map(|x| 1.0 / (x * x));
-        let [wx, wy, wz] = &self.wraps;
-        let u = &self.u;
-        for d in 0..dim {
-            let ed = unit(d);
-            let ud = &u[d];
-            let rhs = &mut self.rhs[d];
-            let force = &mut self.force[d];
-            let prev = &mut self.conv_prev[d];
-            for k in 0..nz {
-                let kk = [wz.minus[k], k, wz.plus[k]];
-                for j in 0..ny {
-                    let jj = [wy.minus[j], j, wy.plus[j]];
-                    let mut nb = Neighbours {
-                        xi: [0; 3],
-                        rows: [[0; 3]; 3],
-                    };
-                    for (a, &jv) in jj.iter().enumerate() {
-                        for (b, &kv) in kk.iter().enumerate() {
-                            nb.rows[a][b] = nx * (jv + ny * kv);
-                        }
-                    }
-                    for i in 0..nx {
-                        nb.xi = [wx.minus[i], i, wx.plus[i]];
-                        let c = nb.at([0, 0, 0]);
-                        let uc = ud[c];
-                        let mut lap = 0.0;
-                        for (a, ih2) in inv_h2.iter().enumerate().take(dim) {
-                            let ea = unit(a);
-                            lap += (ud[nb.at(ea)] - 2.0 * uc + ud[nb.at(neg(ea))]) * ih2;
-                        }
-                        let mut conv = 0.0;
-                        if convection {
-                            let up = 0.5 * (uc + ud[nb.at(ed)]);
-                            let um = 0.5 * (uc + ud[nb.at(neg(ed))]);
-                            conv += (up * up - um * um) * inv_h[d];
-                            for e in 0..dim {
-                                if e == d {
-                                    continue;
-                                }
-                                let ee = unit(e);
-                                let ue = &u[e];
-                                let flux_hi = 0.5
-                                    * (ud[nb.at(ee)] + uc)
-                                    * 0.5
-                                    * (ue[nb.at(ee)] + ue[nb.at(add(ee, neg(ed)))]);
-                                let flux_lo = 0.5
-                                    * (uc + ud[nb.at(neg(ee))])
-                                    * 0.5
-                                    * (ue[c] + ue[nb.at(neg(ed))]);
-                                conv += (flux_hi - flux_lo) * inv_h[e];
-                            }
-                        }
-                        let n_half = w_now * conv + w_prev * prev[c];
-                        prev[c] = conv;
-                        rhs[c] =
-                            uc + dt_rho * (force[c] - self.params.rho * n_half) + half_nu_dt * lap;
-                        force[c] = 0.0;
-                    }
-                }
-            }
+        let c = RhsCoeffs {
+            dt_rho: dt / self.params.rho,
+            rho: self.params.rho,
+            half_nu_dt: 0.5 * self.params.mu / self.params.rho * dt,
+            w_now,
+            w_prev,
+            convection: self.params.convection,
+            inv_h: h.map(|x| 1.0 / x),
+            inv_h2: h.map(|x| 1.0 / (x * x)),
+        };
+        let out = Outputs {
+            force: &mut self.force,
+            prev: &mut self.conv_prev,
+            rhs: &mut self.rhs,
+        };
+        if self.grid.dim() == 2 {
+            sweep::<2>(self.grid.n(), &self.u, out, &c);
+        } else {
+            sweep::<3>(self.grid.n(), &self.u, out, &c);
         }
     }
 
@@ -396,7 +325,7 @@ impl FluidSolver {
         }
     }
 
-    /// Crank–Nicolson solve and exact projection, mode by mode.
+    /// Crank–Nicolson solve and exact projection, mode by mode, one spectrum row at a time.
     fn solve_in_fourier_space(&mut self, dt: f64) {
         let dim = self.grid.dim();
         let [_, ny, nz] = self.grid.n();
@@ -404,35 +333,94 @@ impl FluidSolver {
         let half_nu_dt = 0.5 * self.params.mu / self.params.rho * dt;
         let p_scale = if dt > 0.0 { self.params.rho / dt } else { 0.0 };
         let [sx, sy, sz] = &self.symbols;
+        let (s0, rest) = self.spec.split_at_mut(1);
+        let (s1, s2) = rest.split_at_mut(1);
+        let (s0, s1) = (&mut s0[0], &mut s1[0]);
+        let mut s2 = s2.first_mut();
         let mut pspec = self.pressure.as_mut().map(|(s, _)| s);
+        let (lap_x, div_x) = (&sx.lap[..nxh], &sx.div[..nxh]);
         for k in 0..nz {
             for j in 0..ny {
                 let base = nxh * (j + ny * k);
                 let lap_yz = sy.lap[j] + if dim == 3 { sz.lap[k] } else { 0.0 };
-                for i in 0..nxh {
-                    let m = base + i;
-                    let lap = sx.lap[i] + lap_yz;
-                    // The explicit half of Crank–Nicolson is in the rhs; λ ≤ 0.
-                    let inv_a = 1.0 / (1.0 - half_nu_dt * lap);
-                    let dsym = [sx.div[i], sy.div[j], sz.div[k]];
-                    let mut div = Complex64::new(0.0, 0.0);
-                    for (d, spec) in self.spec.iter_mut().enumerate() {
-                        spec[m] *= inv_a;
-                        div += dsym[d] * spec[m];
-                    }
-                    let phi = if lap != 0.0 {
-                        div / lap
-                    } else {
-                        Complex64::new(0.0, 0.0)
-                    };
-                    for (d, spec) in self.spec.iter_mut().enumerate() {
-                        // G = −conj(D): the centre-to-face difference.
-                        spec[m] += dsym[d].conj() * phi;
-                    }
-                    if let Some(ps) = pspec.as_mut() {
-                        ps[m] = phi * p_scale;
-                    }
+                let (dy, dz) = (sy.div[j], sz.div[k]);
+                let r0 = &mut s0[base..base + nxh];
+                let r1 = &mut s1[base..base + nxh];
+                let r2 = match s2.as_mut() {
+                    Some(s) => &mut s[base..base + nxh],
+                    None => &mut [][..],
+                };
+                let rp = match pspec.as_mut() {
+                    Some(s) => &mut s[base..base + nxh],
+                    None => &mut [][..],
+                };
+                let row = ProjectRow {
+                    lap_x,
+                    div_x,
+                    lap_yz,
+                    dy,
+                    dz,
+                    half_nu_dt,
+                    p_scale,
+                };
+                match (r2.is_empty(), rp.is_empty()) {
+                    (true, true) => row.apply::<false, false>(r0, r1, r2, rp),
+                    (true, false) => row.apply::<false, true>(r0, r1, r2, rp),
+                    (false, true) => row.apply::<true, false>(r0, r1, r2, rp),
+                    (false, false) => row.apply::<true, true>(r0, r1, r2, rp),
                 }
+            }
+        }
+    }
+}
+
+/// The mode-by-mode solve of one spectrum row (fixed y and z wave numbers).
+struct ProjectRow<'a> {
+    lap_x: &'a [f64],
+    div_x: &'a [Complex64],
+    lap_yz: f64,
+    dy: Complex64,
+    dz: Complex64,
+    half_nu_dt: f64,
+    p_scale: f64,
+}
+
+impl ProjectRow<'_> {
+    /// `THREE`: a z component exists; `PRESSURE`: store the pressure spectrum.
+    #[inline(always)]
+    fn apply<const THREE: bool, const PRESSURE: bool>(
+        &self,
+        r0: &mut [Complex64],
+        r1: &mut [Complex64],
+        r2: &mut [Complex64],
+        rp: &mut [Complex64],
+    ) {
+        let n = self.lap_x.len();
+        let (r0, r1) = (&mut r0[..n], &mut r1[..n]);
+        let div_x = &self.div_x[..n];
+        for i in 0..n {
+            let lap = self.lap_x[i] + self.lap_yz;
+            // The explicit half of Crank–Nicolson is in the rhs; λ ≤ 0.
+            let inv_a = 1.0 / (1.0 - self.half_nu_dt * lap);
+            let inv_lap = if lap != 0.0 { 1.0 / lap } else { 0.0 };
+            let dx = div_x[i];
+            let a0 = r0[i] * inv_a;
+            let a1 = r1[i] * inv_a;
+            let mut div = dx * a0 + self.dy * a1;
+            let mut a2 = Complex64::new(0.0, 0.0);
+            if THREE {
+                a2 = r2[i] * inv_a;
+                div += self.dz * a2;
+            }
+            let phi = div * inv_lap;
+            // G = −conj(D): the centre-to-face difference.
+            r0[i] = a0 + dx.conj() * phi;
+            r1[i] = a1 + self.dy.conj() * phi;
+            if THREE {
+                r2[i] = a2 + self.dz.conj() * phi;
+            }
+            if PRESSURE {
+                rp[i] = phi * self.p_scale;
             }
         }
     }

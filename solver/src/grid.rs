@@ -168,22 +168,6 @@ impl Grid {
     }
 }
 
-/// Periodic neighbour tables for one axis: `plus[i] = (i + 1) mod n`, `minus[i] = (i - 1) mod n`.
-#[derive(Clone, Debug)]
-pub(crate) struct Wrap {
-    pub plus: Vec<usize>,
-    pub minus: Vec<usize>,
-}
-
-impl Wrap {
-    pub fn new(n: usize) -> Self {
-        Wrap {
-            plus: (0..n).map(|i| (i + 1) % n).collect(),
-            minus: (0..n).map(|i| (i + n - 1) % n).collect(),
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

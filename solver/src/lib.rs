@@ -30,6 +30,7 @@ pub mod fluid;
 pub mod grid;
 pub mod guard;
 pub mod integrator;
+mod momentum_rhs;
 pub mod observe;
 pub mod structure;
 pub mod verify;
