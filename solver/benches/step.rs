@@ -89,6 +89,47 @@ impl RoundTrips {
     }
 }
 
+/// `sweeps` separate 5-point (2D) or 7-point (3D) Laplacian sweeps: the stencil part of
+/// the lower bound in `shared/reference/perf_limits.md` (10 sweeps in 2D, 15 in 3D).
+struct StencilFloor {
+    n: [usize; 3],
+    input: Vec<f64>,
+    output: Vec<f64>,
+    sweeps: usize,
+}
+
+impl StencilFloor {
+    fn new(grid: &Grid, sweeps: usize) -> Self {
+        StencilFloor {
+            n: grid.n(),
+            input: grid.sample(None, |x| x[0].sin() * x[1].cos()),
+            output: grid.zeros(),
+            sweeps,
+        }
+    }
+    fn run(&mut self) {
+        let [nx, ny, nz] = self.n;
+        for _ in 0..self.sweeps {
+            for k in 0..nz {
+                let (km, kp) = ((k + nz - 1) % nz, (k + 1) % nz);
+                for j in 0..ny {
+                    let (jm, jp) = ((j + ny - 1) % ny, (j + 1) % ny);
+                    let row = |jj: usize, kk: usize| &self.input[nx * (jj + ny * kk)..][..nx];
+                    let (c, s, nn) = (row(j, k), row(jm, k), row(jp, k));
+                    let (b, t) = (row(j, km), row(j, kp));
+                    let o = &mut self.output[nx * (j + ny * k)..][..nx];
+                    let zc = if nz > 1 { 6.0 } else { 4.0 };
+                    for i in 1..nx - 1 {
+                        let z = if nz > 1 { b[i] + t[i] } else { 0.0 };
+                        o[i] = c[i - 1] + c[i + 1] + s[i] + nn[i] + z - zc * c[i];
+                    }
+                }
+            }
+            black_box(&mut self.output);
+        }
+    }
+}
+
 fn sphere_points(n: usize) -> Vec<[f64; 3]> {
     // A Fibonacci sphere, in the order it is generated (neighbours are close).
     let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
@@ -174,22 +215,29 @@ fn summary() {
     let mut sim = ib_2d();
     let grid2 = Grid::new_2d(512, 512, 1.0, 1.0).unwrap();
     let mut rt2 = RoundTrips::new(&grid2, 2);
+    let mut st2 = StencilFloor::new(&grid2, 10);
     let step2 = median_ms(|| sim.step().unwrap(), 31);
     let fft2 = median_ms(|| rt2.run(), 31);
+    let sten2 = median_ms(|| st2.run(), 31);
     let mut f3 = fluid_3d();
     let grid3 = Grid::new_3d([128, 128, 128], [1.0, 1.0, 1.0]).unwrap();
     let mut rt3 = RoundTrips::new(&grid3, 3);
+    let mut st3 = StencilFloor::new(&grid3, 15);
     let step3 = median_ms(|| f3.step(1e-4), 9);
     let fft3 = median_ms(|| rt3.run(), 9);
-    println!("\nsummary (medians, same process):");
-    println!(
-        "  2D 512² IB step, 1000 markers: {step2:8.2} ms | 2 FFT round trips {fft2:8.2} ms | ratio {:.2}",
-        step2 / fft2
-    );
-    println!(
-        "  3D 128³ fluid step:            {step3:8.2} ms | 3 FFT round trips {fft3:8.2} ms | ratio {:.2}",
-        step3 / fft3
-    );
+    let sten3 = median_ms(|| st3.run(), 9);
+    println!("\nsummary (medians of the same process; floor = FFT round trips + stencil sweeps):");
+    for (name, step, fft, sten, sweeps) in [
+        ("2D 512² IB step, 1000 markers", step2, fft2, sten2, 10),
+        ("3D 128³ fluid step", step3, fft3, sten3, 15),
+    ] {
+        println!(
+            "  {name:30} {step:8.2} ms | FFT {fft:7.2} ms | {sweeps} sweeps {sten:6.2} ms | \
+             step/FFT {:.2} | step/floor {:.2}",
+            step / fft,
+            step / (fft + sten)
+        );
+    }
 }
 
 criterion_group!(core, benches);
