@@ -65,6 +65,38 @@ impl<S: Immersed<D>, const D: usize> Observer<S, D> for Recorder<S, D> {
     }
 }
 
+/// Keeps copies of the marker positions every `interval` steps (for plots of the
+/// structure's shape over time).
+pub struct Snapshots<const D: usize> {
+    interval: u64,
+    /// Times of the snapshots.
+    pub times: Vec<f64>,
+    /// Positions at those times.
+    pub positions: Vec<Vec<[f64; D]>>,
+}
+
+impl<const D: usize> Snapshots<D> {
+    /// Snapshots every `interval` steps.
+    pub fn new(interval: u64) -> Self {
+        Snapshots {
+            interval: interval.max(1),
+            times: Vec::new(),
+            positions: Vec::new(),
+        }
+    }
+}
+
+impl<S: Immersed<D>, const D: usize> Observer<S, D> for Snapshots<D> {
+    fn observe(&mut self, sim: &Simulation<S, D>) {
+        self.times.push(sim.time());
+        self.positions.push(sim.positions().to_vec());
+    }
+
+    fn interval(&self) -> u64 {
+        self.interval
+    }
+}
+
 /// Signed area enclosed by a closed polygon (positive if counter-clockwise).
 pub fn enclosed_area(points: &[[f64; 2]]) -> f64 {
     let n = points.len();

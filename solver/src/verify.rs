@@ -120,6 +120,10 @@ pub const CASES: &[(&str, &str)] = &[
         "IBAMR's fibre ellipse (K = 1, mu = 0.01): n = 2 period, decay rate, area conservation",
     ),
     (
+        "membrane-pressure",
+        "pressurised circular membrane (K = 1, R = 1/4): mean-zero pressure with the Laplace jump K/R",
+    ),
+    (
         "adjoint",
         "spreading is the adjoint of interpolation in 2D and 3D; a unit force spreads to unit total",
     ),
@@ -141,6 +145,7 @@ pub fn run(name: &str) -> Result<CaseReport, String> {
         "taylor-green" => taylor_green(&[16, 32, 64, 128]).1,
         "abc-flow" => abc_flow(&[16, 32, 64]).1,
         "ellipse" => ellipse(&EllipseCase::default()).checks,
+        "membrane-pressure" => membrane_pressure(64),
         "adjoint" => adjoint(),
         "momentum" => momentum(64, 400),
         "stability" => stability(64, 0.5).checks,
@@ -575,6 +580,64 @@ pub fn ellipse(case: &EllipseCase) -> EllipseResult {
         decay,
         area_change,
     }
+}
+
+/// A circle of zero-rest-length springs (K = 1, R = 1/4, `s = Rθ`) in the unit box: the
+/// fluid cannot leave the disc, so the membrane stays put with tension K and a pressure
+/// jump K/R (Laplace). With zero-mean pressure, `p_in = (1 − πR²) K/R` and
+/// `p_out = −πR² K/R` (IBAMR `tests/IB/explicit_ex0`). Averages are taken away from the
+/// kernel-smeared interface.
+pub fn membrane_pressure(n: usize) -> Vec<Check> {
+    let r = 0.25;
+    let k = 1.0;
+    let grid = Grid::new_2d(n, n, 1.0, 1.0).unwrap();
+    let (x0, dq) = ellipse_markers(markers_for(n, r, r), r, r);
+    let model = ellipse_model(&x0, k, dq, |_| 0.0, 0.0);
+    let fluid = FluidParams {
+        rho: 1.0,
+        mu: 0.1,
+        convection: true,
+    };
+    let mut sim = Simulation::new(&grid, fluid, model, x0, StepParams::new(0.0));
+    let dt = 0.5 * sim.estimate_dt(1.0, 0.5).limit();
+    sim.set_dt(dt);
+    sim.fluid_mut().enable_pressure();
+    if let Err(e) = sim.run(100, &mut []) {
+        return vec![Check::at_most(&format!("run diverged: {e}"), 1.0, 0.0)];
+    }
+    let p = sim.fluid().pressure().expect("pressure enabled");
+    let (mut sin, mut nin, mut sout, mut nout) = (0.0, 0, 0.0, 0);
+    for j in 0..n {
+        for i in 0..n {
+            let x = grid.position(None, i, j, 0);
+            let d = ((x[0] - 0.5).powi(2) + (x[1] - 0.5).powi(2)).sqrt();
+            let v = p[grid.index(i, j, 0)];
+            if d < 0.6 * r {
+                sin += v;
+                nin += 1;
+            } else if d > 1.6 * r {
+                sout += v;
+                nout += 1;
+            }
+        }
+    }
+    let (p_in, p_out) = (sin / nin as f64, sout / nout as f64);
+    let jump = k / r;
+    let area = PI * r * r;
+    let mean = p.iter().sum::<f64>() / p.len() as f64;
+    let speed = sim.fluid().max_speed()[0].max(sim.fluid().max_speed()[1]);
+    vec![
+        Check::at_most("|mean pressure|", mean.abs(), 1e-12),
+        Check::within(
+            "p_in / ((1 - pi R^2) K/R)",
+            p_in / ((1.0 - area) * jump),
+            0.98,
+            1.02,
+        )
+        .reference(1.0),
+        Check::within("p_out / (-pi R^2 K/R)", p_out / (-area * jump), 0.98, 1.02).reference(1.0),
+        Check::at_most("spurious max |u| / (K / mu)", speed / (k / 0.1), 1e-3),
+    ]
 }
 
 fn lcg(seed: u64) -> impl FnMut() -> f64 {

@@ -114,3 +114,27 @@ fn damaged_or_foreign_checkpoints_are_refused() {
     assert_eq!(other.steps(), 0);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn observers_sample_on_their_interval() {
+    use solver::observe::{Recorder, Snapshots};
+    let mut sim = new_sim();
+    let mut rec = Recorder::new(5)
+        .column("kinetic", |s: &Simulation<FiberModel, 2>| {
+            s.fluid().kinetic_energy()
+        })
+        .column("momentum_x", |s| s.fluid().momentum()[0]);
+    let mut snaps = Snapshots::new(10);
+    sim.run(20, &mut [&mut rec, &mut snaps]).unwrap();
+    assert_eq!(rec.header(), vec!["t", "step", "kinetic", "momentum_x"]);
+    assert_eq!(
+        rec.series("step").unwrap(),
+        vec![0.0, 5.0, 10.0, 15.0, 20.0]
+    );
+    assert_eq!(snaps.positions.len(), 3);
+    assert_eq!(snaps.positions[2], sim.positions());
+    // Energy enters through the external force, so the kinetic energy grows from zero.
+    let ke = rec.series("kinetic").unwrap();
+    assert_eq!(ke[0], 0.0);
+    assert!(ke[4] > 0.0);
+}

@@ -72,6 +72,11 @@ fn ellipse_oscillates_with_the_linear_theory_period_and_decay() {
 }
 
 #[test]
+fn membrane_pressure_has_the_laplace_jump_and_zero_mean() {
+    assert_all_pass(&verify::membrane_pressure(32));
+}
+
+#[test]
 fn spreading_is_adjoint_to_interpolation() {
     assert_all_pass(&verify::run("adjoint").unwrap().checks);
 }
