@@ -37,11 +37,7 @@ pub fn run(n: usize, t_end: f64, json: bool) -> ExitCode {
         |_| 0.0,
     );
     let model = builder.build(x0.len());
-    let fluid = FluidParams {
-        rho: 1.0,
-        mu: 0.01,
-        convection: true,
-    };
+    let fluid = FluidParams::new(1.0, 0.01);
     let area0 = enclosed_area(&x0);
     let mut sim = Simulation::new(&grid, fluid, model, x0, StepParams::new(0.0));
     let estimate = sim.estimate_dt(2.0, 0.5);

@@ -20,20 +20,14 @@ use std::hint::black_box;
 use std::time::Instant;
 
 fn fluid_params() -> FluidParams {
-    FluidParams {
-        rho: 1.0,
-        mu: 0.01,
-        convection: true,
-    }
+    FluidParams::new(1.0, 0.01)
 }
 
 fn ib_2d() -> Simulation<FiberModel, 2> {
     let grid = Grid::new_2d(512, 512, 1.0, 1.0).unwrap();
     let (x0, dq) = ellipse_markers(1000, 0.3, 0.2);
-    let mut b = FiberModel::builder();
-    b.curve(
+    let model = FiberModel::from_curve(
         &x0,
-        0,
         &CurveSpec {
             closed: true,
             k_s: 1.0,
@@ -42,7 +36,6 @@ fn ib_2d() -> Simulation<FiberModel, 2> {
         },
         |l| l,
     );
-    let model = b.build(x0.len());
     let mut sim = Simulation::new(&grid, fluid_params(), model, x0, StepParams::new(0.0));
     let dt = 0.5 * sim.estimate_dt(1.0, 0.5).limit();
     sim.set_dt(dt);

@@ -278,6 +278,13 @@ impl FiberModel {
         }
     }
 
+    /// A model of one curve of markers (see [`FiberBuilder::curve`]) and nothing else.
+    pub fn from_curve(points: &[Vec2], spec: &CurveSpec, rest: impl Fn(f64) -> f64) -> Self {
+        let mut b = Self::builder();
+        b.curve(points, 0, spec, rest);
+        b.build(points.len())
+    }
+
     /// The springs.
     pub fn springs(&self) -> &[Spring] {
         &self.springs

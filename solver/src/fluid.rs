@@ -34,6 +34,15 @@ pub struct FluidParams {
 }
 
 impl FluidParams {
+    /// Navier–Stokes (convection on) with density `rho` and viscosity `mu`.
+    pub fn new(rho: f64, mu: f64) -> Self {
+        FluidParams {
+            rho,
+            mu,
+            convection: true,
+        }
+    }
+
     /// Checks that ρ > 0 and μ ≥ 0 are finite.
     pub fn validate(&self) -> Result<(), String> {
         if !(self.rho.is_finite() && self.rho > 0.0) {

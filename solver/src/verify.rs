@@ -269,14 +269,7 @@ pub fn taylor_green(ns: &[usize]) -> (Vec<f64>, Vec<Check>) {
     for &n in ns {
         let l = 2.0 * PI;
         let grid = Grid::new_2d(n, n, l, l).unwrap();
-        let mut fluid = FluidSolver::new(
-            &grid,
-            FluidParams {
-                rho: 1.0,
-                mu: nu,
-                convection: true,
-            },
-        );
+        let mut fluid = FluidSolver::new(&grid, FluidParams::new(1.0, nu));
         let exact = |t: f64| {
             let a = (-2.0 * nu * t).exp();
             vec![
@@ -347,14 +340,7 @@ pub fn abc_flow(ns: &[usize]) -> (Vec<f64>, Vec<Check>) {
                 grid.sample(Some(2), |x| s * (c * x[1].sin() + b * x[0].cos())),
             ]
         };
-        let mut fluid = FluidSolver::new(
-            &grid,
-            FluidParams {
-                rho: 1.0,
-                mu: nu,
-                convection: true,
-            },
-        );
+        let mut fluid = FluidSolver::new(&grid, FluidParams::new(1.0, nu));
         fluid.set_velocity(field(1.0));
         for _ in 0..n {
             fluid.step(t_end / n as f64);
@@ -430,19 +416,13 @@ struct EllipseRun {
 }
 
 fn ellipse_model(x: &[Vec2], k: f64, dq: f64, rest: impl Fn(f64) -> f64, k_b: f64) -> FiberModel {
-    let mut b = FiberModel::builder();
-    b.curve(
-        x,
-        0,
-        &CurveSpec {
-            closed: true,
-            k_s: k,
-            k_b,
-            dq,
-        },
-        rest,
-    );
-    b.build(x.len())
+    let spec = CurveSpec {
+        closed: true,
+        k_s: k,
+        k_b,
+        dq,
+    };
+    FiberModel::from_curve(x, &spec, rest)
 }
 
 fn run_ellipse(n: usize, t_end: f64, safety: f64) -> Result<EllipseRun, Diverged> {
@@ -450,11 +430,7 @@ fn run_ellipse(n: usize, t_end: f64, safety: f64) -> Result<EllipseRun, Diverged
     let grid = Grid::new_2d(n, n, 1.0, 1.0).unwrap();
     let (x0, dq) = ellipse_markers(markers_for(n, a, b), a, b);
     let model = ellipse_model(&x0, 1.0, dq, |_| 0.0, 0.0);
-    let fluid = FluidParams {
-        rho: 1.0,
-        mu: 0.01,
-        convection: true,
-    };
+    let fluid = FluidParams::new(1.0, 0.01);
     let area0 = enclosed_area(&x0);
     let mut sim = Simulation::new(&grid, fluid, model, x0, StepParams::new(0.0));
     let dt0 = safety * sim.estimate_dt(2.0, 0.5).limit();
@@ -593,11 +569,7 @@ pub fn membrane_pressure(n: usize) -> Vec<Check> {
     let grid = Grid::new_2d(n, n, 1.0, 1.0).unwrap();
     let (x0, dq) = ellipse_markers(markers_for(n, r, r), r, r);
     let model = ellipse_model(&x0, k, dq, |_| 0.0, 0.0);
-    let fluid = FluidParams {
-        rho: 1.0,
-        mu: 0.1,
-        convection: true,
-    };
+    let fluid = FluidParams::new(1.0, 0.1);
     let mut sim = Simulation::new(&grid, fluid, model, x0, StepParams::new(0.0));
     let dt = 0.5 * sim.estimate_dt(1.0, 0.5).limit();
     sim.set_dt(dt);
@@ -718,11 +690,7 @@ pub fn momentum(n: usize, steps: u64) -> Vec<Check> {
     let grid = Grid::new_2d(n, n, 1.0, 1.0).unwrap();
     let (x0, dq) = ellipse_markers(markers_for(n, 0.3, 0.2), 0.3, 0.2);
     let model = ellipse_model(&x0, 2.0, dq, |l| 0.75 * l, 1e-4);
-    let fluid = FluidParams {
-        rho: 1.0,
-        mu: 0.01,
-        convection: true,
-    };
+    let fluid = FluidParams::new(1.0, 0.01);
     let mut sim = Simulation::new(&grid, fluid, model, x0, StepParams::new(0.0));
     let dt = 0.5 * sim.estimate_dt(2.0, 0.5).limit();
     sim.set_dt(dt);
@@ -770,11 +738,7 @@ pub fn stability(n: usize, t_end: f64) -> StabilityResult {
         .map(|p| [p[0] + 1e-6 * h * (r() - 0.5), p[1] + 1e-6 * h * (r() - 0.5)])
         .collect();
     let model = || ellipse_model(&rest, 50.0, dq, |l| l, 1e-3);
-    let fluid = FluidParams {
-        rho: 1.0,
-        mu: 0.01,
-        convection: true,
-    };
+    let fluid = FluidParams::new(1.0, 0.01);
     let new_sim = || {
         Simulation::new(
             &grid,

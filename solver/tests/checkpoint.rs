@@ -32,11 +32,7 @@ fn new_sim() -> Simulation<FiberModel, 2> {
         },
     }));
     let model = b.build(x0.len());
-    let fluid = FluidParams {
-        rho: 1.0,
-        mu: 0.02,
-        convection: true,
-    };
+    let fluid = FluidParams::new(1.0, 0.02);
     let mut sim = Simulation::new(&grid, fluid, model, x0, StepParams::new(0.0));
     let dt = 0.5 * sim.estimate_dt(1.0, 0.5).limit();
     sim.set_dt(dt);

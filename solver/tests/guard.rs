@@ -8,10 +8,8 @@ use solver::{Divergence, FluidParams, Grid, GuardLimits};
 fn ellipse_sim(n: usize, k_s: f64, limits: GuardLimits) -> Simulation<FiberModel, 2> {
     let grid = Grid::new_2d(n, n, 1.0, 1.0).unwrap();
     let (x0, dq) = ellipse_markers(4 * n, 0.3, 0.2);
-    let mut b = FiberModel::builder();
-    b.curve(
+    let model = FiberModel::from_curve(
         &x0,
-        0,
         &CurveSpec {
             closed: true,
             k_s,
@@ -20,12 +18,7 @@ fn ellipse_sim(n: usize, k_s: f64, limits: GuardLimits) -> Simulation<FiberModel
         },
         |_| 0.0,
     );
-    let model = b.build(x0.len());
-    let fluid = FluidParams {
-        rho: 1.0,
-        mu: 0.01,
-        convection: true,
-    };
+    let fluid = FluidParams::new(1.0, 0.01);
     Simulation::new(&grid, fluid, model, x0, StepParams { dt: 1e-3, limits })
 }
 

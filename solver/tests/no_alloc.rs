@@ -56,11 +56,7 @@ fn steps_do_not_allocate() {
         },
     }));
     let model = b.build(x0.len());
-    let fluid = FluidParams {
-        rho: 1.0,
-        mu: 0.01,
-        convection: true,
-    };
+    let fluid = FluidParams::new(1.0, 0.01);
     let mut sim = Simulation::new(&grid, fluid.clone(), model, x0, StepParams::new(1e-3));
     sim.step().unwrap();
     let before = ALLOCS.load(Ordering::Relaxed);
