@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 mod example;
+mod simulate;
 
 #[derive(Parser)]
 #[command(
@@ -44,6 +45,27 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run one job of a scene and print its report as JSON (e.g. `simulate ch3 --mode driven
+    /// --set f=0.86 --cycles 5`).
+    Simulate {
+        /// The scene: ch3.
+        scene: String,
+        /// The experiment: free-vibration or driven (ch3).
+        #[arg(long, default_value = "free-vibration")]
+        mode: String,
+        /// Override a scene parameter, `key=value` (repeatable; see --list-params).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        /// Duration in cycles (driven: of 1/f; free vibration: of 1/f_ref).
+        #[arg(long)]
+        cycles: Option<f64>,
+        /// Write the time series to this CSV file.
+        #[arg(long)]
+        series: Option<std::path::PathBuf>,
+        /// Print the scene's parameters and their defaults as JSON and exit.
+        #[arg(long)]
+        list_params: bool,
+    },
 }
 
 fn main() -> ExitCode {
@@ -51,6 +73,21 @@ fn main() -> ExitCode {
     match cli.command {
         Command::Verify { cases, json, list } => verify(cases, json, list),
         Command::Example { n, t_end, json } => example::run(n, t_end, json),
+        Command::Simulate {
+            scene,
+            mode,
+            sets,
+            cycles,
+            series,
+            list_params,
+        } => simulate::run(simulate::SimulateArgs {
+            scene,
+            mode,
+            sets,
+            cycles,
+            series,
+            list: list_params,
+        }),
     }
 }
 

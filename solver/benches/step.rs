@@ -9,6 +9,8 @@
 //! After criterion's report a summary prints each step's ratio to its FFT floor, timed
 //! again in the same process.
 
+mod common;
+use common::median_ms;
 use criterion::{criterion_group, Criterion};
 use solver::coupling::{cell_order, spread};
 use solver::fft::{Complex64, PeriodicFft};
@@ -17,7 +19,6 @@ use solver::integrator::{Simulation, StepParams};
 use solver::verify::{ellipse_markers, taylor_green_field};
 use solver::{FluidParams, FluidSolver, Grid};
 use std::hint::black_box;
-use std::time::Instant;
 
 fn fluid_params() -> FluidParams {
     FluidParams::new(1.0, 0.01)
@@ -189,19 +190,6 @@ fn benches(c: &mut Criterion) {
         });
     }
     g.finish();
-}
-
-fn median_ms(mut f: impl FnMut(), reps: usize) -> f64 {
-    f();
-    let mut t: Vec<f64> = (0..reps)
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    t.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    t[reps / 2]
 }
 
 fn summary() {

@@ -57,6 +57,9 @@ struct Header {
     step: u64,
     have_prev: bool,
     config: String,
+    /// Opaque state of the caller (e.g. a scene's running measurements), as JSON.
+    #[serde(default)]
+    extra: String,
 }
 
 /// Writes `sim` to `path` atomically. `config` identifies the run's configuration (e.g. a
@@ -65,6 +68,17 @@ pub fn save<S: Immersed<D>, const D: usize>(
     sim: &Simulation<S, D>,
     path: &Path,
     config: &str,
+) -> Result<(), CheckpointError> {
+    save_with_extra(sim, path, config, "")
+}
+
+/// As [`save`], with `extra` (the caller's own state, e.g. its observers) stored beside
+/// the simulation and covered by the same checksum; [`load_with_extra`] returns it.
+pub fn save_with_extra<S: Immersed<D>, const D: usize>(
+    sim: &Simulation<S, D>,
+    path: &Path,
+    config: &str,
+    extra: &str,
 ) -> Result<(), CheckpointError> {
     let state = sim.fluid().state();
     let header = Header {
@@ -75,6 +89,7 @@ pub fn save<S: Immersed<D>, const D: usize>(
         step: sim.steps(),
         have_prev: state.have_prev,
         config: config.to_string(),
+        extra: extra.to_string(),
     };
     let mut buf = Vec::new();
     buf.extend_from_slice(MAGIC);
@@ -153,6 +168,15 @@ pub fn load<S: Immersed<D>, const D: usize>(
     path: &Path,
     config: &str,
 ) -> Result<(), CheckpointError> {
+    load_with_extra(sim, path, config).map(|_| ())
+}
+
+/// As [`load`], returning the `extra` state stored by [`save_with_extra`].
+pub fn load_with_extra<S: Immersed<D>, const D: usize>(
+    sim: &mut Simulation<S, D>,
+    path: &Path,
+    config: &str,
+) -> Result<String, CheckpointError> {
     let bytes = std::fs::read(path)?;
     if bytes.len() < MAGIC.len() + 32 || &bytes[..8] != MAGIC {
         return Err(CheckpointError::Corrupt(
@@ -220,5 +244,5 @@ pub fn load<S: Immersed<D>, const D: usize>(
             have_prev: header.have_prev,
         },
     );
-    Ok(())
+    Ok(header.extra)
 }

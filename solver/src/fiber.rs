@@ -66,7 +66,7 @@ pub struct Target {
 }
 
 /// Time dependence of a prescribed force.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Waveform {
     /// A constant value.
     Constant(f64),

@@ -16,6 +16,7 @@
 //! | typed divergence reasons | [`guard`] |
 //! | observables | [`observe`] |
 //! | checkpoints | [`checkpoint`] |
+//! | the dissertation's scenes (ch. 3 prolate bell, ...) | [`scenes`] |
 //! | verification cases with known answers | [`verify`] |
 
 // Index loops over components read more plainly in the tests than iterator chains.
@@ -32,6 +33,7 @@ pub mod guard;
 pub mod integrator;
 mod momentum_rhs;
 pub mod observe;
+pub mod scenes;
 pub mod structure;
 pub mod verify;
 

@@ -1,0 +1,119 @@
+//! `jellybatch simulate SCENE`: one job of a scene, its report printed as JSON.
+
+use solver::scenes::overrides::parse_assignment;
+use solver::scenes::prolate_bell::{BellRun, Mode, ProlateBell, RunOutcome, SERIES_COLUMNS};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// What `simulate` was asked to do.
+pub struct SimulateArgs {
+    pub scene: String,
+    pub mode: String,
+    pub sets: Vec<String>,
+    pub cycles: Option<f64>,
+    pub series: Option<PathBuf>,
+    pub list: bool,
+}
+
+/// The scenes `simulate` knows.
+pub const SCENES: &[(&str, &str)] = &[(
+    "ch3",
+    "2D prolate bell of springs and beams (seed ch. 3); modes free-vibration, driven",
+)];
+
+pub fn run(args: SimulateArgs) -> ExitCode {
+    match args.scene.as_str() {
+        "ch3" => ch3(args),
+        other => {
+            eprintln!(
+                "jellybatch simulate: unknown scene `{other}`; the scenes are: {}",
+                SCENES.iter().map(|s| s.0).collect::<Vec<_>>().join(", ")
+            );
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn ch3(args: SimulateArgs) -> ExitCode {
+    let base = ProlateBell::default();
+    if args.list {
+        let value = serde_json::to_value(&base).expect("parameters serialise");
+        println!("{}", serde_json::to_string_pretty(&value).unwrap());
+        return ExitCode::SUCCESS;
+    }
+    let mode: Mode = match args.mode.parse() {
+        Ok(m) => m,
+        Err(e) => return usage(&format!("--mode: {e}")),
+    };
+    let mut sets = Vec::new();
+    for s in &args.sets {
+        match parse_assignment(s) {
+            Ok(kv) => sets.push(kv),
+            Err(e) => return usage(&format!("--set: {e}")),
+        }
+    }
+    let params = match base.with_overrides(&sets) {
+        Ok(p) => p,
+        Err(e) => return usage(&format!("--set: {e}")),
+    };
+    let cycles = args.cycles.unwrap_or(match mode {
+        Mode::FreeVibration => 3.0,
+        Mode::Driven => 5.0,
+    });
+    let mut job = match BellRun::new(&params, mode, cycles) {
+        Ok(j) => j,
+        Err(e) => return usage(&e),
+    };
+    let d = job.derived().clone();
+    eprintln!(
+        "ch3 {}: grid {}x{}, {} markers, dt {:.3e} (estimate {:.3e}), {} steps",
+        args.mode, d.grid[0], d.grid[1], d.markers, d.dt, d.dt_estimate.structural, d.steps
+    );
+    let chunk = d.steps_per_cycle.max(1);
+    while !job.advance(chunk) {
+        eprintln!(
+            "  t = {:.3} ({} / {} steps, {:.1} s)",
+            job.sim.time(),
+            job.sim.steps(),
+            d.steps,
+            job.report().wall_seconds
+        );
+    }
+    let report = job.report();
+    if let Some(path) = &args.series {
+        if let Err(e) = write_series(path, &job.probe.series) {
+            eprintln!("jellybatch simulate: --series {}: {e}", path.display());
+            return ExitCode::FAILURE;
+        }
+    }
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&report).expect("report serialises")
+    );
+    match report.outcome {
+        RunOutcome::Completed => ExitCode::SUCCESS,
+        RunOutcome::Diverged(d) => {
+            eprintln!(
+                "jellybatch simulate: diverged at t = {:.4}: {}",
+                d.time, d.reason
+            );
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn write_series(path: &std::path::Path, rows: &[[f64; 9]]) -> std::io::Result<()> {
+    let mut text = SERIES_COLUMNS.join(",");
+    text.push('\n');
+    for r in rows {
+        let line: Vec<String> = r.iter().map(|v| format!("{v:.9e}")).collect();
+        text.push_str(&line.join(","));
+        text.push('\n');
+    }
+    solver::checkpoint::write_atomically(path, text.as_bytes())
+}
+
+fn usage(msg: &str) -> ExitCode {
+    eprintln!("jellybatch simulate: {msg}");
+    ExitCode::from(2)
+}

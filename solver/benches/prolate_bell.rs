@@ -1,0 +1,75 @@
+//! Cost of the ch. 3 reference job at the scene's default numerics: ms per step, per
+//! simulated second, and the projected wall time of the study's longest job (f = 0.25,
+//! 25 cycles), beside the bare fluid step on the same grid measured in the same run.
+//!
+//! `cargo bench -p solver --bench prolate_bell`
+
+mod common;
+use common::median_ms;
+use criterion::{criterion_group, Criterion};
+use solver::scenes::prolate_bell::{BellRun, Mode, ProlateBell};
+use solver::{FluidParams, FluidSolver, Grid};
+
+fn reference_run(f: f64) -> BellRun {
+    let p = ProlateBell {
+        f,
+        ..Default::default()
+    };
+    let mut r = BellRun::new(&p, Mode::Driven, 25.0).expect("reference parameters are valid");
+    // Move off the rest state so that every force is non-zero.
+    r.advance(20);
+    r
+}
+
+fn bare_fluid(run: &BellRun) -> FluidSolver {
+    let g: Grid = run.sim.grid().clone();
+    let mut s = FluidSolver::new(&g, FluidParams::new(1.0, run.derived().mu));
+    s.set_velocity(run.sim.fluid().velocity().to_vec());
+    s
+}
+
+fn benches(c: &mut Criterion) {
+    let mut g = c.benchmark_group("ch3_reference");
+    g.sample_size(20);
+    let mut run = reference_run(0.86);
+    g.bench_function("bell_step_with_probe", |b| b.iter(|| run.advance(1)));
+    let mut fluid = bare_fluid(&run);
+    let dt = run.derived().dt;
+    g.bench_function("fluid_step_alone", |b| b.iter(|| fluid.step(dt)));
+    g.finish();
+}
+
+fn summary() {
+    let mut run = reference_run(0.86);
+    let mut fluid = bare_fluid(&run);
+    let d = run.derived().clone();
+    let dt = d.dt;
+    let step = median_ms(
+        || {
+            run.advance(1);
+        },
+        201,
+    );
+    let bare = median_ms(|| fluid.step(dt), 201);
+    let per_second = step * 1e-3 / dt;
+    let slow = reference_run(0.25);
+    let slow_steps = slow.derived().steps;
+    let projected_h = slow_steps as f64 * step * 1e-3 / 3600.0;
+    println!(
+        "\nch3 reference job (defaults: grid {}x{}, {} markers, dt {:.3e}):",
+        d.grid[0], d.grid[1], d.markers, dt
+    );
+    println!(
+        "  {step:.3} ms/step (bare fluid step {bare:.3} ms, ratio {:.2}); {per_second:.0} s wall per simulated second",
+        step / bare
+    );
+    println!("  f = 0.25, 25 cycles: {slow_steps} steps, projected {projected_h:.1} h on one core");
+}
+
+criterion_group!(ch3, benches);
+
+fn main() {
+    ch3();
+    Criterion::default().configure_from_args().final_summary();
+    summary();
+}

@@ -1,0 +1,102 @@
+//! End-to-end tests of `jellybatch simulate`: one job of a scene, from the command line.
+
+use std::process::Command;
+
+fn jellybatch(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_jellybatch"))
+        .args(args)
+        .output()
+        .expect("jellybatch runs")
+}
+
+const TINY: [&str; 4] = ["--set", "cells_per_length=16", "--set", "domain=[2,2.5]"];
+
+#[test]
+fn driven_ch3_prints_per_cycle_metrics_and_writes_the_series() {
+    let dir = std::env::temp_dir().join(format!("jb-sim-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let series = dir.join("series.csv");
+    let mut args = vec!["simulate", "ch3", "--mode", "driven", "--set", "f=1.5"];
+    args.extend(TINY);
+    args.extend(["--cycles", "2", "--series", series.to_str().unwrap()]);
+    let out = jellybatch(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["mode"], "driven");
+    assert_eq!(v["outcome"]["status"], "completed");
+    assert_eq!(v["params"]["f"], 1.5);
+    let cycles = v["cycles"].as_array().unwrap();
+    assert_eq!(cycles.len(), 2);
+    for c in cycles {
+        assert!(c["amplitude"].as_f64().unwrap() > 0.0);
+        assert!(c["power"].as_f64().unwrap() > 0.0);
+    }
+    assert_eq!(v["window"]["cycles"], serde_json::json!([1, 2]));
+    let text = std::fs::read_to_string(&series).unwrap();
+    let mut lines = text.lines();
+    assert!(lines
+        .next()
+        .unwrap()
+        .starts_with("t,diameter,centroid_y,apex_y"));
+    assert!(lines.count() >= 2 * 100);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn free_vibration_reports_turning_points() {
+    let mut args = vec![
+        "simulate",
+        "ch3",
+        "--mode",
+        "free-vibration",
+        "--cycles",
+        "1",
+    ];
+    args.extend(TINY);
+    let out = jellybatch(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let e = v["vibration"]["extrema"].as_array().unwrap();
+    assert!(!e.is_empty() && e[0]["max"] == true, "{e:?}");
+    assert!(v["cycles"].as_array().unwrap().is_empty());
+}
+
+#[test]
+fn unknown_keys_bad_values_and_modes_are_clear_errors() {
+    for (args, needle) in [
+        (vec!["--set", "kb=2"], "unknown parameter `kb`"),
+        (vec!["--set", "mu_scale=-1"], "parameter `mu_scale`"),
+        (vec!["--set", "f=fast"], "parameter `f`"),
+        (vec!["--set", "novalue"], "expected key=value"),
+        (vec!["--mode", "swim"], "unknown mode `swim`"),
+    ] {
+        let mut a = vec!["simulate", "ch3"];
+        a.extend(args);
+        let out = jellybatch(&a);
+        assert_eq!(out.status.code(), Some(2), "{a:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{a:?}: {err}");
+        assert!(out.stdout.is_empty());
+    }
+    let out = jellybatch(&["simulate", "ch9"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown scene `ch9`"));
+}
+
+#[test]
+fn list_params_prints_every_key_with_its_default() {
+    let out = jellybatch(&["simulate", "ch3", "--list-params"]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["f_ref"], 0.86);
+    assert_eq!(v["table_reading"], "per_marker");
+    assert!(v.as_object().unwrap().contains_key("cells_per_length"));
+}
