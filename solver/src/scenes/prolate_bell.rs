@@ -389,14 +389,9 @@ fn right_half(a: f64, b: f64, d: f64, length: Option<f64>, m: usize) -> Vec<Vec2
         None => -(d / b).asin(),
         Some(_) => -std::f64::consts::FRAC_PI_2,
     };
-    let speed = |t: f64| (a * a * t.sin().powi(2) + b * b * t.cos().powi(2)).sqrt();
+    let speed = ellipse_speed(a, b);
     let dt = (t1 - t0) / K as f64;
-    let mut s = vec![0.0; K + 1];
-    for k in 0..K {
-        let (ta, tb) = (t0 + k as f64 * dt, t0 + (k + 1) as f64 * dt);
-        // Simpson on each piece: the cumulative length is accurate to ~1e-15.
-        s[k + 1] = s[k] + dt.abs() / 6.0 * (speed(ta) + 4.0 * speed(0.5 * (ta + tb)) + speed(tb));
-    }
+    let s = cumulative_arc(a, b, t1, K);
     let total = length.unwrap_or(s[K]).min(s[K]);
     let mut out = Vec::with_capacity(m + 1);
     let mut k = 0;
@@ -422,14 +417,25 @@ fn simpson(f: &impl Fn(f64) -> f64, a: f64, b: f64) -> f64 {
     (b - a).abs() / 6.0 * (f(a) + 4.0 * f(0.5 * (a + b)) + f(b))
 }
 
+fn ellipse_speed(a: f64, b: f64) -> impl Fn(f64) -> f64 {
+    move |t: f64| (a * a * t.sin().powi(2) + b * b * t.cos().powi(2)).sqrt()
+}
+
+/// Arc length from the apex (θ = π/2) to θ = t0 + k (t1 − π/2)/pieces, k = 0…pieces,
+/// by Simpson on each piece (accurate to ~1e-15 at 20 000 pieces).
+fn cumulative_arc(a: f64, b: f64, t1: f64, pieces: usize) -> Vec<f64> {
+    let t0 = std::f64::consts::FRAC_PI_2;
+    let speed = ellipse_speed(a, b);
+    let dt = (t1 - t0) / pieces as f64;
+    let mut s = vec![0.0; pieces + 1];
+    for k in 0..pieces {
+        s[k + 1] = s[k] + simpson(&speed, t0 + k as f64 * dt, t0 + (k + 1) as f64 * dt);
+    }
+    s
+}
+
 fn arc_length(a: f64, b: f64, d: f64) -> f64 {
-    const K: usize = 20_000;
-    let (t0, t1) = (std::f64::consts::FRAC_PI_2, -(d / b).asin());
-    let speed = |t: f64| (a * a * t.sin().powi(2) + b * b * t.cos().powi(2)).sqrt();
-    let dt = (t1 - t0) / K as f64;
-    (0..K)
-        .map(|k| simpson(&speed, t0 + k as f64 * dt, t0 + (k + 1) as f64 * dt))
-        .sum()
+    cumulative_arc(a, b, -(d / b).asin(), 20_000)[20_000]
 }
 
 fn full_bell(half: &[Vec2], center: Vec2) -> Vec<Vec2> {
