@@ -1,7 +1,8 @@
 //! `jellybatch`: parameter studies of swimming jellyfish.
 //!
-//! For now the binary is a thin layer over the solver: `verify` runs the verification
-//! cases and `example` runs the small built-in demonstration.
+//! Study files go in with `submit`, run with `run` (resumable after any interruption), and
+//! come out with `status`, `export` and `report`; `simulate`, `verify` and `example` run
+//! the solver directly.
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -9,19 +10,121 @@ use std::process::ExitCode;
 mod example;
 mod simulate;
 
+use orchestrator::{db, export, plan, report, rundir, runone, status, study, supervisor};
+use std::path::{Path, PathBuf};
+
+const EXAMPLES: &str = "Examples:
+  jellybatch plan studies/quick/ch3.toml          # the jobs a file would create, and their cost
+  jellybatch submit studies/quick/ch3.toml        # add them to results/jellybatch.db
+  jellybatch run --jobs 2                         # run everything queued; Ctrl-C checkpoints
+  jellybatch status                               # jobs by state, what runs, what failed
+  jellybatch export --csv -o results/ch3.csv      # one row per job
+  jellybatch report ch3-quick                     # table and charts in results/reports/";
+
 #[derive(Parser)]
 #[command(
     name = "jellybatch",
     version,
-    about = "Parameter studies of swimming jellyfish"
+    about = "Parameter studies of swimming jellyfish",
+    after_help = EXAMPLES
 )]
 struct Cli {
+    /// The job database (also JELLYBATCH_DB).
+    #[arg(
+        long,
+        global = true,
+        env = "JELLYBATCH_DB",
+        default_value = "results/jellybatch.db"
+    )]
+    db: PathBuf,
     #[command(subcommand)]
     command: Command,
 }
 
 #[derive(Subcommand)]
 enum Command {
+    /// Check study files and add their jobs to the database (nothing is written if any
+    /// file is bad).
+    Submit {
+        /// Study files (TOML).
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+    },
+    /// Print the jobs a study file would create and their estimated cost; writes nothing.
+    Plan {
+        /// The study file.
+        file: PathBuf,
+        /// Jobs at once for the wall-time projection.
+        #[arg(long, default_value_t = default_jobs())]
+        jobs: usize,
+        /// Print as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run queued jobs, at most N at once, until none are left (Ctrl-C: checkpoint and stop).
+    Run {
+        /// Jobs at once (default: the machine's cores).
+        #[arg(long, default_value_t = default_jobs())]
+        jobs: usize,
+        /// Heartbeat and progress interval, seconds.
+        #[arg(long, default_value_t = 5.0)]
+        heartbeat: f64,
+        /// Seconds children get to checkpoint after an interrupt before they are killed.
+        #[arg(long, default_value_t = 60.0)]
+        grace: f64,
+        /// Start at most this many attempts, then stop.
+        #[arg(long)]
+        max_attempts: Option<usize>,
+    },
+    /// Run one attempt of one job in its run directory (what `run` spawns; also the task of
+    /// a cluster job array).
+    RunOne {
+        /// The run directory (holds spec.json).
+        dir: PathBuf,
+    },
+    /// Jobs by state, running attempts, failures and the time left.
+    Status {
+        /// Only this study.
+        study: Option<String>,
+        /// Print as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write finished jobs as CSV: one row per job, parameter columns then metric columns.
+    Export {
+        /// CSV (the only format so far).
+        #[arg(long, required = true)]
+        csv: bool,
+        /// Only these studies.
+        studies: Vec<String>,
+        /// Output file (default: standard output).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+    /// Tables in the terminal and charts (PNG and SVG) in results/reports/.
+    Report {
+        /// Only this study.
+        study: Option<String>,
+        /// Directory for the charts.
+        #[arg(long, default_value = "results/reports")]
+        out: PathBuf,
+    },
+    /// Cancel queued and blocked jobs of a study, or the jobs with the given key prefixes.
+    Cancel {
+        /// The study.
+        study: Option<String>,
+        /// Job key prefixes.
+        #[arg(long = "key")]
+        keys: Vec<String>,
+    },
+    /// Re-queue failed, diverged, cancelled and dep_failed jobs of a study, or given keys.
+    Retry {
+        /// The study.
+        study: Option<String>,
+        /// Job key prefixes.
+        #[arg(long = "key")]
+        keys: Vec<String>,
+    },
     /// Run verification cases with known answers (all of them if none are named).
     Verify {
         /// Case names (see --list).
@@ -68,9 +171,66 @@ enum Command {
     },
 }
 
+fn default_jobs() -> usize {
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let db = cli.db.clone();
     match cli.command {
+        Command::Submit { files } => submit(&db, &files),
+        Command::Plan { file, jobs, json } => match study::load(&file) {
+            Ok(s) => {
+                plan::print(&s, jobs, json);
+                ExitCode::SUCCESS
+            }
+            Err(e) => bad_input(&e.to_string()),
+        },
+        Command::Run {
+            jobs,
+            heartbeat,
+            grace,
+            max_attempts,
+        } => run(&db, jobs, heartbeat, grace, max_attempts),
+        Command::RunOne { dir } => runone::run_one(&dir),
+        Command::Status { study, json } => {
+            with_reader(&db, |d| status::print(d, study.as_deref(), json))
+        }
+        Command::Export {
+            csv: _,
+            studies,
+            output,
+        } => with_reader(&db, |d| {
+            let text = export::csv_text(d, &studies)?;
+            match &output {
+                Some(p) => rundir::write_atomic(p, text.as_bytes())
+                    .map_err(|e| format!("{}: {e}", p.display())),
+                None => {
+                    print!("{text}");
+                    Ok(())
+                }
+            }
+        }),
+        Command::Report { study, out } => {
+            with_reader(&db, |d| report::run(d, study.as_deref(), &out).map(|_| ()))
+        }
+        Command::Cancel { study, keys } => with_writer(&db, |d| {
+            let n = d
+                .cancel(study.as_deref(), &keys)
+                .map_err(|e| e.to_string())?;
+            println!("cancelled {n} jobs");
+            Ok(())
+        }),
+        Command::Retry { study, keys } => with_writer(&db, |d| {
+            let n = d
+                .retry(study.as_deref(), &keys)
+                .map_err(|e| e.to_string())?;
+            println!("re-queued {n} jobs");
+            Ok(())
+        }),
         Command::Verify { cases, json, list } => verify(cases, json, list),
         Command::Example { n, t_end, json } => example::run(n, t_end, json),
         Command::Simulate {
@@ -161,5 +321,128 @@ fn print_report(r: &solver::verify::CaseReport) {
             c.band(),
             reference
         );
+    }
+}
+
+fn bad_input(msg: &str) -> ExitCode {
+    eprintln!("jellybatch: {msg}");
+    ExitCode::from(2)
+}
+
+fn outcome(r: Result<(), String>) -> ExitCode {
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("jellybatch: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn with_reader(path: &Path, f: impl FnOnce(&db::Db) -> Result<(), String>) -> ExitCode {
+    outcome(
+        db::Db::open_read_only(path)
+            .map_err(|e| e.to_string())
+            .and_then(|d| f(&d)),
+    )
+}
+
+fn with_writer(path: &Path, f: impl FnOnce(&mut db::Db) -> Result<(), String>) -> ExitCode {
+    outcome(
+        db::Db::open(path)
+            .map_err(|e| e.to_string())
+            .and_then(|mut d| f(&mut d)),
+    )
+}
+
+fn submit(db_path: &Path, files: &[PathBuf]) -> ExitCode {
+    // Every file is checked before the database is opened: one bad file changes nothing.
+    let mut studies = Vec::new();
+    for f in files {
+        match study::load(f) {
+            Ok(s) => studies.push(s),
+            Err(e) => return bad_input(&e.to_string()),
+        }
+    }
+    let mut names = std::collections::HashSet::new();
+    for s in &studies {
+        if !names.insert(s.name.clone()) {
+            return bad_input(&format!(
+                "{}: study name `{}` is used by two of the files given",
+                s.path.display(),
+                s.name
+            ));
+        }
+    }
+    with_writer(db_path, |d| {
+        for s in &studies {
+            let r = d.submit(s).map_err(|e| e.to_string())?;
+            println!(
+                "{}: {} jobs ({} new, {} already in the database, {} of them finished)",
+                s.name,
+                s.jobs.len(),
+                r.new,
+                r.existing,
+                r.finished
+            );
+        }
+        Ok(())
+    })
+}
+
+fn run(
+    db_path: &Path,
+    jobs: usize,
+    heartbeat: f64,
+    grace: f64,
+    max_attempts: Option<usize>,
+) -> ExitCode {
+    let positive = heartbeat.is_finite() && heartbeat > 0.0;
+    if jobs == 0 || !positive || !(grace.is_finite() && grace >= 0.0) {
+        return bad_input("--jobs must be at least 1, --heartbeat positive, --grace non-negative");
+    }
+    let exe = match std::env::current_exe() {
+        Ok(e) => e,
+        Err(e) => return bad_input(&format!("cannot find my own executable: {e}")),
+    };
+    let opts = supervisor::RunOptions {
+        db: db_path.to_path_buf(),
+        jobs,
+        heartbeat: std::time::Duration::from_secs_f64(heartbeat),
+        grace: std::time::Duration::from_secs_f64(grace),
+        max_attempts,
+        exe,
+    };
+    match supervisor::run(opts) {
+        Ok(summary) => {
+            let parts: Vec<String> = summary
+                .outcomes
+                .iter()
+                .map(|(k, n)| format!("{n} {k}"))
+                .collect();
+            eprintln!(
+                "jellybatch run: {} attempts{}{}",
+                summary.started,
+                if parts.is_empty() {
+                    String::new()
+                } else {
+                    format!(": {}", parts.join(", "))
+                },
+                if summary.interrupted {
+                    " (interrupted; `jellybatch run` resumes)"
+                } else {
+                    ""
+                }
+            );
+            if summary.interrupted {
+                ExitCode::from(130)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(e) => {
+            eprintln!("jellybatch run: {e}");
+            ExitCode::FAILURE
+        }
     }
 }

@@ -209,3 +209,22 @@ fn a_checkpointed_driven_run_resumes_bit_for_bit() {
     assert!(wrong.resume(&path).is_err());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn with_inextensible_springs_natural_frequency_follows_the_square_root_of_k_b() {
+    // The seed's §3.3.1 text: the springs only hold the length, the bending drives the
+    // vibration. At 64× the table's k_s the bell no longer stretches, and the k_b sweep at
+    // fixed k_s gives the seed's √k_b (measured: 0.498 here, 0.51 at 256×; model notes).
+    let inextensible = |kb_scale: f64| ProlateBell {
+        kb_scale,
+        ks_scale: 64.0,
+        ..coarse()
+    };
+    let lo = natural_frequency(&inextensible(0.25));
+    let hi = natural_frequency(&inextensible(4.0));
+    let exponent = (hi / lo).ln() / 16f64.ln();
+    assert!(
+        (0.4..0.6).contains(&exponent),
+        "exponent {exponent}: f = {lo} at k_b/4, {hi} at 4 k_b"
+    );
+}

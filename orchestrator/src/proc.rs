@@ -1,0 +1,82 @@
+//! Processes: who we are, whether a recorded process is still the one we started, and
+//! signals to process groups.
+
+/// A process as recorded in the database: enough to tell it from a later process that
+/// reused its pid, or from one before a reboot.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Identity {
+    /// Host name.
+    pub host: String,
+    /// Process id.
+    pub pid: i64,
+    /// Start time in clock ticks since boot (`/proc/<pid>/stat` field 22).
+    pub start: String,
+    /// The kernel's boot id.
+    pub boot_id: String,
+}
+
+/// This machine's host name.
+pub fn hostname() -> String {
+    let mut buf = [0u8; 256];
+    // SAFETY: the buffer is valid for its length; gethostname NUL-terminates within it.
+    let rc = unsafe { libc::gethostname(buf.as_mut_ptr() as *mut libc::c_char, buf.len()) };
+    if rc != 0 {
+        return "localhost".into();
+    }
+    let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+    String::from_utf8_lossy(&buf[..end]).into_owned()
+}
+
+fn boot_id() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/random/boot_id")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_default()
+}
+
+/// Start time of a process, or None if there is none with that pid.
+pub fn start_time(pid: i64) -> Option<String> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The command name may contain spaces and parentheses: fields count from the last ')'.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    rest.split_whitespace().nth(19).map(str::to_string)
+}
+
+impl Identity {
+    /// This process.
+    pub fn of_self() -> Identity {
+        let pid = std::process::id() as i64;
+        Identity {
+            host: hostname(),
+            pid,
+            start: start_time(pid).unwrap_or_default(),
+            boot_id: boot_id(),
+        }
+    }
+
+    /// Whether the recorded process still runs. On another host we cannot tell and say yes.
+    pub fn is_alive(&self) -> bool {
+        if self.host != hostname() {
+            return true;
+        }
+        if self.pid <= 0 || self.boot_id != boot_id() {
+            return false;
+        }
+        start_time(self.pid).is_some_and(|s| s == self.start)
+    }
+}
+
+/// Whether a process with this pid exists (a zombie counts).
+pub fn pid_exists(pid: i64) -> bool {
+    // SAFETY: signal 0 only checks for existence and permission.
+    pid > 0 && unsafe { libc::kill(pid as libc::pid_t, 0) } == 0
+}
+
+/// Sends `signal` to the process group led by `pgid`.
+pub fn signal_group(pgid: i64, signal: i32) {
+    if pgid > 1 {
+        // SAFETY: kill with a negative pid addresses a process group; no memory is touched.
+        unsafe {
+            libc::kill(-(pgid as libc::pid_t), signal);
+        }
+    }
+}

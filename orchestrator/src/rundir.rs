@@ -1,0 +1,106 @@
+//! A job's run directory: the only place a running job writes. The files and their roles:
+//!
+//! | file | written by | when |
+//! |---|---|---|
+//! | `spec.json` | supervisor | before each attempt: the resolved job and its options |
+//! | `log.txt` | child | appended through the run |
+//! | `checkpoint.bin` | child | every `checkpoint_seconds` of wall time and on SIGINT/SIGTERM |
+//! | `progress.json` | child | about once a second: fraction done |
+//! | `series.csv` | child | at the end |
+//! | `result.json` | child | last: its presence means the job is done |
+//!
+//! Every file but the log is written to a temporary file, fsynced and renamed, and the
+//! directory fsynced, so a reader sees the old file or the new one, never a torn one.
+
+use crate::jobspec::JobSpec;
+use crate::scene::JobResult;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// What `run-one` reads.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct RunSpec {
+    /// The job key.
+    pub key: String,
+    /// The job, resolved.
+    pub job: JobSpec,
+    /// Wall seconds between checkpoints.
+    pub checkpoint_seconds: f64,
+    /// The attempt number.
+    pub attempt: i64,
+}
+
+/// The paths of a run directory.
+pub struct RunDir(pub PathBuf);
+
+impl RunDir {
+    /// `spec.json`.
+    pub fn spec(&self) -> PathBuf {
+        self.0.join("spec.json")
+    }
+    /// `checkpoint.bin`.
+    pub fn checkpoint(&self) -> PathBuf {
+        self.0.join("checkpoint.bin")
+    }
+    /// `result.json`.
+    pub fn result(&self) -> PathBuf {
+        self.0.join("result.json")
+    }
+    /// `progress.json`.
+    pub fn progress(&self) -> PathBuf {
+        self.0.join("progress.json")
+    }
+    /// `series.csv`.
+    pub fn series(&self) -> PathBuf {
+        self.0.join("series.csv")
+    }
+    /// `log.txt`.
+    pub fn log(&self) -> PathBuf {
+        self.0.join("log.txt")
+    }
+
+    /// Reads `result.json` if the job finished.
+    pub fn read_result(&self) -> Option<Result<JobResult, String>> {
+        let text = std::fs::read(self.result()).ok()?;
+        Some(serde_json::from_slice(&text).map_err(|e| format!("result.json: {e}")))
+    }
+
+    /// The fraction done reported by the child (0 if none yet).
+    pub fn read_progress(&self) -> f64 {
+        std::fs::read(self.progress())
+            .ok()
+            .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+            .and_then(|v| v.get("fraction").and_then(|f| f.as_f64()))
+            .unwrap_or(0.0)
+    }
+
+    /// The last `n` lines of the log.
+    pub fn log_tail(&self, n: usize) -> String {
+        let text = std::fs::read_to_string(self.log()).unwrap_or_default();
+        let lines: Vec<&str> = text.lines().collect();
+        lines[lines.len().saturating_sub(n)..].join("\n")
+    }
+}
+
+/// Writes `bytes` to `path` atomically and durably: temporary file, fsync, rename, fsync of
+/// the directory.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir)?;
+    let tmp = dir.join(format!(
+        ".{}.tmp{}",
+        path.file_name().and_then(|n| n.to_str()).unwrap_or("file"),
+        std::process::id()
+    ));
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    std::fs::rename(&tmp, path)?;
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}

@@ -1,0 +1,178 @@
+//! `jellybatch run-one DIR`: one attempt of one job, the same entry point on this machine
+//! and on a cluster. It reads `spec.json`, resumes from `checkpoint.bin` if there is one,
+//! checkpoints every few minutes of wall time, and ends by writing `result.json`.
+//!
+//! Exit codes: 0 done (`result.json` written: succeeded or diverged), 75 interrupted by
+//! SIGINT/SIGTERM/SIGUSR1 after a checkpoint (resumable), 2 bad run directory, 1 other error.
+
+use crate::rundir::{write_atomic, RunDir, RunSpec};
+use crate::scene::{Progress, Scene};
+use std::io::Write;
+use std::path::Path;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// Exit code of an attempt that checkpointed and stopped on a signal.
+pub const EXIT_INTERRUPTED: u8 = 75;
+
+static STOP: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    STOP.store(true, Ordering::SeqCst);
+}
+
+fn install_handlers() {
+    for sig in [libc::SIGINT, libc::SIGTERM, libc::SIGUSR1] {
+        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+        unsafe {
+            libc::signal(
+                sig,
+                on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t,
+            );
+        }
+    }
+}
+
+struct Log(std::fs::File);
+
+impl Log {
+    fn line(&mut self, msg: &str) {
+        let _ = writeln!(self.0, "[{:.3}] {msg}", crate::db::now());
+        let _ = self.0.flush();
+    }
+}
+
+/// CPU seconds and peak resident KiB of this process.
+fn own_usage() -> (f64, f64) {
+    // SAFETY: getrusage writes into the zeroed struct we own.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
+    let cpu = ru.ru_utime.tv_sec as f64
+        + ru.ru_utime.tv_usec as f64 * 1e-6
+        + ru.ru_stime.tv_sec as f64
+        + ru.ru_stime.tv_usec as f64 * 1e-6;
+    (cpu, ru.ru_maxrss as f64)
+}
+
+/// Runs the attempt in `dir`.
+pub fn run_one(dir: &Path) -> ExitCode {
+    install_handlers();
+    let rd = RunDir(dir.to_path_buf());
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(rd.log());
+    let mut log = match log {
+        Ok(f) => Log(f),
+        Err(e) => {
+            eprintln!(
+                "jellybatch run-one: cannot open {}: {e}",
+                rd.log().display()
+            );
+            return ExitCode::from(2);
+        }
+    };
+    let spec: RunSpec = match std::fs::read(rd.spec())
+        .map_err(|e| e.to_string())
+        .and_then(|b| serde_json::from_slice(&b).map_err(|e| e.to_string()))
+    {
+        Ok(s) => s,
+        Err(e) => {
+            let msg = format!("cannot read {}: {e}", rd.spec().display());
+            log.line(&msg);
+            eprintln!("jellybatch run-one: {msg}");
+            return ExitCode::from(2);
+        }
+    };
+    if rd.result().exists() {
+        log.line("result.json already present: nothing to do");
+        return ExitCode::SUCCESS;
+    }
+    match attempt(&rd, &spec, &mut log) {
+        Ok(code) => code,
+        Err(e) => {
+            log.line(&format!("error: {e}"));
+            eprintln!("jellybatch run-one: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, String> {
+    let job = &spec.job;
+    let scene = Scene::by_name(&job.scene).map_err(|e| e.to_string())?;
+    let mut run = scene
+        .start(&job.params, &job.mode, job.cycles)
+        .map_err(|e| e.to_string())?;
+    let (_, total) = run.steps();
+    log.line(&format!(
+        "attempt {} of job {}: {} {} for {} cycles, {total} steps",
+        spec.attempt, spec.key, job.scene, job.mode, job.cycles
+    ));
+    if rd.checkpoint().exists() {
+        match run.resume(&rd.checkpoint()) {
+            Ok(()) => log.line(&format!("resumed at step {}", run.steps().0)),
+            Err(e) => {
+                // A checkpoint of other numerics (a retry at a smaller dt) cannot be used.
+                log.line(&format!(
+                    "checkpoint not usable ({e}); starting from the beginning"
+                ));
+                run = scene
+                    .start(&job.params, &job.mode, job.cycles)
+                    .map_err(|e| e.to_string())?;
+                let _ = std::fs::remove_file(rd.checkpoint());
+            }
+        }
+    }
+    let checkpoint_every = Duration::from_secs_f64(spec.checkpoint_seconds.max(0.01));
+    let mut last_checkpoint = Instant::now();
+    let mut last_progress = Instant::now() - Duration::from_secs(10);
+    let chunk = run.chunk();
+    loop {
+        if STOP.load(Ordering::SeqCst) {
+            run.save(&rd.checkpoint())?;
+            log.line(&format!(
+                "stopped by a signal; checkpoint at step {}",
+                run.steps().0
+            ));
+            return Ok(ExitCode::from(EXIT_INTERRUPTED));
+        }
+        let state = run.advance(chunk);
+        if last_progress.elapsed() >= Duration::from_secs(1) || matches!(state, Progress::Done) {
+            let (done, total) = run.steps();
+            let fraction = done as f64 / total.max(1) as f64;
+            let text = serde_json::json!({"fraction": fraction, "steps": done, "total": total});
+            write_atomic(&rd.progress(), text.to_string().as_bytes()).map_err(|e| e.to_string())?;
+            last_progress = Instant::now();
+        }
+        match state {
+            Progress::Done => break,
+            Progress::Running(_) => {
+                if last_checkpoint.elapsed() >= checkpoint_every {
+                    run.save(&rd.checkpoint())?;
+                    log.line(&format!("checkpoint at step {}", run.steps().0));
+                    last_checkpoint = Instant::now();
+                }
+            }
+        }
+    }
+    let mut result = run.result();
+    let (cpu, rss) = own_usage();
+    result.cost.push(("cpu_seconds".into(), cpu));
+    result.cost.push(("peak_rss_kb".into(), rss));
+    write_atomic(&rd.series(), run.series_csv().as_bytes()).map_err(|e| e.to_string())?;
+    let text = serde_json::to_vec_pretty(&result).map_err(|e| e.to_string())?;
+    write_atomic(&rd.result(), &text).map_err(|e| e.to_string())?;
+    let _ = std::fs::remove_file(rd.checkpoint());
+    log.line(&format!(
+        "{}{}",
+        result.outcome,
+        result
+            .reason
+            .as_deref()
+            .map(|r| format!(": {r}"))
+            .unwrap_or_default()
+    ));
+    Ok(ExitCode::SUCCESS)
+}

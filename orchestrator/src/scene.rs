@@ -1,0 +1,389 @@
+//! The scenes a study may name, seen from the orchestrator: their parameters, modes,
+//! metrics, cost estimates, and how one job of each runs in pieces with checkpoints.
+//!
+//! The solver knows nothing of studies; this module is the one place that maps a job's
+//! JSON specification onto a solver run and its report onto named scalar metrics.
+
+use serde_json::{Map, Value};
+use solver::scenes::overrides::{self, OverrideError};
+use solver::scenes::prolate_bell::{BellRun, Mode, ProlateBell, RunOutcome};
+use std::path::Path;
+
+/// The scenes, with a one-line description each.
+pub const SCENES: &[(&str, &str)] = &[(
+    "ch3",
+    "2D prolate bell of springs and beams (seed ch. 3); modes free-vibration, driven",
+)];
+
+/// A scene by name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Scene {
+    /// The seed's ch. 3 prolate bell.
+    Ch3,
+}
+
+/// Why a scene could not be used.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SceneError {
+    /// No scene of that name.
+    UnknownScene(String),
+    /// The scene has no such mode.
+    UnknownMode { mode: String, known: Vec<String> },
+    /// A parameter override was rejected.
+    Param(OverrideError),
+    /// Anything else about the job.
+    Invalid(String),
+}
+
+impl std::fmt::Display for SceneError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SceneError::UnknownScene(s) => write!(
+                f,
+                "unknown scene `{s}`; the scenes are: {}",
+                SCENES.iter().map(|s| s.0).collect::<Vec<_>>().join(", ")
+            ),
+            SceneError::UnknownMode { mode, known } => {
+                write!(
+                    f,
+                    "unknown mode `{mode}`; the modes are: {}",
+                    known.join(", ")
+                )
+            }
+            SceneError::Param(e) => write!(f, "{e}"),
+            SceneError::Invalid(s) => write!(f, "{s}"),
+        }
+    }
+}
+
+impl std::error::Error for SceneError {}
+
+/// How a piece of a run ended.
+pub enum Progress {
+    /// More steps to go; the fraction done.
+    Running(f64),
+    /// Finished (completed or diverged).
+    Done,
+}
+
+/// The end of a job, as the orchestrator records it.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
+pub struct JobResult {
+    /// `succeeded` or `diverged`.
+    pub outcome: String,
+    /// The solver's typed reason when diverged.
+    pub reason: Option<String>,
+    /// Simulated time at which it diverged.
+    pub diverged_at: Option<f64>,
+    /// Named scalars (physics), sorted by name.
+    pub metrics: Vec<(String, f64)>,
+    /// Cost scalars (wall seconds, steps, ...): they differ between an interrupted and an
+    /// uninterrupted run, so they are kept apart from the physics.
+    pub cost: Vec<(String, f64)>,
+    /// The scene's full report.
+    pub report: Value,
+    /// Time-series column names (rows are in `series.csv`).
+    pub series_columns: Vec<String>,
+}
+
+/// A job of a scene that advances in pieces.
+pub struct SceneRun {
+    inner: Ch3Run,
+}
+
+struct Ch3Run {
+    run: BellRun,
+}
+
+impl Scene {
+    /// The scene called `name`.
+    pub fn by_name(name: &str) -> Result<Scene, SceneError> {
+        match name {
+            "ch3" => Ok(Scene::Ch3),
+            other => Err(SceneError::UnknownScene(other.to_string())),
+        }
+    }
+
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Scene::Ch3 => "ch3",
+        }
+    }
+
+    /// Its modes.
+    pub fn modes(self) -> &'static [&'static str] {
+        match self {
+            Scene::Ch3 => &["free-vibration", "driven"],
+        }
+    }
+
+    /// The parameter keys a study may set, in declaration order.
+    pub fn keys(self) -> Vec<String> {
+        match self {
+            Scene::Ch3 => overrides::keys(&ProlateBell::default()),
+        }
+    }
+
+    /// Checks a mode name.
+    pub fn check_mode(self, mode: &str) -> Result<(), SceneError> {
+        if self.modes().contains(&mode) {
+            Ok(())
+        } else {
+            Err(SceneError::UnknownMode {
+                mode: mode.to_string(),
+                known: self.modes().iter().map(|s| s.to_string()).collect(),
+            })
+        }
+    }
+
+    /// The full parameter set (defaults with `sets` applied, validated) as JSON: this, not
+    /// the overrides, goes into a job's identity, so `f = 1` and `f = 1.0` are one job.
+    pub fn resolve(self, sets: &[(String, Value)]) -> Result<Value, SceneError> {
+        match self {
+            Scene::Ch3 => {
+                let p: ProlateBell =
+                    overrides::apply(&ProlateBell::default(), sets).map_err(SceneError::Param)?;
+                p.validate().map_err(|(key, reason)| {
+                    SceneError::Param(OverrideError::Invalid {
+                        key: key.to_string(),
+                        reason,
+                    })
+                })?;
+                Ok(serde_json::to_value(&p).expect("parameters serialise"))
+            }
+        }
+    }
+
+    /// Whether `name` is a metric this scene reports in `mode` (used to check dependent
+    /// values before anything runs).
+    pub fn has_metric(self, mode: &str, name: &str) -> bool {
+        match (self, mode) {
+            (Scene::Ch3, "free-vibration") => matches!(
+                name,
+                "vibration.natural_frequency"
+                    | "vibration.period"
+                    | "vibration.half_period_frequency"
+                    | "vibration.amplitude_ratio"
+            ),
+            (Scene::Ch3, "driven") => {
+                name.starts_with("window.")
+                    || name
+                        .strip_prefix("cycle")
+                        .and_then(|r| r.split_once('.'))
+                        .is_some_and(|(n, _)| n.parse::<u32>().is_ok())
+            }
+            _ => false,
+        }
+    }
+
+    /// Parameters with the time step scaled by `factor` (retries of diverged jobs).
+    pub fn scale_dt(self, params: &Value, factor: f64) -> Value {
+        let mut p = params.clone();
+        if let Some(m) = p.as_object_mut() {
+            for key in ["dt_fraction", "dt"] {
+                if let Some(v) = m.get(key).and_then(Value::as_f64) {
+                    m.insert(key.into(), Value::from(v * factor));
+                }
+            }
+        }
+        p
+    }
+
+    /// Expected wall seconds of a job on one core of this machine, from its step count and
+    /// the measured cost per grid cell and marker (README, "ch. 3 benchmark").
+    pub fn estimate_seconds(self, params: &Value, mode: &str, cycles: f64) -> f64 {
+        match self {
+            Scene::Ch3 => match ch3_setup(params, mode, cycles) {
+                Ok(run) => {
+                    let d = run.derived();
+                    let cells = (d.grid[0] * d.grid[1]) as f64;
+                    // 2.77 ms/step at 192x320 with 319 markers (~4.5e-8 s per cell-step),
+                    // 0.12 ms/step at 32x40: a fixed ~6e-5 s per step on small grids.
+                    let per_step = 6e-5 + 4.5e-8 * cells + 2e-7 * d.markers as f64;
+                    d.steps as f64 * per_step
+                }
+                Err(_) => 0.0,
+            },
+        }
+    }
+
+    /// Sets up a job (not yet stepped).
+    pub fn start(self, params: &Value, mode: &str, cycles: f64) -> Result<SceneRun, SceneError> {
+        match self {
+            Scene::Ch3 => Ok(SceneRun {
+                inner: Ch3Run {
+                    run: ch3_setup(params, mode, cycles)?,
+                },
+            }),
+        }
+    }
+}
+
+fn ch3_setup(params: &Value, mode: &str, cycles: f64) -> Result<BellRun, SceneError> {
+    let p: ProlateBell = serde_json::from_value(params.clone())
+        .map_err(|e| SceneError::Invalid(format!("parameters: {e}")))?;
+    let mode: Mode = mode.parse().map_err(SceneError::Invalid)?;
+    BellRun::new(&p, mode, cycles).map_err(SceneError::Invalid)
+}
+
+impl SceneRun {
+    /// Advances by about `steps` steps.
+    pub fn advance(&mut self, steps: u64) -> Progress {
+        let r = &mut self.inner.run;
+        if r.advance(steps) {
+            Progress::Done
+        } else {
+            Progress::Running(r.sim.steps() as f64 / r.derived().steps.max(1) as f64)
+        }
+    }
+
+    /// A good piece size: about a tenth of a cycle.
+    pub fn chunk(&self) -> u64 {
+        (self.inner.run.derived().steps_per_cycle / 10).max(1)
+    }
+
+    /// Steps taken and in all.
+    pub fn steps(&self) -> (u64, u64) {
+        let r = &self.inner.run;
+        (r.sim.steps(), r.derived().steps)
+    }
+
+    /// Writes a checkpoint (atomically: temporary file and rename).
+    pub fn save(&self, path: &Path) -> Result<(), String> {
+        self.inner
+            .run
+            .save_checkpoint(path)
+            .map_err(|e| e.to_string())
+    }
+
+    /// Continues from a checkpoint of the same configuration.
+    pub fn resume(&mut self, path: &Path) -> Result<(), String> {
+        self.inner.run.resume(path).map_err(|e| e.to_string())
+    }
+
+    /// The time series so far, as CSV text.
+    pub fn series_csv(&self) -> String {
+        let mut text = solver::scenes::prolate_bell::SERIES_COLUMNS.join(",");
+        text.push('\n');
+        for row in &self.inner.run.probe.series {
+            let line: Vec<String> = row.iter().map(|v| format!("{v:e}")).collect();
+            text.push_str(&line.join(","));
+            text.push('\n');
+        }
+        text
+    }
+
+    /// The result of the finished run.
+    pub fn result(&self) -> JobResult {
+        let report = self.inner.run.report();
+        let value = serde_json::to_value(&report).expect("report serialises");
+        let (outcome, reason, diverged_at) = match &report.outcome {
+            RunOutcome::Completed => ("succeeded".to_string(), None, None),
+            RunOutcome::Diverged(d) => (
+                "diverged".to_string(),
+                Some(d.reason.to_string()),
+                Some(d.time),
+            ),
+        };
+        let mut metrics = Vec::new();
+        if let Some(v) = value.get("vibration") {
+            flatten("vibration", v, &mut metrics);
+        }
+        if let Some(Value::Array(cycles)) = value.get("cycles") {
+            for c in cycles {
+                let n = c.get("cycle").and_then(Value::as_u64).unwrap_or(0);
+                flatten(&format!("cycle{n}"), c, &mut metrics);
+            }
+        }
+        if let Some(v) = value.get("window") {
+            flatten("window", v, &mut metrics);
+        }
+        if let Some(v) = value.get("conservation") {
+            flatten("conservation", v, &mut metrics);
+        }
+        metrics.retain(|(k, _)| !k.ends_with(".cycle"));
+        metrics.push(("time".into(), report.time));
+        metrics.push(("dt".into(), report.derived.dt));
+        let cost = vec![
+            ("steps".to_string(), report.steps_taken as f64),
+            ("wall_seconds".to_string(), report.wall_seconds),
+            ("ms_per_step".to_string(), report.ms_per_step),
+        ];
+        JobResult {
+            outcome,
+            reason,
+            diverged_at,
+            metrics,
+            cost,
+            report: value,
+            series_columns: solver::scenes::prolate_bell::SERIES_COLUMNS
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+        }
+    }
+}
+
+/// Appends the finite numeric leaves of `v` as `prefix.key` (arrays and strings skipped:
+/// metrics are scalars).
+fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, f64)>) {
+    match v {
+        Value::Number(n) => {
+            if let Some(x) = n.as_f64().filter(|x| x.is_finite()) {
+                out.push((prefix.to_string(), x));
+            }
+        }
+        Value::Object(m) => flatten_map(prefix, m, out),
+        _ => {}
+    }
+}
+
+fn flatten_map(prefix: &str, m: &Map<String, Value>, out: &mut Vec<(String, f64)>) {
+    for (k, v) in m {
+        flatten(&format!("{prefix}.{k}"), v, out);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn integer_and_float_spellings_resolve_to_one_parameter_set() {
+        let a = Scene::Ch3
+            .resolve(&[
+                ("f".into(), Value::from(1)),
+                ("cells_per_length".into(), Value::from(16)),
+            ])
+            .unwrap();
+        let b = Scene::Ch3
+            .resolve(&[
+                ("f".into(), Value::from(1.0)),
+                ("cells_per_length".into(), Value::from(16)),
+            ])
+            .unwrap();
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_values_are_rejected() {
+        assert!(matches!(
+            Scene::Ch3.resolve(&[("nope".into(), Value::from(1))]),
+            Err(SceneError::Param(OverrideError::UnknownKey { .. }))
+        ));
+        assert!(Scene::Ch3
+            .resolve(&[("mu_scale".into(), Value::from(-1.0))])
+            .is_err());
+        assert!(Scene::by_name("ch9").is_err());
+        assert!(Scene::Ch3.check_mode("swim").is_err());
+    }
+
+    #[test]
+    fn metric_names_are_checked_per_mode() {
+        assert!(Scene::Ch3.has_metric("free-vibration", "vibration.natural_frequency"));
+        assert!(!Scene::Ch3.has_metric("driven", "vibration.natural_frequency"));
+        assert!(Scene::Ch3.has_metric("driven", "cycle10.mean_speed"));
+        assert!(!Scene::Ch3.has_metric("driven", "cyclex.mean_speed"));
+    }
+}

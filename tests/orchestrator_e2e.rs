@@ -1,0 +1,613 @@
+//! End-to-end tests of the study runner: submit, plan, run with 2 jobs, `kill -9` and
+//! Ctrl-C in the middle, resume, concurrent readers and writers, malformed study files,
+//! diverged jobs, export and report. Each uses tiny ch. 3 jobs that run in seconds.
+
+use orchestrator::db::Db;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_jellybatch");
+
+struct Scratch(PathBuf);
+
+impl Scratch {
+    fn new(name: &str) -> Scratch {
+        let d = std::env::temp_dir().join(format!("jb-e2e-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        Scratch(d)
+    }
+    fn db(&self) -> PathBuf {
+        self.0.join("results").join("jellybatch.db")
+    }
+    fn file(&self, name: &str, text: &str) -> PathBuf {
+        let p = self.0.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+    fn jb(&self, args: &[&str]) -> Output {
+        Command::new(BIN)
+            .arg("--db")
+            .arg(self.db())
+            .args(args)
+            .output()
+            .expect("jellybatch runs")
+    }
+    fn ok(&self, args: &[&str]) -> String {
+        let out = self.jb(args);
+        assert!(
+            out.status.success(),
+            "jellybatch {args:?} failed: {}\n{}",
+            String::from_utf8_lossy(&out.stderr),
+            String::from_utf8_lossy(&out.stdout)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    }
+    fn spawn_run(&self, jobs: usize) -> std::process::Child {
+        use std::os::unix::process::CommandExt;
+        Command::new(BIN)
+            .arg("--db")
+            .arg(self.db())
+            .args(["run", "--jobs", &jobs.to_string(), "--heartbeat", "0.2"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .process_group(0)
+            .spawn()
+            .unwrap()
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Four ch. 3 jobs of about 1-3 s each at h = L/32 (so that a kill lands mid-job), with a
+/// checkpoint every 0.3 s of wall time, one of them waiting for another's result.
+const STUDY: &str = r#"
+[study]
+name = "e2e"
+scene = "ch3"
+checkpoint_seconds = 0.3
+
+[base]
+cells_per_length = 32
+domain = [2, 2.5]
+
+[[sub]]
+name = "fv"
+mode = "free-vibration"
+cycles = 0.6
+[sub.sweep]
+kb_scale = [1.0, 2.0]
+
+[[sub]]
+name = "drive"
+mode = "driven"
+cycles = 1
+[sub.sweep]
+f = [2.0, { result_of = "fv", metric = "vibration.half_period_frequency", where = { kb_scale = 2.0 } }]
+"#;
+
+/// Export without the columns that legitimately differ between an interrupted and an
+/// uninterrupted run: attempt counts and wall-clock costs.
+fn physics_csv(s: &Scratch) -> Vec<Vec<String>> {
+    let text = s.ok(&["export", "--csv"]);
+    let mut rdr = csv::Reader::from_reader(text.as_bytes());
+    let header: Vec<String> = rdr.headers().unwrap().iter().map(String::from).collect();
+    let keep: Vec<usize> = (0..header.len())
+        .filter(|&i| header[i] != "attempts" && !header[i].starts_with("cost."))
+        .collect();
+    let mut rows = vec![keep.iter().map(|&i| header[i].clone()).collect::<Vec<_>>()];
+    for r in rdr.records() {
+        let r = r.unwrap();
+        rows.push(keep.iter().map(|&i| r[i].to_string()).collect());
+    }
+    rows
+}
+
+fn children_of(pid: u32) -> Vec<i32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(p) = e.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        if let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) {
+            if let Some(rest) = stat.rfind(')').map(|i| &stat[i + 2..]) {
+                if rest.split_whitespace().nth(1) == Some(&pid.to_string()) {
+                    out.push(p);
+                }
+            }
+        }
+    }
+    out
+}
+
+fn kill(pid: i32, sig: i32) {
+    unsafe {
+        libc::kill(pid, sig);
+    }
+}
+
+fn wait_for_running_attempt(s: &Scratch, min_progress: f64, timeout: Duration) {
+    let t0 = Instant::now();
+    while t0.elapsed() < timeout {
+        if let Ok(db) = Db::open_read_only(&s.db()) {
+            if let Ok(jobs) = db.jobs_of("e2e") {
+                if jobs
+                    .iter()
+                    .any(|j| j.state == "running" && j.progress.unwrap_or(0.0) >= min_progress)
+                {
+                    return;
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    panic!("no job reached {min_progress} progress within {timeout:?}");
+}
+
+fn succeeded_attempts(s: &Scratch) -> Vec<(String, usize)> {
+    let db = Db::open_read_only(&s.db()).unwrap();
+    db.jobs_of("e2e")
+        .unwrap()
+        .iter()
+        .map(|j| {
+            let n = db
+                .attempts_of(j.id)
+                .unwrap()
+                .iter()
+                .filter(|a| a.1.as_deref() == Some("succeeded"))
+                .count();
+            (j.state.clone(), n)
+        })
+        .collect()
+}
+
+fn reference_run() -> Vec<Vec<String>> {
+    let s = Scratch::new("reference");
+    let f = s.file("e2e.toml", STUDY);
+    s.ok(&["submit", f.to_str().unwrap()]);
+    s.ok(&["run", "--jobs", "2"]);
+    physics_csv(&s)
+}
+
+#[test]
+fn submitting_twice_adds_nothing_and_plan_matches_submit() {
+    let s = Scratch::new("submit");
+    let f = s.file("e2e.toml", STUDY);
+    let plan: serde_json::Value =
+        serde_json::from_str(&s.ok(&["plan", f.to_str().unwrap(), "--json"])).unwrap();
+    assert!(!s.db().exists(), "plan must not create the database");
+    let first = s.ok(&["submit", f.to_str().unwrap()]);
+    let second = s.ok(&["submit", f.to_str().unwrap()]);
+    assert!(first.contains("4 jobs (4 new"), "{first}");
+    assert!(second.contains("4 jobs (0 new, 4 already"), "{second}");
+    let db = Db::open_read_only(&s.db()).unwrap();
+    let jobs = db.jobs_of("e2e").unwrap();
+    let mut planned: Vec<String> = plan["jobs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| j["key"].as_str().unwrap().to_string())
+        .collect();
+    let mut stored: Vec<String> = jobs.iter().map(|j| j.key.clone()).collect();
+    planned.sort();
+    stored.sort();
+    assert_eq!(planned, stored);
+    // The dependent job waits for the free-vibration result.
+    assert_eq!(jobs.iter().filter(|j| j.state == "blocked").count(), 1);
+    assert_eq!(db.counts().unwrap().iter().map(|c| c.1).sum::<i64>(), 4);
+}
+
+#[test]
+fn kill_9_of_everything_mid_job_then_resume_gives_the_same_numbers() {
+    let reference = reference_run();
+    let s = Scratch::new("kill9");
+    let f = s.file("e2e.toml", STUDY);
+    s.ok(&["submit", f.to_str().unwrap()]);
+    let mut run = s.spawn_run(2);
+    // A moment that varies from run to run, after at least one checkpoint.
+    let jitter = (std::process::id() % 7) as f64 * 0.05;
+    wait_for_running_attempt(&s, 0.2 + jitter, Duration::from_secs(60));
+    let kids = children_of(run.id());
+    assert!(!kids.is_empty(), "the supervisor runs child processes");
+    // Everything at once, as a power cut would: the supervisor's group and each child's.
+    kill(-(run.id() as i32), libc::SIGKILL);
+    for k in &kids {
+        kill(-*k, libc::SIGKILL);
+    }
+    run.wait().unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    let mid = Db::open_read_only(&s.db()).unwrap().jobs_of("e2e").unwrap();
+    assert!(mid.iter().any(|j| j.state == "running"), "killed mid-job");
+    let out = s.jb(&["run", "--jobs", "2"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(log.contains("recovered attempt"), "{log}");
+    for (state, n) in succeeded_attempts(&s) {
+        assert_eq!((state.as_str(), n), ("succeeded", 1));
+    }
+    // At least one job resumed from a checkpoint rather than starting over.
+    let logs: String = std::fs::read_dir(s.0.join("results/runs"))
+        .unwrap()
+        .flatten()
+        .flat_map(|d| std::fs::read_dir(d.path()).unwrap().flatten())
+        .map(|d| std::fs::read_to_string(d.path().join("log.txt")).unwrap_or_default())
+        .collect();
+    assert!(logs.contains("resumed at step"), "{logs}");
+    assert_eq!(physics_csv(&s), reference);
+}
+
+#[test]
+fn ctrl_c_checkpoints_and_records_interrupted_then_resume_completes() {
+    let reference = reference_run();
+    let s = Scratch::new("sigint");
+    let f = s.file("e2e.toml", STUDY);
+    s.ok(&["submit", f.to_str().unwrap()]);
+    let run = s.spawn_run(2);
+    wait_for_running_attempt(&s, 0.1, Duration::from_secs(60));
+    kill(run.id() as i32, libc::SIGINT);
+    let out = run.wait_with_output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let db = Db::open_read_only(&s.db()).unwrap();
+    let jobs = db.jobs_of("e2e").unwrap();
+    assert!(
+        jobs.iter().all(|j| j.state != "running"),
+        "no job left RUNNING"
+    );
+    let interrupted: usize = jobs
+        .iter()
+        .map(|j| {
+            db.attempts_of(j.id)
+                .unwrap()
+                .iter()
+                .filter(|a| a.1.as_deref() == Some("interrupted"))
+                .count()
+        })
+        .sum();
+    assert!(interrupted >= 1);
+    assert!(
+        jobs.iter().all(|j| j.heartbeat_age.is_none()),
+        "no open attempts"
+    );
+    s.ok(&["run", "--jobs", "2"]);
+    for (state, n) in succeeded_attempts(&s) {
+        assert_eq!((state.as_str(), n), ("succeeded", 1));
+    }
+    assert_eq!(physics_csv(&s), reference);
+}
+
+#[test]
+fn status_and_submit_while_running_never_hit_a_locked_database() {
+    let s = Scratch::new("busy");
+    let f = s.file("e2e.toml", STUDY);
+    let other = s.file(
+        "other.toml",
+        &STUDY
+            .replace("name = \"e2e\"", "name = \"other\"")
+            .replace("kb_scale = [1.0, 2.0]", "kb_scale = [2.0, 4.0]"),
+    );
+    s.ok(&["submit", f.to_str().unwrap()]);
+    let run = s.spawn_run(2);
+    let t0 = Instant::now();
+    let mut reads = 0;
+    while t0.elapsed() < Duration::from_secs(3) {
+        for args in [
+            vec!["status"],
+            vec!["status", "--json"],
+            vec!["export", "--csv"],
+        ] {
+            let out = s.jb(&args);
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert!(
+                out.status.success() && !err.contains("locked"),
+                "{args:?}: {err}"
+            );
+            reads += 1;
+        }
+        if reads == 3 {
+            s.ok(&["submit", other.to_str().unwrap()]);
+        }
+    }
+    let out = run.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("locked"));
+    // The supervisor picked up the study submitted while it ran, or left it queued.
+    let db = Db::open_read_only(&s.db()).unwrap();
+    assert_eq!(db.jobs_of("other").unwrap().len(), 4);
+    assert!(reads >= 6);
+}
+
+#[test]
+fn malformed_study_files_are_rejected_with_file_line_and_key_and_change_nothing() {
+    let s = Scratch::new("malformed");
+    let good = s.file("good.toml", STUDY);
+    s.ok(&["submit", good.to_str().unwrap()]);
+    let before = s.ok(&["export", "--csv"]);
+    let db_bytes = std::fs::read(s.db()).unwrap();
+    // (replace what, with what, the key the message must name, a phrase of the reason)
+    let cases: &[(&str, &str, &str, &str)] = &[
+        (
+            "cells_per_length = 32",
+            "cells_per_lenght = 32",
+            "base.cells_per_lenght",
+            "unknown parameter",
+        ),
+        (
+            "[base]",
+            "[base]\nmu_scale = -2.0",
+            "base.mu_scale",
+            "must be positive",
+        ),
+        (
+            "kb_scale = [1.0, 2.0]",
+            "kb_scale = []",
+            "sweep.kb_scale",
+            "empty",
+        ),
+        (
+            "kb_scale = [1.0, 2.0]",
+            "kb_scale = [\"stiff\"]",
+            "kb_scale",
+            "invalid type",
+        ),
+        (
+            "result_of = \"fv\"",
+            "result_of = \"nope\"",
+            "sweep.f",
+            "does not exist",
+        ),
+        (
+            "metric = \"vibration.half_period_frequency\"",
+            "metric = \"speed\"",
+            "sweep.f",
+            "does not report",
+        ),
+        (
+            "where = { kb_scale = 2.0 }",
+            "where = { kb_scale = 3.0 }",
+            "sweep.f",
+            "no job",
+        ),
+        (
+            "where = { kb_scale = 2.0 }",
+            "where = { }",
+            "sweep.f",
+            "2 jobs",
+        ),
+        (
+            "mode = \"driven\"",
+            "mode = \"swim\"",
+            "mode",
+            "unknown mode",
+        ),
+        (
+            "scene = \"ch3\"",
+            "scene = \"ch9\"",
+            "study.scene",
+            "unknown scene",
+        ),
+        ("cycles = 1\n", "cycles = -1\n", "cycles", "positive"),
+        (
+            "cycles = 1\n",
+            "cycles = \"long\"\n",
+            "cycles",
+            "invalid type",
+        ),
+        (
+            "checkpoint_seconds = 0.3",
+            "checkpoint_secs = 0.3",
+            "checkpoint_secs",
+            "unknown field",
+        ),
+        (
+            "kb_scale = [1.0, 2.0]",
+            "kb_scale = { start = 1, stop = 0, step = 1 }",
+            "sweep.kb_scale",
+            "stop >= start",
+        ),
+        (
+            "name = \"drive\"",
+            "name = \"fv\"",
+            "sub.name",
+            "defined twice",
+        ),
+        (
+            "[sub.sweep]\nf",
+            "combine = \"zap\"\n[sub.sweep]\nf",
+            "combine",
+            "grid",
+        ),
+        (
+            "name = \"e2e\"",
+            "name = \"e2e\"\nname = \"again\"",
+            "name",
+            "duplicate",
+        ),
+        (
+            "cells_per_length = 32",
+            "cells_per_length = 32 32",
+            "cells_per_length",
+            "",
+        ),
+    ];
+    for (i, (from, to, key, phrase)) in cases.iter().enumerate() {
+        assert!(STUDY.contains(from), "case {i}: `{from}` not in the study");
+        let text = STUDY.replacen(from, to, 1);
+        let path = s.file(&format!("bad{i}.toml"), &text);
+        let out = s.jb(&["submit", path.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "case {i}: {err}");
+        let prefix = format!("{}:", path.display());
+        assert!(err.contains(&prefix), "case {i}: no file name in: {err}");
+        let line_no = err[err.find(&prefix).unwrap() + prefix.len()..]
+            .split(':')
+            .next()
+            .unwrap()
+            .parse::<usize>();
+        assert!(
+            line_no.is_ok_and(|l| l > 0),
+            "case {i}: no line number in: {err}"
+        );
+        assert!(
+            err.contains(key),
+            "case {i}: key `{key}` not named in: {err}"
+        );
+        assert!(err.contains(phrase), "case {i}: `{phrase}` not in: {err}");
+        // plan rejects it the same way.
+        assert_eq!(
+            s.jb(&["plan", path.to_str().unwrap()]).status.code(),
+            Some(2)
+        );
+    }
+    assert_eq!(s.ok(&["export", "--csv"]), before);
+    assert_eq!(
+        std::fs::read(s.db()).unwrap(),
+        db_bytes,
+        "database file unchanged"
+    );
+    // A bad file among good ones: nothing of the good one is written either.
+    let fresh = Scratch::new("malformed-fresh");
+    let good2 = fresh.file("good.toml", STUDY);
+    let bad = fresh.file(
+        "bad.toml",
+        &STUDY.replace("kb_scale = [1.0, 2.0]", "kb_scale = []"),
+    );
+    let out = fresh.jb(&["submit", good2.to_str().unwrap(), bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(!fresh.db().exists());
+}
+
+#[test]
+fn a_diverged_job_is_recorded_with_its_reason_and_the_rest_run() {
+    let s = Scratch::new("diverge");
+    let text = r#"
+[study]
+name = "e2e"
+scene = "ch3"
+
+[base]
+cells_per_length = 16
+domain = [2, 2.5]
+
+[[sub]]
+name = "dt"
+mode = "free-vibration"
+cycles = 1
+[sub.sweep]
+dt_fraction = [1.0, 40.0]
+"#;
+    let f = s.file("d.toml", text);
+    s.ok(&["submit", f.to_str().unwrap()]);
+    let out = s.jb(&["run", "--jobs", "2"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let db = Db::open_read_only(&s.db()).unwrap();
+    let jobs = db.jobs_of("e2e").unwrap();
+    let by = |x: f64| {
+        jobs.iter()
+            .find(|j| j.spec.params["dt_fraction"].as_f64() == Some(x))
+            .unwrap()
+    };
+    assert_eq!(by(1.0).state, "succeeded");
+    let bad = by(40.0);
+    assert_eq!(bad.state, "diverged");
+    let reason = bad.reason.clone().unwrap_or_default();
+    assert!(
+        reason.contains("CFL") || reason.contains("non-finite"),
+        "{reason}"
+    );
+    let status = s.ok(&["status"]);
+    assert!(
+        status.contains("diverged") && status.contains(&reason),
+        "{status}"
+    );
+    // Exported as diverged with its reason and no metrics.
+    let csv = s.ok(&["export", "--csv"]);
+    let mut rdr = csv::Reader::from_reader(csv.as_bytes());
+    let header = rdr.headers().unwrap().clone();
+    let col = header
+        .iter()
+        .position(|h| h == "vibration.natural_frequency")
+        .unwrap();
+    for r in rdr.records() {
+        let r = r.unwrap();
+        if &r[3] == "diverged" {
+            assert_eq!(&r[4], reason.as_str());
+            assert_eq!(&r[col], "");
+        } else {
+            assert!(r[col].parse::<f64>().unwrap() > 0.0);
+        }
+    }
+}
+
+#[test]
+fn export_and_report_on_a_finished_study() {
+    let s = Scratch::new("report");
+    let f = s.file("e2e.toml", STUDY);
+    s.ok(&["submit", f.to_str().unwrap()]);
+    s.ok(&["run", "--jobs", "2"]);
+    let out_csv = s.0.join("out.csv");
+    s.ok(&["export", "--csv", "-o", out_csv.to_str().unwrap()]);
+    let text = std::fs::read_to_string(&out_csv).unwrap();
+    let mut rdr = csv::Reader::from_reader(text.as_bytes());
+    let header: Vec<String> = rdr.headers().unwrap().iter().map(String::from).collect();
+    assert_eq!(&header[..4], ["study", "sub", "key", "state"]);
+    let f_col = header.iter().position(|h| h == "f").unwrap();
+    let speed = header
+        .iter()
+        .position(|h| h == "window.mean_speed")
+        .unwrap();
+    assert!(f_col < speed, "parameters before metrics");
+    let rows: Vec<csv::StringRecord> = rdr.records().map(|r| r.unwrap()).collect();
+    assert_eq!(rows.len(), 4);
+    // The dependent job ran at the measured frequency.
+    let fv: f64 = rows
+        .iter()
+        .find(|r| {
+            &r[1] == "fv" && r[header.iter().position(|h| h == "kb_scale").unwrap()] == *"2.0"
+        })
+        .map(|r| {
+            r[header
+                .iter()
+                .position(|h| h == "vibration.half_period_frequency")
+                .unwrap()]
+            .parse()
+            .unwrap()
+        })
+        .unwrap();
+    assert!(rows
+        .iter()
+        .any(|r| &r[1] == "drive" && r[f_col].parse::<f64>().unwrap() == fv));
+    let reports = s.0.join("reports");
+    let stdout = s.ok(&["report", "e2e", "--out", reports.to_str().unwrap()]);
+    assert!(
+        stdout.contains("natural_frequency") || stdout.contains("mean_speed"),
+        "{stdout}"
+    );
+    let png = reports.join("e2e-drive.png");
+    let bytes = std::fs::read(&png).unwrap_or_else(|e| panic!("{}: {e}\n{stdout}", png.display()));
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    assert!(bytes.len() > 5000);
+    assert!(reports.join("e2e-drive.svg").exists());
+    assert!(Path::new(&reports.join("e2e-fv.png")).exists() || stdout.contains("fv"));
+}
