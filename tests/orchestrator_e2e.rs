@@ -501,6 +501,7 @@ fn a_diverged_job_is_recorded_with_its_reason_and_the_rest_run() {
 [study]
 name = "e2e"
 scene = "ch3"
+retry_diverged = 2
 
 [base]
 cells_per_length = 16
