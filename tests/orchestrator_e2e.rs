@@ -612,3 +612,37 @@ fn export_and_report_on_a_finished_study() {
     assert!(reports.join("e2e-drive.svg").exists());
     assert!(Path::new(&reports.join("e2e-fv.png")).exists() || stdout.contains("fv"));
 }
+
+#[test]
+fn a_second_ctrl_c_stops_at_once_and_still_leaves_nothing_running() {
+    let s = Scratch::new("sigint2");
+    let f = s.file("e2e.toml", STUDY);
+    s.ok(&["submit", f.to_str().unwrap()]);
+    let run = s.spawn_run(2);
+    wait_for_running_attempt(&s, 0.05, Duration::from_secs(60));
+    let t0 = Instant::now();
+    kill(run.id() as i32, libc::SIGINT);
+    std::thread::sleep(Duration::from_millis(20));
+    kill(run.id() as i32, libc::SIGINT);
+    let out = run.wait_with_output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        t0.elapsed() < Duration::from_secs(10),
+        "took {:?}",
+        t0.elapsed()
+    );
+    let db = Db::open_read_only(&s.db()).unwrap();
+    let jobs = db.jobs_of("e2e").unwrap();
+    assert!(jobs
+        .iter()
+        .all(|j| j.state != "running" && j.heartbeat_age.is_none()));
+    s.ok(&["run", "--jobs", "2"]);
+    for (state, n) in succeeded_attempts(&s) {
+        assert_eq!((state.as_str(), n), ("succeeded", 1));
+    }
+}

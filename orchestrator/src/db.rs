@@ -1067,6 +1067,18 @@ impl Db {
         )?)
     }
 
+    /// Jobs not finished and their expected wall seconds on one core: queued and blocked
+    /// jobs whole, running ones by the fraction their attempt has left.
+    pub fn remaining_work(&self) -> Result<(i64, f64)> {
+        Ok(self.conn.query_row(
+            "SELECT COUNT(*), COALESCE(SUM(j.cost_estimate * (1 - COALESCE(
+                 (SELECT progress FROM attempts a WHERE a.job_id = j.id AND a.outcome IS NULL), 0))), 0)
+             FROM jobs j WHERE j.state IN ('queued','blocked','running')",
+            [],
+            |r| Ok((r.get(0)?, r.get(1)?)),
+        )?)
+    }
+
     /// Attempts of a job: (attempt_no, outcome, reason).
     pub fn attempts_of(&self, job_id: i64) -> Result<Vec<AttemptSummary>> {
         let mut stmt = self.conn.prepare(

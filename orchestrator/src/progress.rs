@@ -14,6 +14,9 @@ pub struct Display {
     done: u64,
     started: u64,
     last_line: std::time::Instant,
+    /// Measured over estimated wall time of the attempts finished so far.
+    actual: f64,
+    estimated: f64,
 }
 
 fn short(claim: &Claim) -> String {
@@ -42,6 +45,8 @@ impl Display {
             done: 0,
             started: 0,
             last_line: std::time::Instant::now(),
+            actual: 0.0,
+            estimated: 0.0,
         }
     }
 
@@ -84,6 +89,10 @@ impl Display {
     /// An attempt ended.
     pub fn finished(&mut self, claim: &Claim, label: &str, finish: &Finish, took: Duration) {
         self.done += 1;
+        if matches!(finish, Finish::Result(_)) && claim.cost_estimate > 0.0 {
+            self.actual += took.as_secs_f64();
+            self.estimated += claim.cost_estimate;
+        }
         if let Some(bar) = self.jobs.remove(&claim.attempt_id) {
             bar.finish_and_clear();
         }
@@ -106,10 +115,22 @@ impl Display {
         ));
     }
 
-    /// Periodic update with each running attempt's progress.
-    pub fn tick(&mut self, running: &[(&Claim, f64)]) {
+    /// Periodic update with each running attempt's progress, and the jobs left with their
+    /// expected wall seconds at the current parallelism (corrected by how the finished
+    /// attempts compared with their estimates).
+    pub fn tick(&mut self, running: &[(&Claim, f64)], left: i64, wall_left: f64) {
+        let scale = if self.estimated > 0.0 {
+            self.actual / self.estimated
+        } else {
+            1.0
+        };
+        let eta = format!(
+            "{left} jobs left, about {}",
+            crate::status::human(wall_left * scale)
+        );
         match &self.bars {
-            Some(_) => {
+            Some((_, total)) => {
+                total.set_message(eta);
                 for (c, p) in running {
                     if let Some(bar) = self.jobs.get(&c.attempt_id) {
                         bar.set_position((p * 1000.0) as u64);
@@ -124,7 +145,7 @@ impl Display {
                         .iter()
                         .map(|(c, p)| format!("{} {:.0}%", &c.key[..10], p * 100.0))
                         .collect();
-                    self.line(&format!("running {}", parts.join(", ")));
+                    self.line(&format!("running {}; {eta}", parts.join(", ")));
                 }
             }
         }

@@ -160,7 +160,8 @@ async fn supervise(opts: RunOptions) -> Result<RunSummary, String> {
                     .zip(&beats)
                     .map(|(r, b)| (&r.claim, b.1))
                     .collect();
-                display.tick(&shown);
+                let (left, seconds) = db.remaining_work().map_err(|e| e.to_string())?;
+                display.tick(&shown, left, seconds / opts.jobs as f64);
                 if stop_at.is_some_and(|t| t.elapsed() > opts.grace) {
                     kill_all(&running, libc::SIGKILL);
                 }
