@@ -25,6 +25,7 @@
 pub mod checkpoint;
 pub mod coupling;
 pub mod delta;
+pub mod fe;
 pub mod fft;
 pub mod fiber;
 pub mod fluid;
@@ -36,6 +37,7 @@ pub mod observe;
 pub mod scenes;
 pub mod structure;
 pub mod verify;
+pub mod verify_fe;
 
 pub use fluid::{FluidParams, FluidSolver};
 pub use grid::Grid;

@@ -135,6 +135,10 @@ pub const CASES: &[(&str, &str)] = &[
         "stability",
         "4x the estimated stable dt diverges with a typed reason; the estimate itself does not",
     ),
+    (
+        "fe-forces",
+        "IBFE: nodal forces = -dE/dx (FD) for each law in 2D and 3D, rigid motions, analytic stresses, power balance",
+    ),
 ];
 
 /// Runs case `name` at full size.
@@ -149,6 +153,7 @@ pub fn run(name: &str) -> Result<CaseReport, String> {
         "adjoint" => adjoint(),
         "momentum" => momentum(64, 400),
         "stability" => stability(64, 0.5).checks,
+        "fe-forces" => crate::verify_fe::fe_forces(),
         _ => {
             return Err(format!(
                 "unknown verification case '{name}'; known: {}",

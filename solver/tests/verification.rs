@@ -96,3 +96,10 @@ fn four_times_the_stable_dt_diverges_with_a_reason() {
     let json = serde_json::to_string(&d).unwrap();
     assert!(json.contains("\"kind\""), "{json}");
 }
+
+#[test]
+fn fe_forces_match_energies_rigid_motions_stresses_and_power() {
+    let checks = solver::verify_fe::fe_forces();
+    assert_eq!(checks.len(), 14);
+    assert_all_pass(&checks);
+}

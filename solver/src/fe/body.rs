@@ -1,0 +1,235 @@
+//! An elastic body of linear simplices coupled to the fluid as in IBAMR's IBFE: nodal
+//! forces from the weak form, a lumped-mass projection to a nodal force density, and
+//! spreading and interpolation at quadrature points spaced about `h / point_density` in
+//! the current configuration.
+//!
+//! Choices (docs/model-notes.md, "IBFE"):
+//! * Nodal forces `f_k = −Σ_c V_c P_c ∇φ_k` — the weak form `−∫ P : ∇φ_k dX` (seed eq.
+//!   2.3.14) without the boundary term, IBAMR's default (`split_forces = false`): the
+//!   unified form carries the surface traction `−P N` as part of the interior term.
+//! * Lumped mass `M_kk = Σ_c V_c / (D + 1)`, so `F = M⁻¹ f` is a diagonal scaling and the
+//!   pair spread `S F`, interpolate `U = M⁻¹ Sᵀ u h^D` (eq. 2.3.24) is adjoint: the power the
+//!   body puts into the fluid is `Σ_k f_k · U_k` exactly.
+
+use super::material::Law;
+use super::mesh::Mesh;
+use super::quadrature::Rules;
+use super::tensor::det;
+use crate::coupling::{interpolate, spread};
+use crate::grid::Grid;
+use crate::guard::{Divergence, GuardLimits};
+use crate::structure::Immersed;
+
+/// Points in 3D cells are capped at level 3 (512 per cell), in 2D at level 5 (1024).
+fn max_level(dim: usize) -> usize {
+    if dim == 3 {
+        3
+    } else {
+        5
+    }
+}
+
+/// An IBFE body.
+pub struct FeBody<const D: usize> {
+    /// The mesh (reference configuration).
+    pub mesh: Mesh<D>,
+    laws: Vec<Box<dyn Law<D>>>,
+    mass: Vec<f64>,
+    rules: Rules,
+    /// Quadrature points per grid cell per direction (IBAMR's `IB_point_density`, 2).
+    pub point_density: f64,
+    nodal: Vec<[f64; D]>,
+    qp_x: Vec<[f64; D]>,
+    qp_v: Vec<[f64; D]>,
+    qp_level: Vec<u8>,
+}
+
+impl<const D: usize> FeBody<D> {
+    /// A body of `mesh` with the stress laws `laws` (their stresses add).
+    pub fn new(mesh: Mesh<D>, laws: Vec<Box<dyn Law<D>>>) -> Self {
+        let mut mass = vec![0.0; mesh.node_count()];
+        for c in 0..mesh.cell_count() {
+            let share = mesh.volume(c) / (D + 1) as f64;
+            for &n in mesh.cell(c) {
+                mass[n as usize] += share;
+            }
+        }
+        let n = mesh.node_count();
+        let cells = mesh.cell_count();
+        FeBody {
+            mesh,
+            laws,
+            mass,
+            rules: Rules::new(D, max_level(D)),
+            point_density: 2.0,
+            nodal: vec![[0.0; D]; n],
+            qp_x: Vec::new(),
+            qp_v: Vec::new(),
+            qp_level: vec![0; cells],
+        }
+    }
+
+    /// Lumped nodal masses (reference volumes).
+    pub fn lumped_mass(&self) -> &[f64] {
+        &self.mass
+    }
+
+    /// The nodal forces `f_k = −∫ P : ∇φ_k dX` at positions `x`, into `out`.
+    pub fn nodal_forces(&self, t: f64, x: &[[f64; D]], out: &mut [[f64; D]]) {
+        out.iter_mut().for_each(|f| *f = [0.0; D]);
+        for c in 0..self.mesh.cell_count() {
+            let f = self.mesh.deformation_gradient(c, x);
+            let mut p = [[0.0; D]; D];
+            for law in &self.laws {
+                let q = law.pk1(c, &f, t);
+                for i in 0..D {
+                    for j in 0..D {
+                        p[i][j] += q[i][j];
+                    }
+                }
+            }
+            let v = self.mesh.volume(c);
+            for (&n, g) in self.mesh.cell(c).iter().zip(self.mesh.gradients(c)) {
+                let node = &mut out[n as usize];
+                for i in 0..D {
+                    node[i] -= v * (0..D).map(|j| p[i][j] * g[j]).sum::<f64>();
+                }
+            }
+        }
+    }
+
+    /// Places the quadrature points of every cell at positions `x` (the level per cell from
+    /// its current longest edge), leaving them in `qp_x`.
+    fn place_points(&mut self, grid: &Grid, x: &[[f64; D]]) {
+        let spacing = grid.h_min() / self.point_density;
+        self.qp_x.clear();
+        let k = D + 1;
+        for c in 0..self.mesh.cell_count() {
+            let level = self.rules.level_for(self.mesh.longest_edge(c, x), spacing);
+            self.qp_level[c] = level as u8;
+            let nodes = self.mesh.cell(c);
+            for lam in self.rules.points(level).chunks_exact(k) {
+                let mut p = [0.0; D];
+                for (&n, &l) in nodes.iter().zip(lam) {
+                    for i in 0..D {
+                        p[i] += l * x[n as usize][i];
+                    }
+                }
+                self.qp_x.push(p);
+            }
+        }
+    }
+
+    /// Number of quadrature points placed at the last spread or interpolation.
+    pub fn quadrature_points(&self) -> usize {
+        self.qp_x.len()
+    }
+
+    /// Current volume `Σ V_c J_c`.
+    pub fn volume(&self, x: &[[f64; D]]) -> f64 {
+        self.mesh.current_volume(x)
+    }
+
+    /// Largest stiffness of the laws (for the stable-step estimate).
+    pub fn stiffness(&self) -> f64 {
+        (0..self.mesh.cell_count())
+            .map(|c| self.laws.iter().map(|l| l.stiffness(c)).sum::<f64>())
+            .fold(0.0, f64::max)
+    }
+}
+
+impl<const D: usize> Immersed<D> for FeBody<D> {
+    fn node_count(&self) -> usize {
+        self.mesh.node_count()
+    }
+
+    fn spread_force(&mut self, grid: &Grid, t: f64, x: &[[f64; D]], f: &mut [Vec<f64>]) {
+        let mut nodal = std::mem::take(&mut self.nodal);
+        self.nodal_forces(t, x, &mut nodal);
+        for (fk, m) in nodal.iter_mut().zip(&self.mass) {
+            for v in fk.iter_mut() {
+                *v /= m;
+            }
+        }
+        self.place_points(grid, x);
+        // The force at a point: the interpolated nodal density times the point's weight.
+        self.qp_v.clear();
+        let k = D + 1;
+        for c in 0..self.mesh.cell_count() {
+            let level = self.qp_level[c] as usize;
+            let w = self.mesh.volume(c) / self.rules.count(level) as f64;
+            let nodes = self.mesh.cell(c);
+            for lam in self.rules.points(level).chunks_exact(k) {
+                let mut q = [0.0; D];
+                for (&n, &l) in nodes.iter().zip(lam) {
+                    for i in 0..D {
+                        q[i] += l * w * nodal[n as usize][i];
+                    }
+                }
+                self.qp_v.push(q);
+            }
+        }
+        spread(grid, &self.qp_x, &self.qp_v, f);
+        self.nodal = nodal;
+    }
+
+    fn interpolate_velocity(
+        &mut self,
+        grid: &Grid,
+        u: &[Vec<f64>],
+        x: &[[f64; D]],
+        out: &mut [[f64; D]],
+    ) {
+        self.place_points(grid, x);
+        self.qp_v.resize(self.qp_x.len(), [0.0; D]);
+        interpolate(grid, u, &self.qp_x, &mut self.qp_v);
+        out.iter_mut().for_each(|o| *o = [0.0; D]);
+        let k = D + 1;
+        let mut q = 0;
+        for c in 0..self.mesh.cell_count() {
+            let level = self.qp_level[c] as usize;
+            let w = self.mesh.volume(c) / self.rules.count(level) as f64;
+            let nodes = self.mesh.cell(c);
+            for lam in self.rules.points(level).chunks_exact(k) {
+                let v = self.qp_v[q];
+                q += 1;
+                for (&n, &l) in nodes.iter().zip(lam) {
+                    for i in 0..D {
+                        out[n as usize][i] += l * w * v[i];
+                    }
+                }
+            }
+        }
+        for (o, m) in out.iter_mut().zip(&self.mass) {
+            for v in o.iter_mut() {
+                *v /= m;
+            }
+        }
+    }
+
+    fn energy(&self, x: &[[f64; D]]) -> f64 {
+        let mut e = 0.0;
+        for c in 0..self.mesh.cell_count() {
+            let f = self.mesh.deformation_gradient(c, x);
+            for law in &self.laws {
+                if let Some(w) = law.energy_density(c, &f, 0.0) {
+                    e += self.mesh.volume(c) * w;
+                }
+            }
+        }
+        e
+    }
+
+    fn check(&self, _grid: &Grid, x: &[[f64; D]], _limits: &GuardLimits) -> Result<(), Divergence> {
+        for c in 0..self.mesh.cell_count() {
+            let j = det(&self.mesh.deformation_gradient(c, x));
+            if j.is_nan() || j <= 0.0 {
+                return Err(Divergence::InvertedElement {
+                    element: c,
+                    jacobian: j,
+                });
+            }
+        }
+        Ok(())
+    }
+}
