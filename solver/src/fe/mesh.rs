@@ -365,10 +365,10 @@ mod tests {
         });
         assert!(g.iter().all(|v| v.abs() < 1e-14));
         assert!(m.volume(0) > 0.0);
-        let (strip, coords) = periodic_strip(2.0, 0.5, 8, 2);
+        let (strip, coords) = periodic_strip(2.0, 0.5, 32, 2);
         assert!((strip.reference_volume() - 1.0).abs() < 1e-14);
-        assert_eq!(strip.node_count(), 24);
-        // Mapped onto an annulus, the area approaches π((R+w)² − R²).
+        assert_eq!(strip.node_count(), 96);
+        // Mapped onto an annulus, the area is the polygonal one, (n/2π) sin(2π/n) of π((R+w)² − R²).
         let r = 2.0 / (2.0 * std::f64::consts::PI);
         let x: Vec<[f64; 2]> = coords
             .iter()
@@ -378,7 +378,9 @@ mod tests {
             })
             .collect();
         let exact = std::f64::consts::PI * ((r + 0.5f64).powi(2) - r * r);
-        assert!((strip.current_volume(&x) / exact - 1.0).abs() < 0.07);
+        let polygon =
+            32.0 / (2.0 * std::f64::consts::PI) * (2.0 * std::f64::consts::PI / 32.0).sin();
+        assert!((strip.current_volume(&x) / exact - polygon).abs() < 1e-12);
         assert!(strip.quality(&x).angle_deg[0] > 10.0);
     }
 
