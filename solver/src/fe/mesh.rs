@@ -252,6 +252,7 @@ impl<const D: usize> Mesh<D> {
 }
 
 /// Triangles of the strip `[0, length) × [0, width]`, periodic in the first coordinate,
+/// (mapped onto a ring by `X = (R + s1)(sin(s0/R), cos(s0/R))`, which keeps `J > 0`),
 /// `n_s × n_w` quads each split in two: the reference of IBAMR's thick rings. Returns the
 /// mesh and the node coordinates `(s0, s1)` (node `i + n_s j` at `s0 = i·length/n_s`).
 pub fn periodic_strip(length: f64, width: f64, n_s: usize, n_w: usize) -> (Mesh<2>, Vec<[f64; 2]>) {
@@ -373,8 +374,9 @@ mod tests {
         let x: Vec<[f64; 2]> = coords
             .iter()
             .map(|s| {
+                // Clockwise in s0 with s1 outward keeps the orientation positive.
                 let th = s[0] / r;
-                [(r + s[1]) * th.cos(), (r + s[1]) * th.sin()]
+                [(r + s[1]) * th.sin(), (r + s[1]) * th.cos()]
             })
             .collect();
         let exact = std::f64::consts::PI * ((r + 0.5f64).powi(2) - r * r);
