@@ -136,6 +136,14 @@ pub const CASES: &[(&str, &str)] = &[
         "4x the estimated stable dt diverges with a typed reason; the estimate itself does not",
     ),
     (
+        "thick-shell",
+        "IBFE ex0: pressurised thick ring, u = 0 and p_in - p_out = 0.8 at N = 128; spurious speed falls with N",
+    ),
+    (
+        "shell-relax",
+        "IBFE ex1: thick ring stretched by 0.15 relaxes in fluid: enclosed area conserved, period converges (N = 32..128)",
+    ),
+    (
         "fe-forces",
         "IBFE: nodal forces = -dE/dx (FD) for each law in 2D and 3D, rigid motions, analytic stresses, power balance",
     ),
@@ -154,6 +162,8 @@ pub fn run(name: &str) -> Result<CaseReport, String> {
         "momentum" => momentum(64, 400),
         "stability" => stability(64, 0.5).checks,
         "fe-forces" => crate::verify_fe::fe_forces(),
+        "thick-shell" => crate::verify_fe::thick_shell(&[32, 64, 128], 100),
+        "shell-relax" => crate::verify_fe::shell_relax(&[32, 64, 128], 1.5).0,
         _ => {
             return Err(format!(
                 "unknown verification case '{name}'; known: {}",

@@ -284,3 +284,257 @@ pub fn fe_forces() -> Vec<Check> {
     ));
     checks
 }
+
+/// IBAMR IBFE ex0/ex1's thick ring: the strip `[0, 2πR) × [0, w]` (R = 1/4, w = 1/16) of
+/// linear triangles about `h` across, mapped onto a ring centred in the unit box, with
+/// `P = (μ_s/w) F`, μ_s = 1. `gamma` stretches it along y into an ellipse (ex1).
+fn thick_ring(n: usize, gamma: f64) -> (FeBody<2>, Vec<[f64; 2]>) {
+    thick_ring_with(n, gamma, 1.0, 2.0, false)
+}
+
+/// The thick ring with elements `mfac · h` across, `density` quadrature points per cell,
+/// and optionally the radial column of `P` zeroed (IBAMR's "smooth case").
+pub fn thick_ring_with(
+    n: usize,
+    gamma: f64,
+    mfac: f64,
+    density: f64,
+    smooth: bool,
+) -> (FeBody<2>, Vec<[f64; 2]>) {
+    thick_ring_split(n, gamma, mfac, density, smooth, false)
+}
+
+/// [`thick_ring_with`], optionally with split forces.
+pub fn thick_ring_split(
+    n: usize,
+    gamma: f64,
+    mfac: f64,
+    density: f64,
+    smooth: bool,
+    split: bool,
+) -> (FeBody<2>, Vec<[f64; 2]>) {
+    let (r, w) = (0.25, 0.0625);
+    let h = mfac / n as f64;
+    let n_s = ((2.0 * std::f64::consts::PI * r) / h).ceil() as usize;
+    let n_w = ((w / h).round() as usize).max(1);
+    let (mesh, s) = crate::fe::mesh::periodic_strip(2.0 * std::f64::consts::PI * r, w, n_s, n_w);
+    let x = s
+        .iter()
+        .map(|p| {
+            let th = p[0] / r;
+            [
+                0.5 + (r + p[1]) * th.sin(),
+                0.5 + (r + gamma + p[1]) * th.cos(),
+            ]
+        })
+        .collect();
+    let law: Box<dyn Law<2>> = if smooth {
+        Box::new(HoopFibres { c: 1.0 / w })
+    } else {
+        Box::new(LinearFibres { c: 1.0 / w })
+    };
+    let mut body = FeBody::new(mesh, vec![law]);
+    if split {
+        body = body.with_split_forces();
+    }
+    body.point_density = density;
+    (body, x)
+}
+
+/// `P = c F` with its second (radial, reference s1) column zeroed: IBAMR ex0's smooth case.
+struct HoopFibres {
+    c: f64,
+}
+
+impl Law<2> for HoopFibres {
+    fn pk1(&self, _: usize, f: &Mat<2>, _: f64) -> Mat<2> {
+        [[self.c * f[0][0], 0.0], [self.c * f[1][0], 0.0]]
+    }
+    fn energy_density(&self, _: usize, f: &Mat<2>, _: f64) -> Option<f64> {
+        Some(0.5 * self.c * (f[0][0] * f[0][0] + f[1][0] * f[1][0]))
+    }
+    fn stiffness(&self, _: usize) -> f64 {
+        self.c
+    }
+}
+
+/// The inner boundary of the ring (node row s1 = 0), in order.
+fn inner_ring(x: &[[f64; 2]], n: usize) -> Vec<[f64; 2]> {
+    let r = 0.25;
+    let n_s = ((2.0 * std::f64::consts::PI * r) * n as f64).ceil() as usize;
+    x[..n_s].to_vec()
+}
+
+/// The `thick-shell` case (IBAMR IBFE ex0): a pressurised thick ring at rest is an exact
+/// steady state with `u = 0` and `p_in − p_out = μ_s w / (R (R + w)) = 0.8`. Measured
+/// after `steps` steps at `dt = h/4`, on each grid of `ns`.
+pub fn thick_shell(ns: &[usize], steps: u64) -> Vec<Check> {
+    use crate::fluid::FluidParams;
+    use crate::integrator::{Simulation, StepParams};
+    let (r, w) = (0.25f64, 0.0625f64);
+    let exact = w / (r * (r + w));
+    let mut checks = Vec::new();
+    let mut speeds = Vec::new();
+    for &n in ns {
+        let grid = Grid::new_2d(n, n, 1.0, 1.0).expect("grid");
+        // Split forces, as IBAMR's ex0: the surface traction is spread from the surface.
+        let (body, x0) = thick_ring_split(n, 0.0, 1.0, 2.0, false, true);
+        let mut sim = Simulation::new(
+            &grid,
+            FluidParams::new(1.0, 1.0),
+            body,
+            x0,
+            StepParams::new(0.25 / n as f64),
+        );
+        sim.fluid_mut().enable_pressure();
+        if let Err(e) = sim.run(steps, &mut []) {
+            checks.push(Check::at_most(
+                &format!("N = {n}: run diverged: {e}"),
+                1.0,
+                0.0,
+            ));
+            return checks;
+        }
+        let p = sim.fluid().pressure().expect("pressure enabled");
+        let (mut sin, mut nin, mut sout, mut nout) = (0.0, 0, 0.0, 0);
+        for j in 0..n {
+            for i in 0..n {
+                let x = grid.position(None, i, j, 0);
+                let d = ((x[0] - 0.5).powi(2) + (x[1] - 0.5).powi(2)).sqrt();
+                let v = p[grid.index(i, j, 0)];
+                // The spurious grid-scale flow, times μ = 1, bends p over a few cells on
+                // both sides of the ring: sample the centre and the box corners.
+                if d < 0.25 * r {
+                    sin += v;
+                    nin += 1;
+                } else if d > 0.6 {
+                    sout += v;
+                    nout += 1;
+                }
+            }
+        }
+        let jump = sin / nin as f64 - sout / nout as f64;
+        let s = sim.fluid().max_speed();
+        let speed = s[0].max(s[1]);
+        speeds.push(speed);
+        if n == *ns.last().expect("grids") {
+            checks.push(
+                Check::within(
+                    &format!("N = {n}: (p_in - p_out) / 0.8"),
+                    jump / exact,
+                    0.95,
+                    1.05,
+                )
+                .reference(1.0),
+            );
+        }
+        checks.push(Check::at_most(
+            &format!("N = {n}: max |u| (exact 0)"),
+            speed,
+            1e-2,
+        ));
+    }
+    for (k, pair) in speeds.windows(2).enumerate() {
+        checks.push(Check::at_most(
+            &format!("max |u| at N = {} over N = {}", ns[k + 1], ns[k]),
+            pair[1] / pair[0],
+            0.9,
+        ));
+    }
+    checks
+}
+
+/// The `shell-relax` case (IBAMR IBFE ex1): the thick ring stretched along y by
+/// γ = 0.15 oscillates in fluid of μ = 0.01; the area it encloses is conserved, and the
+/// period of its y extent converges as N grows. Returns the checks and the periods.
+pub fn shell_relax(ns: &[usize], t_end: f64) -> (Vec<Check>, Vec<f64>) {
+    use crate::fluid::FluidParams;
+    use crate::integrator::{Simulation, StepParams};
+    let mut checks = Vec::new();
+    let mut periods = Vec::new();
+    let mut areas: Vec<f64> = Vec::new();
+    for &n in ns {
+        let grid = Grid::new_2d(n, n, 1.0, 1.0).expect("grid");
+        let (body, x0) = thick_ring(n, 0.15);
+        let a0 = crate::observe::enclosed_area(&inner_ring(&x0, n)).abs();
+        let v0 = body.volume(&x0);
+        let dt = 0.25 / n as f64;
+        let mut sim = Simulation::new(
+            &grid,
+            FluidParams::new(1.0, 0.01),
+            body,
+            x0,
+            StepParams::new(dt),
+        );
+        let steps = (t_end / dt).round() as u64;
+        let (mut ts, mut ys) = (Vec::new(), Vec::new());
+        let mut worst_area = 0.0f64;
+        let mut worst_volume = 0.0f64;
+        for _ in 0..steps {
+            if let Err(e) = sim.step() {
+                checks.push(Check::at_most(
+                    &format!("N = {n}: run diverged: {e}"),
+                    1.0,
+                    0.0,
+                ));
+                return (checks, periods);
+            }
+            let x = sim.positions();
+            let ymax = x.iter().map(|p| p[1]).fold(f64::MIN, f64::max);
+            ts.push(sim.time());
+            ys.push(ymax);
+            let a = crate::observe::enclosed_area(&inner_ring(x, n)).abs();
+            worst_area = worst_area.max((a / a0 - 1.0).abs());
+            worst_volume = worst_volume.max((sim.structure().volume(x) / v0 - 1.0).abs());
+        }
+        // Period: between the first two maxima of the y extent after the start.
+        let peaks: Vec<f64> = (1..ys.len() - 1)
+            .filter(|&i| ys[i] > ys[i - 1] && ys[i] >= ys[i + 1])
+            .map(|i| ts[i])
+            .collect();
+        let period = if peaks.len() >= 2 {
+            peaks[1] - peaks[0]
+        } else {
+            f64::NAN
+        };
+        // The maxima include the start, which is a maximum of the stretched state.
+        let period = if peaks.len() == 1 { peaks[0] } else { period };
+        periods.push(period);
+        areas.push(worst_area);
+        if n == *ns.last().expect("grids") {
+            checks.push(Check::at_most(
+                &format!("N = {n}: max |enclosed area change| / area over t <= {t_end}"),
+                worst_area,
+                5e-3,
+            ));
+        }
+        checks.push(Check::at_most(
+            &format!("N = {n}: max |solid area change| / area"),
+            worst_volume,
+            5e-2,
+        ));
+        checks.push(Check::within(
+            &format!("N = {n}: period of the y extent"),
+            period,
+            0.05,
+            10.0,
+        ));
+    }
+    for (k, pair) in areas.windows(2).enumerate() {
+        checks.push(Check::at_most(
+            &format!("area change at N = {} over N = {}", ns[k + 1], ns[k]),
+            pair[1] / pair[0],
+            0.75,
+        ));
+    }
+    if periods.len() >= 3 {
+        let d1 = (periods[1] - periods[0]).abs();
+        let d2 = (periods[2] - periods[1]).abs();
+        checks.push(Check::at_most(
+            "period change, finer pair / coarser pair",
+            d2 / d1.max(1e-300),
+            0.75,
+        ));
+    }
+    (checks, periods)
+}

@@ -103,3 +103,15 @@ fn fe_forces_match_energies_rigid_motions_stresses_and_power() {
     assert_eq!(checks.len(), 14);
     assert_all_pass(&checks);
 }
+
+#[test]
+fn thick_shell_is_a_steady_state_with_the_exact_pressure_jump() {
+    assert_all_pass(&solver::verify::run("thick-shell").unwrap().checks);
+}
+
+#[test]
+fn stretched_thick_shell_conserves_its_area_and_its_period_converges() {
+    let (checks, periods) = solver::verify_fe::shell_relax(&[32, 64, 128], 1.5);
+    assert_all_pass(&checks);
+    assert!(periods.windows(2).all(|w| w[1] > w[0]), "{periods:?}");
+}

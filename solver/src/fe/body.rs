@@ -29,6 +29,13 @@ fn max_level(dim: usize) -> usize {
     }
 }
 
+/// The boundary facets and their quadrature, for split forces.
+struct Split<const D: usize> {
+    facets: Vec<(u32, u8)>,
+    rules: Rules,
+    points: Vec<([f64; D], [f64; D])>,
+}
+
 /// An IBFE body.
 pub struct FeBody<const D: usize> {
     /// The mesh (reference configuration).
@@ -38,6 +45,9 @@ pub struct FeBody<const D: usize> {
     rules: Rules,
     /// Quadrature points per grid cell per direction (IBAMR's `IB_point_density`, 2).
     pub point_density: f64,
+    /// Spread the surface traction `−P N` at the boundary instead of through the nodal
+    /// projection (IBAMR's `split_forces`); off by default, as in IBAMR.
+    split: Option<Split<D>>,
     nodal: Vec<[f64; D]>,
     qp_x: Vec<[f64; D]>,
     qp_v: Vec<[f64; D]>,
@@ -62,11 +72,39 @@ impl<const D: usize> FeBody<D> {
             mass,
             rules: Rules::new(D, max_level(D)),
             point_density: 2.0,
+            split: None,
             nodal: vec![[0.0; D]; n],
             qp_x: Vec::new(),
             qp_v: Vec::new(),
             qp_level: vec![0; cells],
         }
+    }
+
+    /// Spreads the surface traction `−P N` from points on the boundary facets, and only the
+    /// interior part of the force through the nodal projection (IBAMR's `split_forces =
+    /// true`, its examples ex0–ex3). The pair is then adjoint only up to that surface term.
+    pub fn with_split_forces(mut self) -> Self {
+        self.split = Some(Split {
+            facets: self.mesh.boundary_facets(),
+            rules: Rules::new(D - 1, max_level(D)),
+            points: Vec::new(),
+        });
+        self
+    }
+
+    /// The total stress `P` of cell `c`.
+    fn stress(&self, c: usize, x: &[[f64; D]], t: f64) -> super::tensor::Mat<D> {
+        let f = self.mesh.deformation_gradient(c, x);
+        let mut p = [[0.0; D]; D];
+        for law in &self.laws {
+            let q = law.pk1(c, &f, t);
+            for i in 0..D {
+                for j in 0..D {
+                    p[i][j] += q[i][j];
+                }
+            }
+        }
+        p
     }
 
     /// Lumped nodal masses (reference volumes).
@@ -78,16 +116,7 @@ impl<const D: usize> FeBody<D> {
     pub fn nodal_forces(&self, t: f64, x: &[[f64; D]], out: &mut [[f64; D]]) {
         out.iter_mut().for_each(|f| *f = [0.0; D]);
         for c in 0..self.mesh.cell_count() {
-            let f = self.mesh.deformation_gradient(c, x);
-            let mut p = [[0.0; D]; D];
-            for law in &self.laws {
-                let q = law.pk1(c, &f, t);
-                for i in 0..D {
-                    for j in 0..D {
-                        p[i][j] += q[i][j];
-                    }
-                }
-            }
+            let p = self.stress(c, x, t);
             let v = self.mesh.volume(c);
             for (&n, g) in self.mesh.cell(c).iter().zip(self.mesh.gradients(c)) {
                 let node = &mut out[n as usize];
@@ -146,6 +175,49 @@ impl<const D: usize> Immersed<D> for FeBody<D> {
     fn spread_force(&mut self, grid: &Grid, t: f64, x: &[[f64; D]], f: &mut [Vec<f64>]) {
         let mut nodal = std::mem::take(&mut self.nodal);
         self.nodal_forces(t, x, &mut nodal);
+        let mut split = self.split.take();
+        if let Some(split) = &mut split {
+            split.points.clear();
+            // Take the boundary term ∫ P N φ_k dA back out of the nodal forces; it is spread
+            // from the boundary itself below.
+            let spacing = grid.h_min() / self.point_density;
+            for &(c, m) in &split.facets {
+                let (c, m) = (c as usize, m as usize);
+                let p = self.stress(c, x, t);
+                let n = self.mesh.facet_normal(c, m);
+                let pn: [f64; D] = std::array::from_fn(|i| (0..D).map(|j| p[i][j] * n[j]).sum());
+                let cell = self.mesh.cell(c);
+                let mut slots = [0usize; 3];
+                for (slot, j) in (0..=D).filter(|&j| j != m).enumerate() {
+                    slots[slot] = cell[j] as usize;
+                }
+                let verts = &slots[..D];
+                for &k in verts {
+                    for i in 0..D {
+                        nodal[k][i] += pn[i] / D as f64;
+                    }
+                }
+                let mut edge = 0.0f64;
+                for a in 0..verts.len() {
+                    for b in a + 1..verts.len() {
+                        let d: f64 = (0..D)
+                            .map(|i| (x[verts[a]][i] - x[verts[b]][i]).powi(2))
+                            .sum();
+                        edge = edge.max(d.sqrt());
+                    }
+                }
+                let level = split.rules.level_for(edge, spacing);
+                let count = split.rules.count(level) as f64;
+                for lam in split.rules.points(level).chunks_exact(D) {
+                    let pos: [f64; D] = std::array::from_fn(|i| {
+                        verts.iter().zip(lam).map(|(&k, l)| l * x[k][i]).sum()
+                    });
+                    split
+                        .points
+                        .push((pos, std::array::from_fn(|i| -pn[i] / count)));
+                }
+            }
+        }
         for (fk, m) in nodal.iter_mut().zip(&self.mass) {
             for v in fk.iter_mut() {
                 *v /= m;
@@ -169,6 +241,13 @@ impl<const D: usize> Immersed<D> for FeBody<D> {
                 self.qp_v.push(q);
             }
         }
+        if let Some(split) = &split {
+            for (pos, force) in &split.points {
+                self.qp_x.push(*pos);
+                self.qp_v.push(*force);
+            }
+        }
+        self.split = split;
         spread(grid, &self.qp_x, &self.qp_v, f);
         self.nodal = nodal;
     }

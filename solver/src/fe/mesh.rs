@@ -166,6 +166,37 @@ impl<const D: usize> Mesh<D> {
         f
     }
 
+    /// The boundary facets: `(cell, m)` for each facet of `cell` opposite its local vertex
+    /// `m` that no other cell shares.
+    pub fn boundary_facets(&self) -> Vec<(u32, u8)> {
+        let mut count: std::collections::HashMap<Vec<u32>, (u32, (u32, u8))> =
+            std::collections::HashMap::new();
+        for c in 0..self.cell_count() {
+            let v = self.cell(c);
+            for m in 0..=D {
+                let mut key: Vec<u32> = (0..=D).filter(|&j| j != m).map(|j| v[j]).collect();
+                key.sort_unstable();
+                let e = count.entry(key).or_insert((0, (c as u32, m as u8)));
+                e.0 += 1;
+            }
+        }
+        let mut out: Vec<(u32, u8)> = count
+            .into_values()
+            .filter(|(n, _)| *n == 1)
+            .map(|(_, f)| f)
+            .collect();
+        out.sort_unstable();
+        out
+    }
+
+    /// The outward area-weighted reference normal `N dA` of the facet of `cell` opposite
+    /// its vertex `m`: `−D V ∇φ_m`.
+    pub fn facet_normal(&self, cell: usize, m: usize) -> [f64; D] {
+        let g = self.gradients(cell)[m];
+        let s = -(D as f64) * self.volume(cell);
+        std::array::from_fn(|i| s * g[i])
+    }
+
     /// Total reference volume.
     pub fn reference_volume(&self) -> f64 {
         self.volume.iter().sum()

@@ -21,6 +21,10 @@ fn midpoint(a: &[f64], b: &[f64]) -> Vec<f64> {
 fn refine(simplex: &[Vec<f64>]) -> Vec<Vec<Vec<f64>>> {
     let m = |i: usize, j: usize| midpoint(&simplex[i], &simplex[j]);
     match simplex.len() {
+        2 => vec![
+            vec![simplex[0].clone(), m(0, 1)],
+            vec![m(0, 1), simplex[1].clone()],
+        ],
         3 => {
             let (a, b, c) = (&simplex[0], &simplex[1], &simplex[2]);
             let (ab, bc, ca) = (m(0, 1), m(1, 2), m(2, 0));
@@ -46,12 +50,12 @@ fn refine(simplex: &[Vec<f64>]) -> Vec<Vec<Vec<f64>>> {
                 vec![x02, x12, x13, x23],
             ]
         }
-        n => unreachable!("simplices of 3 or 4 vertices, not {n}"),
+        n => unreachable!("simplices of 2 to 4 vertices, not {n}"),
     }
 }
 
 impl Rules {
-    /// The rules for dimension `dim` (2 or 3) up to `max_level`.
+    /// The rules for dimension `dim` (1, 2 or 3) up to `max_level`.
     pub fn new(dim: usize, max_level: usize) -> Rules {
         let k = dim + 1;
         let corner: Vec<Vec<f64>> = (0..k)
@@ -110,7 +114,7 @@ mod tests {
 
     #[test]
     fn rules_integrate_linear_functions_exactly_with_equal_weights() {
-        for dim in [2, 3] {
+        for dim in [1, 2, 3] {
             let r = Rules::new(dim, 3);
             for level in 0..=3 {
                 let p = r.points(level);
