@@ -2,6 +2,7 @@
 //! simplices in 2D and 3D ([`mesh`]), stress laws ([`material`]), equal-weight quadrature
 //! by refinement ([`quadrature`]) and the body that couples them to the fluid ([`body`]).
 
+pub mod bell_mesh;
 pub mod body;
 pub mod material;
 pub mod mesh;

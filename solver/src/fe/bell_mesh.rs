@@ -1,0 +1,228 @@
+//! The seed's oblate bell as tetrahedra (§4.2.2): the shell between the subumbrellar and
+//! exumbrellar hemiellipsoids (eq. 4.2.9) above the centre, and the margin ring below it
+//! (eq. 4.2.10), both surfaces sharing the margin's vertical axis `b_m`, cut off `d` below
+//! the centre.
+//!
+//! The shell is meshed as a structured block in (meridian arc ψ, azimuth φ, thickness t)
+//! — surfaces blended linearly through the thickness, meridian points at uniform arc length
+//! of the exumbrella — and each block cell split into Kuhn's six tetrahedra. At the apex the
+//! block collapses onto the axis; the tetrahedra that degenerate there are dropped (they
+//! have no volume), the rest still tile the shell.
+
+use super::mesh::Mesh;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// Shape and meshing of the bell (Table 4.1, L = 1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BellShape {
+    /// Exumbrellar horizontal semi-axis `a_ex`.
+    pub a_ex: f64,
+    /// Subumbrellar horizontal semi-axis `a_sub`.
+    pub a_sub: f64,
+    /// Exumbrellar vertical semi-axis `b_ex`.
+    pub b_ex: f64,
+    /// Subumbrellar vertical semi-axis `b_sub`.
+    pub b_sub: f64,
+    /// Vertical semi-axis of the margin `b_m`.
+    pub b_m: f64,
+    /// Margin length `d` (below the centre).
+    pub d: f64,
+    /// Element edge along the surfaces, in units of the grid spacing h.
+    pub edge_per_h: f64,
+    /// Element layers through the thickness (at least one through the thin margin).
+    pub layers: usize,
+}
+
+impl Default for BellShape {
+    fn default() -> Self {
+        BellShape {
+            a_ex: 0.6125,
+            a_sub: 0.5925,
+            b_ex: 0.5,
+            b_sub: 0.35,
+            b_m: 0.5,
+            d: 0.1,
+            edge_per_h: 1.0,
+            layers: 2,
+        }
+    }
+}
+
+/// The meshed bell: mesh, reference node positions (centre at the origin, axis along z),
+/// and per node its surface parameters.
+pub struct BellMesh {
+    /// The tetrahedra.
+    pub mesh: Mesh<3>,
+    /// Reference positions.
+    pub nodes: Vec<[f64; 3]>,
+    /// Meridian rings of the block (for the apex and margin nodes).
+    pub rings: usize,
+    /// Nodes per ring.
+    pub azimuths: usize,
+}
+
+impl BellShape {
+    /// Checks the shape; `Err((key, reason))`.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        for (k, v) in [
+            ("a_ex", self.a_ex),
+            ("a_sub", self.a_sub),
+            ("b_ex", self.b_ex),
+            ("b_sub", self.b_sub),
+            ("b_m", self.b_m),
+            ("edge_per_h", self.edge_per_h),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err((k, format!("must be positive, got {v}")));
+            }
+        }
+        if self.a_sub >= self.a_ex || self.b_sub >= self.b_ex {
+            return Err((
+                "a_sub",
+                "the subumbrella must lie inside the exumbrella".into(),
+            ));
+        }
+        if !(self.d >= 0.0 && self.d < self.b_m) {
+            return Err(("d", format!("must be in [0, b_m), got {}", self.d)));
+        }
+        if self.layers == 0 {
+            return Err(("layers", "at least one layer".into()));
+        }
+        Ok(())
+    }
+
+    /// The angle ψ at the margin tip: `cos ψ_m = −d / b_m`.
+    fn psi_end(&self) -> f64 {
+        (-self.d / self.b_m).acos()
+    }
+
+    /// Point of a surface (`t = 0` subumbrella, `1` exumbrella) at meridian angle ψ (0 at
+    /// the apex) and azimuth φ; the lower part (ψ > π/2) is the margin ellipse.
+    pub fn point(&self, psi: f64, phi: f64, t: f64) -> [f64; 3] {
+        let (a, b) = if psi <= PI / 2.0 {
+            (
+                self.a_sub + t * (self.a_ex - self.a_sub),
+                self.b_sub + t * (self.b_ex - self.b_sub),
+            )
+        } else {
+            (self.a_sub + t * (self.a_ex - self.a_sub), self.b_m)
+        };
+        let r = a * psi.sin();
+        [r * phi.cos(), r * phi.sin(), b * psi.cos()]
+    }
+
+    /// The exact volume of the shell: the hemiellipsoid difference plus the margin ring.
+    pub fn exact_volume(&self) -> f64 {
+        let cap =
+            2.0 / 3.0 * PI * (self.a_ex.powi(2) * self.b_ex - self.a_sub.powi(2) * self.b_sub);
+        let ring = PI
+            * (self.a_ex.powi(2) - self.a_sub.powi(2))
+            * (self.d - self.d.powi(3) / (3.0 * self.b_m.powi(2)));
+        cap + ring
+    }
+
+    /// Meshes the bell for grid spacing `h`.
+    pub fn mesh(&self, h: f64) -> Result<BellMesh, String> {
+        self.validate().map_err(|(k, r)| format!("{k}: {r}"))?;
+        let edge = self.edge_per_h * h;
+        // Meridian of the exumbrella at uniform arc length.
+        let samples = 4000;
+        let psi_end = self.psi_end();
+        let mut arc = vec![0.0; samples + 1];
+        let mut prev = self.point(0.0, 0.0, 1.0);
+        for k in 1..=samples {
+            let p = self.point(psi_end * k as f64 / samples as f64, 0.0, 1.0);
+            arc[k] = arc[k - 1] + ((p[0] - prev[0]).powi(2) + (p[2] - prev[2]).powi(2)).sqrt();
+            prev = p;
+        }
+        let length = arc[samples];
+        let n_psi = ((length / edge).ceil() as usize).max(3);
+        let psis: Vec<f64> = (0..=n_psi)
+            .map(|i| {
+                let target = length * i as f64 / n_psi as f64;
+                let k = arc.partition_point(|&s| s < target).clamp(1, samples);
+                let f = (target - arc[k - 1]) / (arc[k] - arc[k - 1]).max(1e-300);
+                psi_end * (k as f64 - 1.0 + f) / samples as f64
+            })
+            .collect();
+        let n_phi = ((2.0 * PI * self.a_ex / edge).ceil() as usize).max(8);
+        let layers = self.layers;
+        // Nodes: ring i (ψ), azimuth j, layer k; ring 0 is one node per layer (the axis).
+        let mut nodes = Vec::new();
+        let mut id = vec![0u32; (n_psi + 1) * n_phi * (layers + 1)];
+        let slot = |i: usize, j: usize, k: usize| (i * n_phi + j % n_phi) * (layers + 1) + k;
+        for i in 0..=n_psi {
+            for j in 0..n_phi {
+                for k in 0..=layers {
+                    if i == 0 && j > 0 {
+                        id[slot(i, j, k)] = id[slot(0, 0, k)];
+                        continue;
+                    }
+                    id[slot(i, j, k)] = nodes.len() as u32;
+                    let phi = 2.0 * PI * j as f64 / n_phi as f64;
+                    nodes.push(self.point(psis[i], phi, k as f64 / layers as f64));
+                }
+            }
+        }
+        let mut cells = Vec::new();
+        let perms: [[usize; 3]; 6] = [
+            [0, 1, 2],
+            [0, 2, 1],
+            [1, 0, 2],
+            [1, 2, 0],
+            [2, 0, 1],
+            [2, 1, 0],
+        ];
+        for i in 0..n_psi {
+            for j in 0..n_phi {
+                for k in 0..layers {
+                    for perm in perms {
+                        let mut p = [i, j, k];
+                        let mut tet = vec![id[slot(p[0], p[1], p[2])]];
+                        for a in perm {
+                            p[a] += 1;
+                            tet.push(id[slot(p[0], p[1], p[2])]);
+                        }
+                        let mut uniq = tet.clone();
+                        uniq.sort_unstable();
+                        uniq.dedup();
+                        if uniq.len() == 4 {
+                            cells.extend(tet);
+                        }
+                    }
+                }
+            }
+        }
+        let mesh = Mesh::from_nodes(&nodes, cells)?;
+        Ok(BellMesh {
+            mesh,
+            nodes,
+            rings: n_psi + 1,
+            azimuths: n_phi,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_meshed_bell_has_the_analytic_shell_volume_and_no_bad_cells() {
+        let shape = BellShape::default();
+        let exact = shape.exact_volume();
+        let mut errors = Vec::new();
+        for h in [1.0 / 16.0, 1.0 / 32.0] {
+            let b = shape.mesh(h).unwrap();
+            let q = b.mesh.quality(&b.nodes);
+            assert!(q.volume[0] > 0.0, "{q:?}");
+            assert!(q.angle_deg[0] > 1.0, "{q:?}");
+            errors.push((q.total_volume / exact - 1.0).abs());
+        }
+        // The polyhedral shell converges to the smooth one at second order.
+        assert!(errors[1] < 0.01, "{errors:?}");
+        assert!(errors[1] < 0.4 * errors[0], "{errors:?}");
+    }
+}

@@ -1,0 +1,431 @@
+//! The seed's 3D oblate bell (ch. 4–6) on the IBFE method: a tetrahedral shell (eqs.
+//! 4.2.9–4.2.10) with the neo-Hookean law (eq. 4.2.2) whose modulus grows from the margin
+//! to the apex (eqs. 4.2.11–4.2.12), and circumferential active tension
+//! `T = T_max α(t) β(z)` on the margin (eqs. 4.2.13–4.2.16), uniform (ch. 4–5) or a
+//! bidirectional travelling wave (eqs. 6.2.1–6.2.2, ch. 6).
+//!
+//! Readings of the seed (docs/model-notes.md, "Chapter 4"): `z` in β and in the margin
+//! metrics is measured from the margin tip (so "the margin, reference z < 0.1 L" is the
+//! flap of length `d`); `η_tot` in Table 4.1 is the modulus at the apex, so
+//! `η_var = η_tot − η_base`; the period is `1/frequency` (ω = f = 0.5 in ch. 4–5).
+
+use crate::fe::bell_mesh::BellShape;
+use crate::fe::body::FeBody;
+use crate::fe::material::{ActiveTension, Law, NeoHookean};
+use crate::fluid::FluidParams;
+use crate::grid::Grid;
+use crate::guard::Diverged;
+use crate::integrator::{DtEstimate, Simulation, StepParams};
+use crate::scenes::overrides::{self, OverrideError};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// Parameters of one bell job: the seed's tables and the numerics.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OblateBell {
+    /// Modulus at the margin, `η_base`.
+    pub eta_base: f64,
+    /// Modulus at the apex, Table 4.1's `η_tot` (`η_var = eta_top − eta_base`).
+    pub eta_top: f64,
+    /// Bulk modulus of the volumetric term `κ ln J F⁻ᵀ` (0: the seed's law alone).
+    pub kappa: f64,
+    /// Largest active tension `T_max`.
+    pub t_max: f64,
+    /// Spatial transition of the musculature `θ_s`.
+    pub theta_s: f64,
+    /// Activation rate `θ_a`.
+    pub theta_a: f64,
+    /// Release rate `θ_r`.
+    pub theta_r: f64,
+    /// Contraction length `τ_len` (fraction of a cycle).
+    pub tau_len: f64,
+    /// Phase offset `t_0` of eq. 4.2.16 (the seed gives none; −0.1 starts each cycle at
+    /// α ≈ 0.14 and ends it at α ≈ 0.08).
+    pub t0: f64,
+    /// Pulse frequency `f` (period `1/f`).
+    pub frequency: f64,
+    /// Reynolds number `ρ f L² / μ` (eq. 5.2.1).
+    pub re: f64,
+    /// Height above the margin tip below which the muscle acts (eq. 4.2.14's 0.035).
+    pub beta_cutoff: f64,
+    /// Travel time `v` of the turning wave (eq. 6.2.1); 0: uniform activation.
+    pub wave_travel: f64,
+    /// Bell shape and meshing.
+    pub shape: BellShape,
+    /// Grid cells per bell diameter L.
+    pub cells_per_length: usize,
+    /// Box size in L.
+    pub domain: [f64; 3],
+    /// Bell centre `(x_c, y_c, z_c)` in the box, in L.
+    pub center: [f64; 3],
+    /// Quadrature points per grid cell per direction.
+    pub point_density: f64,
+    /// Time step (0: `dt_fraction` × the stable estimate).
+    pub dt: f64,
+    /// Fraction of the estimated stable step.
+    pub dt_fraction: f64,
+}
+
+impl Default for OblateBell {
+    fn default() -> Self {
+        OblateBell {
+            eta_base: 30.0,
+            eta_top: 150.0,
+            kappa: 0.0,
+            t_max: 6000.0,
+            theta_s: 350.0,
+            theta_a: 16.0,
+            theta_r: 6.0,
+            tau_len: 0.5,
+            t0: -0.1,
+            frequency: 0.5,
+            re: 500.0,
+            beta_cutoff: 0.035,
+            wave_travel: 0.0,
+            shape: BellShape::default(),
+            cells_per_length: 16,
+            domain: [3.0, 3.0, 3.0],
+            center: [1.5, 1.5, 1.5],
+            point_density: 2.0,
+            dt: 0.0,
+            dt_fraction: 1.0,
+        }
+    }
+}
+
+fn sigmoid(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+impl OblateBell {
+    /// Table 6.1's turning bell (v = 1).
+    pub fn turning() -> Self {
+        OblateBell {
+            eta_base: 45.0,
+            eta_top: 180.0,
+            t_max: 15000.0,
+            theta_a: 32.0,
+            theta_r: 32.0,
+            tau_len: 0.4,
+            frequency: 1.0 / 3.0,
+            re: 3333.3,
+            wave_travel: 1.0,
+            ..Default::default()
+        }
+    }
+
+    /// The parameters with `key=value` overrides applied and checked.
+    pub fn with_overrides(&self, sets: &[(String, String)]) -> Result<Self, OverrideError> {
+        let sets: Vec<(String, serde_json::Value)> = sets
+            .iter()
+            .map(|(k, v)| (k.clone(), overrides::parse_value(v)))
+            .collect();
+        let p: OblateBell = overrides::apply(self, &sets)?;
+        p.validate()
+            .map_err(|(key, reason)| OverrideError::Invalid {
+                key: key.to_string(),
+                reason,
+            })?;
+        Ok(p)
+    }
+
+    /// Checks the parameters; `Err((key, reason))` names the first bad one.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        for (k, v) in [
+            ("eta_base", self.eta_base),
+            ("frequency", self.frequency),
+            ("re", self.re),
+            ("tau_len", self.tau_len),
+            ("point_density", self.point_density),
+            ("dt_fraction", self.dt_fraction),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err((k, format!("must be positive and finite, got {v}")));
+            }
+        }
+        for (k, v) in [
+            ("eta_top", self.eta_top),
+            ("kappa", self.kappa),
+            ("t_max", self.t_max),
+            ("wave_travel", self.wave_travel),
+            ("dt", self.dt),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err((k, format!("must be non-negative and finite, got {v}")));
+            }
+        }
+        if self.cells_per_length < 4 {
+            return Err(("cells_per_length", "at least 4".into()));
+        }
+        self.shape.validate()?;
+        let half = [self.shape.a_ex, self.shape.a_ex, self.shape.b_ex];
+        for (a, half) in half.iter().enumerate() {
+            let lo = self.center[a] - half - if a == 2 { self.shape.d } else { 0.0 };
+            if lo < 0.0 || self.center[a] + half > self.domain[a] {
+                return Err((
+                    "center",
+                    format!("the bell does not fit in the box along axis {a}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Grid spacing.
+    pub fn h(&self) -> f64 {
+        1.0 / self.cells_per_length as f64
+    }
+
+    /// Viscosity `μ = ρ f L² / Re`.
+    pub fn mu(&self) -> f64 {
+        self.frequency / self.re
+    }
+
+    /// `α` of eq. 4.2.15 (uniform) or 6.2.1 (travelling, at azimuth ϑ ∈ [0, π]). The wave
+    /// reaches ϑ after `v ϑ / π` time units, i.e. `f v ϑ / π` of a cycle (eq. 6.2.1's
+    /// `v ϑ / 2`, read literally, would delay the far side by `v π / 2` cycles, past the end
+    /// of the cycle for v ≥ 0.64; model notes).
+    pub fn alpha(&self, t: f64, vartheta: f64) -> f64 {
+        let wt = self.frequency * t;
+        let delay = self.frequency * self.wave_travel * vartheta / PI;
+        let tau = wt - wt.floor() + self.t0 - delay;
+        sigmoid(self.theta_a * tau) - sigmoid(self.theta_r * (tau - self.tau_len))
+    }
+
+    /// `β` of eq. 4.2.14 at height `z` above the margin tip.
+    pub fn beta(&self, z: f64) -> f64 {
+        if z < self.beta_cutoff {
+            1.0 - sigmoid(self.theta_s * (z - self.shape.d))
+        } else {
+            0.0
+        }
+    }
+
+    /// `γ` of eq. 4.2.11 at a reference point relative to the bell centre.
+    pub fn gamma(p: &[f64; 3]) -> f64 {
+        if p[2] > 0.0 {
+            (PI / 2.0 - ((p[0] * p[0] + p[1] * p[1]).sqrt() / p[2]).atan()) / (PI / 2.0)
+        } else {
+            0.0
+        }
+    }
+
+    fn grid(&self) -> Result<Grid, String> {
+        let n = |len: f64| {
+            let c = (len * self.cells_per_length as f64).round() as usize;
+            c + c % 2
+        };
+        let ns = [n(self.domain[0]), n(self.domain[1]), n(self.domain[2])];
+        let h = self.h();
+        Grid::new_3d(ns, ns.map(|c| c as f64 * h)).map_err(|e| e.to_string())
+    }
+}
+
+/// Which nodes the measurements use.
+#[derive(Clone, Debug)]
+pub struct BellNodes {
+    /// Margin nodes (reference height above the tip below `d`).
+    pub margin: Vec<u32>,
+    /// The apex node on the exumbrella.
+    pub apex: u32,
+    /// Reference positions relative to the bell centre.
+    pub reference: Vec<[f64; 3]>,
+}
+
+/// One sample of the bell's state.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BellSample {
+    /// Time.
+    pub t: f64,
+    /// Circumferential mean of the margin nodes' distance from the bell axis.
+    pub margin_radius: f64,
+    /// Apex height.
+    pub apex_z: f64,
+    /// Solid volume over its reference value.
+    pub volume_ratio: f64,
+    /// Mean tension applied on the margin.
+    pub margin_tension: f64,
+}
+
+/// A bell job.
+pub struct OblateBellRun {
+    /// The simulation.
+    pub sim: Simulation<FeBody<3>, 3>,
+    /// Measured nodes.
+    pub nodes: BellNodes,
+    /// Parameters.
+    pub params: OblateBell,
+    /// The stable-step estimate.
+    pub estimate: DtEstimate,
+    reference_volume: f64,
+    beta: Vec<f64>,
+}
+
+impl OblateBellRun {
+    /// Builds the bell, its laws, the fluid and the step.
+    pub fn new(p: &OblateBell) -> Result<Self, String> {
+        p.validate()
+            .map_err(|(k, r)| format!("parameter `{k}`: {r}"))?;
+        let grid = p.grid()?;
+        let bell = p.shape.mesh(p.h())?;
+        let mesh = bell.mesh;
+        let cells = mesh.cell_count();
+        let tip = -p.shape.d;
+        let mut eta = Vec::with_capacity(cells);
+        let mut fibres = Vec::with_capacity(cells);
+        let mut beta = Vec::with_capacity(cells);
+        let mut vartheta = Vec::with_capacity(cells);
+        for c in 0..cells {
+            let v = mesh.cell(c);
+            let centroid: [f64; 3] = std::array::from_fn(|i| {
+                v.iter().map(|&n| bell.nodes[n as usize][i]).sum::<f64>() / 4.0
+            });
+            eta.push(p.eta_base + (p.eta_top - p.eta_base) * OblateBell::gamma(&centroid));
+            let r = (centroid[0].powi(2) + centroid[1].powi(2))
+                .sqrt()
+                .max(1e-12);
+            fibres.push([-centroid[1] / r, centroid[0] / r, 0.0]);
+            beta.push(p.beta(centroid[2] - tip));
+            vartheta.push((centroid[0] / r).clamp(-1.0, 1.0).acos());
+        }
+        let passive = NeoHookean {
+            eta,
+            kappa: p.kappa,
+        };
+        let q = p.clone();
+        let b = beta.clone();
+        let active = ActiveTension {
+            fibres,
+            tension: Box::new(move |c, t| {
+                if b[c] == 0.0 {
+                    0.0
+                } else {
+                    q.t_max * b[c] * q.alpha(t, vartheta[c])
+                }
+            }),
+            max_tension: p.t_max,
+        };
+        let laws: Vec<Box<dyn Law<3>>> = vec![Box::new(passive), Box::new(active)];
+        let mut body = FeBody::new(mesh, laws);
+        body.point_density = p.point_density;
+        let x0: Vec<[f64; 3]> = bell
+            .nodes
+            .iter()
+            .map(|n| std::array::from_fn(|i| n[i] + p.center[i]))
+            .collect();
+        let margin = (0..bell.nodes.len() as u32)
+            .filter(|&n| bell.nodes[n as usize][2] - tip < p.shape.d)
+            .collect();
+        let apex = (0..bell.nodes.len())
+            .filter(|&n| bell.nodes[n][0] == 0.0 && bell.nodes[n][1] == 0.0)
+            .max_by(|&a, &b| bell.nodes[a][2].total_cmp(&bell.nodes[b][2]))
+            .ok_or("no apex node")? as u32;
+        let reference_volume = body.volume(&x0);
+        let mut sim = Simulation::new(
+            &grid,
+            FluidParams::new(1.0, p.mu()),
+            body,
+            x0,
+            StepParams::new(0.0),
+        );
+        // Peak speeds of a swimming bell stay near a diameter per period.
+        let estimate = sim.estimate_dt(2.0 * p.frequency, 0.5);
+        let dt = if p.dt > 0.0 {
+            p.dt
+        } else {
+            p.dt_fraction * estimate.limit()
+        };
+        let steps_per_cycle = (1.0 / (p.frequency * dt)).ceil().max(1.0);
+        sim.set_dt(1.0 / (p.frequency * steps_per_cycle));
+        Ok(OblateBellRun {
+            sim,
+            nodes: BellNodes {
+                margin,
+                apex,
+                reference: bell.nodes,
+            },
+            params: p.clone(),
+            estimate,
+            reference_volume,
+            beta,
+        })
+    }
+
+    /// Steps per cycle.
+    pub fn steps_per_cycle(&self) -> u64 {
+        (1.0 / (self.params.frequency * self.sim.params().dt)).round() as u64
+    }
+
+    /// The bell's state now.
+    pub fn sample(&self) -> BellSample {
+        let x = self.sim.positions();
+        let n = x.len() as f64;
+        let axis = [
+            x.iter().map(|p| p[0]).sum::<f64>() / n,
+            x.iter().map(|p| p[1]).sum::<f64>() / n,
+        ];
+        let m = &self.nodes.margin;
+        let radius = m
+            .iter()
+            .map(|&k| {
+                let p = x[k as usize];
+                ((p[0] - axis[0]).powi(2) + (p[1] - axis[1]).powi(2)).sqrt()
+            })
+            .sum::<f64>()
+            / m.len().max(1) as f64;
+        let t = self.sim.time();
+        let tension = self.params.t_max
+            * self.params.alpha(t, 0.0)
+            * self.beta.iter().cloned().fold(0.0, f64::max);
+        BellSample {
+            t,
+            margin_radius: radius,
+            apex_z: x[self.nodes.apex as usize][2],
+            volume_ratio: self.sim.structure().volume(x) / self.reference_volume,
+            margin_tension: tension,
+        }
+    }
+
+    /// Advances `n` steps, sampling every `every`; stops at a divergence.
+    pub fn run(&mut self, n: u64, every: u64, out: &mut Vec<BellSample>) -> Result<(), Diverged> {
+        for k in 0..n {
+            self.sim.step()?;
+            if (k + 1) % every.max(1) == 0 {
+                out.push(self.sample());
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stiffness_and_activation_fields_follow_the_seed() {
+        let p = OblateBell::default();
+        // γ: 1 on the axis above the centre, 0 at and below the equator.
+        assert!((OblateBell::gamma(&[0.0, 0.0, 0.5]) - 1.0).abs() < 1e-12);
+        assert_eq!(OblateBell::gamma(&[0.6, 0.0, -0.05]), 0.0);
+        assert!((OblateBell::gamma(&[0.5, 0.0, 0.5]) - 0.5).abs() < 1e-12);
+        // β: the muscle acts on the lowest 0.035 L of the margin only.
+        assert!((p.beta(0.0) - 1.0).abs() < 1e-9 && p.beta(0.034) > 0.99);
+        assert_eq!(p.beta(0.036), 0.0);
+        // α rises during the first half of the cycle and is released in the second.
+        let a: Vec<f64> = (0..20).map(|k| p.alpha(k as f64 * 0.1, 0.0)).collect();
+        assert!(a.iter().all(|&v| (0.0..=1.0).contains(&v)));
+        let peak = a.iter().cloned().fold(0.0, f64::max);
+        // The seed's slow release (θ_r = 6) caps the peak near 0.82.
+        assert!(peak > 0.8 && a[0] < 0.2 && a[19] < 0.2, "{a:?}");
+        // Periodic with period 1/f.
+        assert!((p.alpha(0.3, 0.0) - p.alpha(2.3, 0.0)).abs() < 1e-12);
+        // The turning wave reaches the far side (ϑ = π) v time units later.
+        let q = OblateBell::turning();
+        let t = 2.5;
+        assert!((q.alpha(t, PI) - q.alpha(t - q.wave_travel, 0.0)).abs() < 1e-12);
+        assert!(p.validate().is_ok() && q.validate().is_ok());
+        assert!(p.with_overrides(&[("t_max".into(), "-1".into())]).is_err());
+    }
+}
