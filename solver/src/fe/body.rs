@@ -1,7 +1,8 @@
 //! An elastic body of linear simplices coupled to the fluid as in IBAMR's IBFE: nodal
 //! forces from the weak form, a lumped-mass projection to a nodal force density, and
-//! spreading and interpolation at quadrature points spaced about `h / point_density` in
-//! the current configuration.
+//! spreading and interpolation at quadrature points spaced at most `h / point_density` in
+//! the current configuration (cells bisected along their longest current edge, recomputed
+//! every step as IBAMR recomputes its point counts).
 //!
 //! Choices (docs/model-notes.md, "IBFE"):
 //! * Nodal forces `f_k = −Σ_c V_c P_c ∇φ_k` — the weak form `−∫ P : ∇φ_k dX` (seed eq.
@@ -42,7 +43,6 @@ pub struct FeBody<const D: usize> {
     pub mesh: Mesh<D>,
     laws: Vec<Box<dyn Law<D>>>,
     mass: Vec<f64>,
-    rules: Rules,
     /// Quadrature points per grid cell per direction (IBAMR's `IB_point_density`, 2).
     pub point_density: f64,
     /// Spread the surface traction `−P N` at the boundary instead of through the nodal
@@ -51,8 +51,24 @@ pub struct FeBody<const D: usize> {
     nodal: Vec<[f64; D]>,
     qp_x: Vec<[f64; D]>,
     qp_v: Vec<[f64; D]>,
-    qp_level: Vec<u8>,
+    qp: Vec<Qp>,
+    stack: Vec<Piece<D>>,
 }
+
+/// A piece of a cell being bisected: barycentric and physical vertices, and depth.
+type Piece<const D: usize> = ([[f64; 4]; 4], [[f64; D]; 4], u32);
+
+/// A quadrature point: its cell, barycentric coordinates and weight (reference volume).
+#[derive(Clone, Copy, Debug)]
+struct Qp {
+    cell: u32,
+    lam: [f64; 4],
+    w: f64,
+}
+
+/// Deepest bisection of one cell (2^16 points): a cell stretched past that is a lost run,
+/// which the guard reports through the marker spacing it leaves.
+const MAX_DEPTH: u32 = 16;
 
 impl<const D: usize> FeBody<D> {
     /// A body of `mesh` with the stress laws `laws` (their stresses add).
@@ -65,18 +81,17 @@ impl<const D: usize> FeBody<D> {
             }
         }
         let n = mesh.node_count();
-        let cells = mesh.cell_count();
         FeBody {
             mesh,
             laws,
             mass,
-            rules: Rules::new(D, max_level(D)),
             point_density: 2.0,
             split: None,
             nodal: vec![[0.0; D]; n],
             qp_x: Vec::new(),
             qp_v: Vec::new(),
-            qp_level: vec![0; cells],
+            qp: Vec::new(),
+            stack: Vec::new(),
         }
     }
 
@@ -127,26 +142,72 @@ impl<const D: usize> FeBody<D> {
         }
     }
 
-    /// Places the quadrature points of every cell at positions `x` (the level per cell from
-    /// its current longest edge), leaving them in `qp_x`.
+    /// Places the quadrature points of every cell at positions `x`: each cell is bisected
+    /// along its longest current edge until no edge of a piece exceeds `h / point_density`,
+    /// and each piece contributes its centroid with its (exactly halved) share of the
+    /// volume. Flat and stretched cells get points only where they are long — the thin
+    /// bell needs a tenth of the points an isotropic rule would give it.
     fn place_points(&mut self, grid: &Grid, x: &[[f64; D]]) {
         let spacing = grid.h_min() / self.point_density;
+        // Neighbouring centroids of pieces no longer than 2s lie about s apart.
+        let s2 = 4.0 * spacing * spacing;
         self.qp_x.clear();
+        self.qp.clear();
         let k = D + 1;
+        let mut stack = std::mem::take(&mut self.stack);
         for c in 0..self.mesh.cell_count() {
-            let level = self.rules.level_for(self.mesh.longest_edge(c, x), spacing);
-            self.qp_level[c] = level as u8;
             let nodes = self.mesh.cell(c);
-            for lam in self.rules.points(level).chunks_exact(k) {
-                let mut p = [0.0; D];
-                for (&n, &l) in nodes.iter().zip(lam) {
-                    for i in 0..D {
-                        p[i] += l * x[n as usize][i];
+            let mut bary = [[0.0; 4]; 4];
+            let mut phys = [[0.0; D]; 4];
+            for j in 0..k {
+                bary[j][j] = 1.0;
+                phys[j] = x[nodes[j] as usize];
+            }
+            let volume = self.mesh.volume(c);
+            stack.push((bary, phys, 0));
+            while let Some((b, p, depth)) = stack.pop() {
+                let mut longest = (0.0, 0, 0);
+                for i in 0..k {
+                    for j in i + 1..k {
+                        let d2: f64 = (0..D).map(|a| (p[i][a] - p[j][a]).powi(2)).sum();
+                        if d2 > longest.0 {
+                            longest = (d2, i, j);
+                        }
                     }
                 }
-                self.qp_x.push(p);
+                if longest.0 <= s2 || depth >= MAX_DEPTH {
+                    let mut lam = [0.0; 4];
+                    let mut pos = [0.0; D];
+                    for v in 0..k {
+                        for j in 0..k {
+                            lam[j] += b[v][j] / k as f64;
+                        }
+                        for a in 0..D {
+                            pos[a] += p[v][a] / k as f64;
+                        }
+                    }
+                    self.qp.push(Qp {
+                        cell: c as u32,
+                        lam,
+                        w: volume / (1u64 << depth) as f64,
+                    });
+                    self.qp_x.push(pos);
+                    continue;
+                }
+                let (_, i, j) = longest;
+                let mb: [f64; 4] = std::array::from_fn(|a| 0.5 * (b[i][a] + b[j][a]));
+                let mp: [f64; D] = std::array::from_fn(|a| 0.5 * (p[i][a] + p[j][a]));
+                let (mut b1, mut p1) = (b, p);
+                b1[i] = mb;
+                p1[i] = mp;
+                let (mut b2, mut p2) = (b, p);
+                b2[j] = mb;
+                p2[j] = mp;
+                stack.push((b1, p1, depth + 1));
+                stack.push((b2, p2, depth + 1));
             }
         }
+        self.stack = stack;
     }
 
     /// Number of quadrature points placed at the last spread or interpolation.
@@ -226,20 +287,15 @@ impl<const D: usize> Immersed<D> for FeBody<D> {
         self.place_points(grid, x);
         // The force at a point: the interpolated nodal density times the point's weight.
         self.qp_v.clear();
-        let k = D + 1;
-        for c in 0..self.mesh.cell_count() {
-            let level = self.qp_level[c] as usize;
-            let w = self.mesh.volume(c) / self.rules.count(level) as f64;
-            let nodes = self.mesh.cell(c);
-            for lam in self.rules.points(level).chunks_exact(k) {
-                let mut q = [0.0; D];
-                for (&n, &l) in nodes.iter().zip(lam) {
-                    for i in 0..D {
-                        q[i] += l * w * nodal[n as usize][i];
-                    }
+        for q in &self.qp {
+            let nodes = self.mesh.cell(q.cell as usize);
+            let mut v = [0.0; D];
+            for (j, &n) in nodes.iter().enumerate() {
+                for i in 0..D {
+                    v[i] += q.lam[j] * q.w * nodal[n as usize][i];
                 }
-                self.qp_v.push(q);
             }
+            self.qp_v.push(v);
         }
         if let Some(split) = &split {
             for (pos, force) in &split.points {
@@ -263,19 +319,11 @@ impl<const D: usize> Immersed<D> for FeBody<D> {
         self.qp_v.resize(self.qp_x.len(), [0.0; D]);
         interpolate(grid, u, &self.qp_x, &mut self.qp_v);
         out.iter_mut().for_each(|o| *o = [0.0; D]);
-        let k = D + 1;
-        let mut q = 0;
-        for c in 0..self.mesh.cell_count() {
-            let level = self.qp_level[c] as usize;
-            let w = self.mesh.volume(c) / self.rules.count(level) as f64;
-            let nodes = self.mesh.cell(c);
-            for lam in self.rules.points(level).chunks_exact(k) {
-                let v = self.qp_v[q];
-                q += 1;
-                for (&n, &l) in nodes.iter().zip(lam) {
-                    for i in 0..D {
-                        out[n as usize][i] += l * w * v[i];
-                    }
+        for (q, v) in self.qp.iter().zip(&self.qp_v) {
+            let nodes = self.mesh.cell(q.cell as usize);
+            for (j, &n) in nodes.iter().enumerate() {
+                for i in 0..D {
+                    out[n as usize][i] += q.lam[j] * q.w * v[i];
                 }
             }
         }
