@@ -151,7 +151,7 @@ enum Command {
     /// Run one job of a scene and print its report as JSON (e.g. `simulate ch3 --mode driven
     /// --set f=0.86 --cycles 5`).
     Simulate {
-        /// The scene: ch3.
+        /// The scene: ch3, ch4, ch5, ch6.
         scene: String,
         /// The experiment: free-vibration or driven (ch3).
         #[arg(long, default_value = "free-vibration")]

@@ -1,5 +1,6 @@
 //! `jellybatch simulate SCENE`: one job of a scene, its report printed as JSON.
 
+use solver::scenes::oblate_bell::{OblateBell, OblateBellRun};
 use solver::scenes::overrides::parse_assignment;
 use solver::scenes::prolate_bell::{BellRun, Mode, ProlateBell, RunOutcome, SERIES_COLUMNS};
 use std::path::PathBuf;
@@ -16,14 +17,30 @@ pub struct SimulateArgs {
 }
 
 /// The scenes `simulate` knows.
-pub const SCENES: &[(&str, &str)] = &[(
-    "ch3",
-    "2D prolate bell of springs and beams (seed ch. 3); modes free-vibration, driven",
-)];
+pub const SCENES: &[(&str, &str)] = &[
+    (
+        "ch3",
+        "2D prolate bell of springs and beams (seed ch. 3); modes free-vibration, driven",
+    ),
+    (
+        "ch4",
+        "3D oblate IBFE bell, uniform active tension (seed ch. 4, Table 4.1)",
+    ),
+    (
+        "ch5",
+        "the ch. 4 bell with Re set by the viscosity (seed ch. 5; --set re=...)",
+    ),
+    (
+        "ch6",
+        "3D oblate IBFE bell turning: a travelling tension wave (seed ch. 6, Table 6.1)",
+    ),
+];
 
 pub fn run(args: SimulateArgs) -> ExitCode {
     match args.scene.as_str() {
         "ch3" => ch3(args),
+        "ch4" | "ch5" => oblate(args, OblateBell::default()),
+        "ch6" => oblate(args, OblateBell::turning()),
         other => {
             eprintln!(
                 "jellybatch simulate: unknown scene `{other}`; the scenes are: {}",
@@ -116,4 +133,66 @@ fn write_series(path: &std::path::Path, rows: &[[f64; 9]]) -> std::io::Result<()
 fn usage(msg: &str) -> ExitCode {
     eprintln!("jellybatch simulate: {msg}");
     ExitCode::from(2)
+}
+
+fn oblate(args: SimulateArgs, base: OblateBell) -> ExitCode {
+    if args.list {
+        let value = serde_json::to_value(&base).expect("parameters serialise");
+        println!("{}", serde_json::to_string_pretty(&value).unwrap());
+        return ExitCode::SUCCESS;
+    }
+    let mut sets = Vec::new();
+    for s in &args.sets {
+        match parse_assignment(s) {
+            Ok(kv) => sets.push(kv),
+            Err(e) => return usage(&format!("--set: {e}")),
+        }
+    }
+    let params = match base.with_overrides(&sets) {
+        Ok(p) => p,
+        Err(e) => return usage(&format!("--set: {e}")),
+    };
+    let cycles = args.cycles.unwrap_or(2.0);
+    if !(cycles >= 1.0 && cycles.fract() == 0.0) {
+        return usage("--cycles: a whole number of cycles, at least 1");
+    }
+    let mut run = match OblateBellRun::new(&params) {
+        Ok(r) => r,
+        Err(e) => return usage(&e),
+    };
+    eprintln!(
+        "{} bell: grid {:?}, {} cells, dt {:.3e} (estimate {:.3e}), {} steps per cycle",
+        args.scene,
+        run.sim.grid().n(),
+        run.sim.structure().mesh.cell_count(),
+        run.sim.params().dt,
+        run.estimate.limit(),
+        run.steps_per_cycle()
+    );
+    let mut report = run.run_cycles(cycles as u64);
+    if let Some(path) = &args.series {
+        let mut text = String::from("t,margin_radius,apex_z,volume_ratio,margin_tension\n");
+        for s in &report.series {
+            text.push_str(&format!(
+                "{:e},{:e},{:e},{:e},{:e}\n",
+                s.t, s.margin_radius, s.apex_z, s.volume_ratio, s.margin_tension
+            ));
+        }
+        if let Err(e) = solver::checkpoint::write_atomically(path, text.as_bytes()) {
+            eprintln!("jellybatch simulate: --series {}: {e}", path.display());
+            return ExitCode::FAILURE;
+        }
+    }
+    report.series.clear();
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&report).expect("report serialises")
+    );
+    match report.diverged {
+        None => ExitCode::SUCCESS,
+        Some(d) => {
+            eprintln!("jellybatch simulate: {d}");
+            ExitCode::FAILURE
+        }
+    }
 }

@@ -28,10 +28,14 @@ pub struct OblateBell {
     pub eta_base: f64,
     /// Modulus at the apex, Table 4.1's `η_tot` (`η_var = eta_top − eta_base`).
     pub eta_top: f64,
-    /// Bulk modulus of the volumetric term `κ ln J F⁻ᵀ` (0: the seed's law alone).
+    /// Bulk modulus of the volumetric term `κ ln J F⁻ᵀ` (0: the seed's law alone; 2000
+    /// holds the solid volume within 1 % at h = L/16, a Poisson ratio of 0.48–0.49).
     pub kappa: f64,
-    /// Largest active tension `T_max`.
+    /// Largest active tension `T_max` as Table 4.1 gives it.
     pub t_max: f64,
+    /// Factor on `T_max`: the table's ratio of tension to modulus collapses the bell in
+    /// this model; 0.1 is the reading that contracts and swims (model notes, ch. 4).
+    pub tension_scale: f64,
     /// Spatial transition of the musculature `θ_s`.
     pub theta_s: f64,
     /// Activation rate `θ_a`.
@@ -72,8 +76,9 @@ impl Default for OblateBell {
         OblateBell {
             eta_base: 30.0,
             eta_top: 150.0,
-            kappa: 0.0,
+            kappa: 2000.0,
             t_max: 6000.0,
+            tension_scale: 0.1,
             theta_s: 350.0,
             theta_a: 16.0,
             theta_r: 6.0,
@@ -148,6 +153,7 @@ impl OblateBell {
             ("eta_top", self.eta_top),
             ("kappa", self.kappa),
             ("t_max", self.t_max),
+            ("tension_scale", self.tension_scale),
             ("wave_travel", self.wave_travel),
             ("dt", self.dt),
         ] {
@@ -170,6 +176,11 @@ impl OblateBell {
             }
         }
         Ok(())
+    }
+
+    /// The tension applied at full activation, `T_max · tension_scale`.
+    pub fn tension(&self) -> f64 {
+        self.t_max * self.tension_scale
     }
 
     /// Grid spacing.
@@ -301,10 +312,10 @@ impl OblateBellRun {
                 if b[c] == 0.0 {
                     0.0
                 } else {
-                    q.t_max * b[c] * q.alpha(t, vartheta[c])
+                    q.tension() * b[c] * q.alpha(t, vartheta[c])
                 }
             }),
-            max_tension: p.t_max,
+            max_tension: p.tension(),
         };
         let laws: Vec<Box<dyn Law<3>>> = vec![Box::new(passive), Box::new(active)];
         let mut body = FeBody::new(mesh, laws);
@@ -375,7 +386,7 @@ impl OblateBellRun {
             .sum::<f64>()
             / m.len().max(1) as f64;
         let t = self.sim.time();
-        let tension = self.params.t_max
+        let tension = self.params.tension()
             * self.params.alpha(t, 0.0)
             * self.beta.iter().cloned().fold(0.0, f64::max);
         BellSample {
@@ -396,6 +407,107 @@ impl OblateBellRun {
             }
         }
         Ok(())
+    }
+}
+
+/// One propulsive cycle of a bell job.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BellCycle {
+    /// 1-based cycle number.
+    pub cycle: u64,
+    /// Mean margin radius at the cycle's start, its minimum and its end.
+    pub radius: [f64; 3],
+    /// Largest contraction `1 − min / start` of the margin radius.
+    pub contraction: f64,
+    /// Apex height at the cycle's start and end.
+    pub apex: [f64; 2],
+    /// Mean forward speed of the apex over the cycle.
+    pub mean_speed: f64,
+}
+
+/// What one bell job reports.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OblateReport {
+    /// The parameters run.
+    pub params: OblateBell,
+    /// Grid cells per axis.
+    pub grid: [usize; 3],
+    /// Tetrahedra and nodes.
+    pub cells: usize,
+    /// Nodes.
+    pub nodes: usize,
+    /// Quadrature points at the end.
+    pub quadrature_points: usize,
+    /// Time step and the estimate it came from.
+    pub dt: f64,
+    /// The stable-step estimate.
+    pub dt_estimate: DtEstimate,
+    /// Steps per cycle.
+    pub steps_per_cycle: u64,
+    /// How it ended: None completed, or the divergence.
+    pub diverged: Option<Diverged>,
+    /// Per-cycle measurements.
+    pub cycles: Vec<BellCycle>,
+    /// Largest `|V/V₀ − 1|` of the solid.
+    pub max_volume_drift: f64,
+    /// The samples (20 per cycle).
+    pub series: Vec<BellSample>,
+    /// Wall seconds of the stepping.
+    pub wall_seconds: f64,
+}
+
+impl OblateBellRun {
+    /// Runs `cycles` cycles (stopping early at a divergence) and reports.
+    pub fn run_cycles(&mut self, cycles: u64) -> OblateReport {
+        let spc = self.steps_per_cycle();
+        let every = (spc / 20).max(1);
+        let mut series = vec![self.sample()];
+        let mut out = Vec::new();
+        let start = std::time::Instant::now();
+        let mut diverged = None;
+        let mut done = Vec::new();
+        for c in 1..=cycles {
+            let first = self.sample();
+            out.clear();
+            let r = self.run(spc, every, &mut out);
+            series.extend_from_slice(&out);
+            let last = self.sample();
+            let min = out
+                .iter()
+                .map(|s| s.margin_radius)
+                .fold(first.margin_radius, f64::min);
+            done.push(BellCycle {
+                cycle: c,
+                radius: [first.margin_radius, min, last.margin_radius],
+                contraction: 1.0 - min / first.margin_radius,
+                apex: [first.apex_z, last.apex_z],
+                mean_speed: (last.apex_z - first.apex_z) * self.params.frequency,
+            });
+            if let Err(e) = r {
+                diverged = Some(e);
+                break;
+            }
+        }
+        let max_volume_drift = series
+            .iter()
+            .map(|s| (s.volume_ratio - 1.0).abs())
+            .fold(0.0, f64::max);
+        let g = self.sim.grid().n();
+        OblateReport {
+            params: self.params.clone(),
+            grid: [g[0], g[1], g[2]],
+            cells: self.sim.structure().mesh.cell_count(),
+            nodes: self.sim.structure().mesh.node_count(),
+            quadrature_points: self.sim.structure().quadrature_points(),
+            dt: self.sim.params().dt,
+            dt_estimate: self.estimate,
+            steps_per_cycle: spc,
+            diverged,
+            cycles: done,
+            max_volume_drift,
+            series,
+            wall_seconds: start.elapsed().as_secs_f64(),
+        }
     }
 }
 
