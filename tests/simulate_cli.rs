@@ -100,3 +100,38 @@ fn list_params_prints_every_key_with_its_default() {
     assert_eq!(v["table_reading"], "per_marker");
     assert!(v.as_object().unwrap().contains_key("cells_per_length"));
 }
+
+#[test]
+fn ch4_to_ch6_run_one_3d_bell_job_each_and_reject_unknown_keys() {
+    let tiny = [
+        "--set",
+        "cells_per_length=8",
+        "--set",
+        "domain=[2,2,2.5]",
+        "--set",
+        "center=[1,1,1]",
+        "--cycles",
+        "1",
+    ];
+    for scene in ["ch4", "ch6"] {
+        let mut args = vec!["simulate", scene];
+        args.extend(tiny);
+        let out = jellybatch(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert!(v["diverged"].is_null());
+        let c = &v["cycles"][0];
+        assert!(c["contraction"].as_f64().unwrap() > 0.1, "{scene}: {c}");
+        assert!(v["max_volume_drift"].as_f64().unwrap() < 0.02);
+    }
+    let out = jellybatch(&["simulate", "ch6", "--list-params"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["wave_travel"], 1.0);
+    let out = jellybatch(&["simulate", "ch5", "--set", "reynolds=5"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("reynolds"));
+}
