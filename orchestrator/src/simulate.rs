@@ -171,11 +171,19 @@ fn oblate(args: SimulateArgs, base: OblateBell) -> ExitCode {
     );
     let mut report = run.run_cycles(cycles as u64);
     if let Some(path) = &args.series {
-        let mut text = String::from("t,margin_radius,apex_z,volume_ratio,margin_tension\n");
+        let mut text = String::from(
+            "t,margin_radius,apex_z,volume_ratio,margin_tension,tilt_deg,offset_deg\n",
+        );
         for s in &report.series {
             text.push_str(&format!(
-                "{:e},{:e},{:e},{:e},{:e}\n",
-                s.t, s.margin_radius, s.apex_z, s.volume_ratio, s.margin_tension
+                "{:e},{:e},{:e},{:e},{:e},{:e},{:e}\n",
+                s.t,
+                s.margin_radius,
+                s.apex_z,
+                s.volume_ratio,
+                s.margin_tension,
+                s.tilt_deg,
+                s.offset_deg
             ));
         }
         if let Err(e) = solver::checkpoint::write_atomically(path, text.as_bytes()) {

@@ -240,6 +240,9 @@ pub struct BellNodes {
     pub margin: Vec<u32>,
     /// The apex node on the exumbrella.
     pub apex: u32,
+    /// Margin-tip nodes on the side where the turning wave starts (ϑ = 0, +x) and
+    /// opposite it (ϑ = π, −x).
+    pub tips: [u32; 2],
     /// Reference positions relative to the bell centre.
     pub reference: Vec<[f64; 3]>,
 }
@@ -257,6 +260,11 @@ pub struct BellSample {
     pub volume_ratio: f64,
     /// Mean tension applied on the margin.
     pub margin_tension: f64,
+    /// Tilt of the bell axis (margin centroid → apex) from +z toward +x, degrees.
+    pub tilt_deg: f64,
+    /// Angle of the line between the two margin tips (ϑ = π → ϑ = 0) above horizontal in
+    /// the x–z plane, degrees: the "vertical offset" of the inside and outside of the turn.
+    pub offset_deg: f64,
 }
 
 /// A bell job.
@@ -332,6 +340,21 @@ impl OblateBellRun {
             .filter(|&n| bell.nodes[n][0] == 0.0 && bell.nodes[n][1] == 0.0)
             .max_by(|&a, &b| bell.nodes[a][2].total_cmp(&bell.nodes[b][2]))
             .ok_or("no apex node")? as u32;
+        let tip_node = |sign: f64| -> Option<u32> {
+            (0..bell.nodes.len())
+                .filter(|&n| bell.nodes[n][0] * sign > 0.0)
+                .min_by(|&a, &b| {
+                    let key = |n: usize| (bell.nodes[n][2], bell.nodes[n][1].abs());
+                    key(a)
+                        .partial_cmp(&key(b))
+                        .unwrap_or(std::cmp::Ordering::Equal)
+                })
+                .map(|n| n as u32)
+        };
+        let tips = [
+            tip_node(1.0).ok_or("no margin tip at +x")?,
+            tip_node(-1.0).ok_or("no margin tip at -x")?,
+        ];
         let reference_volume = body.volume(&x0);
         let mut sim = Simulation::new(
             &grid,
@@ -354,6 +377,7 @@ impl OblateBellRun {
             nodes: BellNodes {
                 margin,
                 apex,
+                tips,
                 reference: bell.nodes,
             },
             params: p.clone(),
@@ -389,12 +413,22 @@ impl OblateBellRun {
         let tension = self.params.tension()
             * self.params.alpha(t, 0.0)
             * self.beta.iter().cloned().fold(0.0, f64::max);
+        let mz = m.iter().map(|&k| x[k as usize][2]).sum::<f64>() / m.len().max(1) as f64;
+        let apex = x[self.nodes.apex as usize];
+        let tilt_deg = (apex[0] - axis[0]).atan2(apex[2] - mz).to_degrees();
+        let (a, b) = (
+            x[self.nodes.tips[0] as usize],
+            x[self.nodes.tips[1] as usize],
+        );
+        let offset_deg = (a[2] - b[2]).atan2(a[0] - b[0]).to_degrees();
         BellSample {
             t,
             margin_radius: radius,
-            apex_z: x[self.nodes.apex as usize][2],
+            apex_z: apex[2],
             volume_ratio: self.sim.structure().volume(x) / self.reference_volume,
             margin_tension: tension,
+            tilt_deg,
+            offset_deg,
         }
     }
 
@@ -423,6 +457,10 @@ pub struct BellCycle {
     pub apex: [f64; 2],
     /// Mean forward speed of the apex over the cycle.
     pub mean_speed: f64,
+    /// Change of the axis tilt over the cycle, degrees (turning: the angular displacement).
+    pub tilt_change_deg: f64,
+    /// Change of the margin-tip offset angle over the cycle, degrees.
+    pub offset_change_deg: f64,
 }
 
 /// What one bell job reports.
@@ -482,6 +520,8 @@ impl OblateBellRun {
                 contraction: 1.0 - min / first.margin_radius,
                 apex: [first.apex_z, last.apex_z],
                 mean_speed: (last.apex_z - first.apex_z) * self.params.frequency,
+                tilt_change_deg: last.tilt_deg - first.tilt_deg,
+                offset_change_deg: last.offset_deg - first.offset_deg,
             });
             if let Err(e) = r {
                 diverged = Some(e);
