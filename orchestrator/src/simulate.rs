@@ -156,7 +156,7 @@ fn oblate(args: SimulateArgs, base: OblateBell) -> ExitCode {
     if !(cycles >= 1.0 && cycles.fract() == 0.0) {
         return usage("--cycles: a whole number of cycles, at least 1");
     }
-    let mut run = match OblateBellRun::new(&params) {
+    let run = match OblateBellRun::new(&params) {
         Ok(r) => r,
         Err(e) => return usage(&e),
     };

@@ -11,8 +11,7 @@ fn reference_bell_contracts_recovers_and_swims_with_its_volume_kept() {
         center: [1.0, 1.0, 1.0],
         ..Default::default()
     };
-    let mut run = OblateBellRun::new(&p).unwrap();
-    let r = run.run_cycles(2);
+    let r = OblateBellRun::new(&p).unwrap().run_cycles(2);
     assert!(r.diverged.is_none(), "{:?}", r.diverged);
     assert_eq!(r.cycles.len(), 2);
     for c in &r.cycles {
@@ -28,4 +27,37 @@ fn reference_bell_contracts_recovers_and_swims_with_its_volume_kept() {
         "volume drift {}",
         r.max_volume_drift
     );
+}
+
+#[test]
+fn a_checkpointed_bell_job_resumes_bit_for_bit() {
+    use solver::scenes::oblate_bell::OblateJob;
+    let p = OblateBell {
+        cells_per_length: 8,
+        domain: [2.0, 2.0, 2.5],
+        center: [1.0, 1.0, 1.0],
+        ..Default::default()
+    };
+    let mut whole = OblateJob::new(&p, 2).unwrap();
+    while !whole.advance(u64::MAX) {}
+    let dir = std::env::temp_dir().join(format!("jb-oblate-ckpt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("checkpoint.bin");
+    let mut first = OblateJob::new(&p, 2).unwrap();
+    let part = first.total_steps() * 2 / 3;
+    assert!(!first.advance(part));
+    first.save_checkpoint(&path).unwrap();
+    drop(first);
+    let mut second = OblateJob::new(&p, 2).unwrap();
+    second.resume(&path).unwrap();
+    while !second.advance(97) {}
+    let (mut a, mut b) = (whole.report(), second.report());
+    a.wall_seconds = 0.0;
+    b.wall_seconds = 0.0;
+    assert_eq!(a, b);
+    assert_eq!(a.cycles.len(), 2);
+    // Another configuration's checkpoint is refused.
+    let mut other = OblateJob::new(&OblateBell { t_max: 5000.0, ..p }, 2).unwrap();
+    assert!(other.resume(&path).is_err());
+    std::fs::remove_dir_all(&dir).unwrap();
 }

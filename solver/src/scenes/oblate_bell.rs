@@ -494,60 +494,182 @@ pub struct OblateReport {
     pub wall_seconds: f64,
 }
 
-impl OblateBellRun {
-    /// Runs `cycles` cycles (stopping early at a divergence) and reports.
-    pub fn run_cycles(&mut self, cycles: u64) -> OblateReport {
-        let spc = self.steps_per_cycle();
-        let every = (spc / 20).max(1);
-        let mut series = vec![self.sample()];
-        let mut out = Vec::new();
+/// Progress of a bell job between steps: everything its report needs, so that a
+/// checkpoint carries it and a resumed job reports bit for bit what an uninterrupted one
+/// does.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct Progress {
+    series: Vec<BellSample>,
+    done: Vec<BellCycle>,
+    cycle_start: BellSample,
+    min_radius: f64,
+    diverged: Option<Diverged>,
+    wall_seconds: f64,
+}
+
+/// A bell job of a fixed number of cycles that advances in pieces.
+pub struct OblateJob {
+    /// The run.
+    pub run: OblateBellRun,
+    cycles: u64,
+    progress: Progress,
+}
+
+impl OblateJob {
+    /// A job of `cycles` cycles.
+    pub fn new(params: &OblateBell, cycles: u64) -> Result<Self, String> {
+        if cycles == 0 {
+            return Err("cycles must be at least 1".into());
+        }
+        let run = OblateBellRun::new(params)?;
+        let first = run.sample();
+        Ok(OblateJob {
+            run,
+            cycles,
+            progress: Progress {
+                series: vec![first],
+                done: Vec::new(),
+                cycle_start: first,
+                min_radius: first.margin_radius,
+                diverged: None,
+                wall_seconds: 0.0,
+            },
+        })
+    }
+
+    /// Steps of the whole job.
+    pub fn total_steps(&self) -> u64 {
+        self.cycles * self.run.steps_per_cycle()
+    }
+
+    /// Whether nothing is left to do.
+    pub fn done(&self) -> bool {
+        self.progress.diverged.is_some() || self.run.sim.steps() >= self.total_steps()
+    }
+
+    /// Advances by at most `max_steps`; returns whether the job is done.
+    pub fn advance(&mut self, max_steps: u64) -> bool {
         let start = std::time::Instant::now();
-        let mut diverged = None;
-        let mut done = Vec::new();
-        for c in 1..=cycles {
-            let first = self.sample();
-            out.clear();
-            let r = self.run(spc, every, &mut out);
-            series.extend_from_slice(&out);
-            let last = self.sample();
-            let min = out
-                .iter()
-                .map(|s| s.margin_radius)
-                .fold(first.margin_radius, f64::min);
-            done.push(BellCycle {
-                cycle: c,
-                radius: [first.margin_radius, min, last.margin_radius],
-                contraction: 1.0 - min / first.margin_radius,
-                apex: [first.apex_z, last.apex_z],
-                mean_speed: (last.apex_z - first.apex_z) * self.params.frequency,
-                tilt_change_deg: last.tilt_deg - first.tilt_deg,
-                offset_change_deg: last.offset_deg - first.offset_deg,
-            });
-            if let Err(e) = r {
-                diverged = Some(e);
+        let spc = self.run.steps_per_cycle();
+        let every = (spc / 20).max(1);
+        let mut left = max_steps;
+        while left > 0 && !self.done() {
+            if let Err(e) = self.run.sim.step() {
+                self.progress.diverged = Some(e);
+                self.close_cycle();
                 break;
             }
+            left -= 1;
+            let n = self.run.sim.steps();
+            if n.is_multiple_of(every) {
+                let s = self.run.sample();
+                self.progress.min_radius = self.progress.min_radius.min(s.margin_radius);
+                self.progress.series.push(s);
+            }
+            if n.is_multiple_of(spc) {
+                self.close_cycle();
+            }
         }
-        let max_volume_drift = series
+        self.progress.wall_seconds += start.elapsed().as_secs_f64();
+        self.done()
+    }
+
+    fn close_cycle(&mut self) {
+        let p = &mut self.progress;
+        let last = self.run.sample();
+        let first = p.cycle_start;
+        let min = p.min_radius.min(last.margin_radius);
+        p.done.push(BellCycle {
+            cycle: p.done.len() as u64 + 1,
+            radius: [first.margin_radius, min, last.margin_radius],
+            contraction: 1.0 - min / first.margin_radius,
+            apex: [first.apex_z, last.apex_z],
+            mean_speed: (last.apex_z - first.apex_z) * self.run.params.frequency,
+            tilt_change_deg: last.tilt_deg - first.tilt_deg,
+            offset_change_deg: last.offset_deg - first.offset_deg,
+        });
+        p.cycle_start = last;
+        p.min_radius = last.margin_radius;
+    }
+
+    /// The report so far.
+    pub fn report(&self) -> OblateReport {
+        let run = &self.run;
+        let p = &self.progress;
+        let max_volume_drift = p
+            .series
             .iter()
             .map(|s| (s.volume_ratio - 1.0).abs())
             .fold(0.0, f64::max);
-        let g = self.sim.grid().n();
+        let g = run.sim.grid().n();
         OblateReport {
-            params: self.params.clone(),
+            params: run.params.clone(),
             grid: [g[0], g[1], g[2]],
-            cells: self.sim.structure().mesh.cell_count(),
-            nodes: self.sim.structure().mesh.node_count(),
-            quadrature_points: self.sim.structure().quadrature_points(),
-            dt: self.sim.params().dt,
-            dt_estimate: self.estimate,
-            steps_per_cycle: spc,
-            diverged,
-            cycles: done,
+            cells: run.sim.structure().mesh.cell_count(),
+            nodes: run.sim.structure().mesh.node_count(),
+            quadrature_points: run.sim.structure().quadrature_points(),
+            dt: run.sim.params().dt,
+            dt_estimate: run.estimate,
+            steps_per_cycle: run.steps_per_cycle(),
+            diverged: p.diverged.clone(),
+            cycles: p.done.clone(),
             max_volume_drift,
-            series,
-            wall_seconds: start.elapsed().as_secs_f64(),
+            series: p.series.clone(),
+            wall_seconds: p.wall_seconds,
         }
+    }
+
+    /// Identity of the configuration a checkpoint belongs to.
+    pub fn config_id(&self) -> String {
+        use sha2::{Digest, Sha256};
+        let spec = serde_json::json!({"scene": "oblate_bell", "params": self.run.params, "cycles": self.cycles,
+            "dt": self.run.sim.params().dt});
+        Sha256::digest(spec.to_string().as_bytes())
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
+    }
+
+    /// Writes a checkpoint (simulation and measurements) atomically.
+    pub fn save_checkpoint(
+        &self,
+        path: &std::path::Path,
+    ) -> Result<(), crate::checkpoint::CheckpointError> {
+        let extra = serde_json::to_string(&self.progress).expect("progress serialises");
+        crate::checkpoint::save_with_extra(&self.run.sim, path, &self.config_id(), &extra)
+    }
+
+    /// Continues from a checkpoint of this same job.
+    pub fn resume(
+        &mut self,
+        path: &std::path::Path,
+    ) -> Result<(), crate::checkpoint::CheckpointError> {
+        let id = self.config_id();
+        let extra = crate::checkpoint::load_with_extra(&mut self.run.sim, path, &id)?;
+        self.progress = serde_json::from_str(&extra).map_err(|e| {
+            crate::checkpoint::CheckpointError::Corrupt(format!("measurements: {e}"))
+        })?;
+        Ok(())
+    }
+}
+
+impl OblateBellRun {
+    /// Runs `cycles` cycles (stopping early at a divergence) and reports.
+    pub fn run_cycles(self, cycles: u64) -> OblateReport {
+        let mut job = OblateJob {
+            cycles,
+            progress: Progress {
+                series: vec![self.sample()],
+                done: Vec::new(),
+                cycle_start: self.sample(),
+                min_radius: self.sample().margin_radius,
+                diverged: None,
+                wall_seconds: 0.0,
+            },
+            run: self,
+        };
+        while !job.advance(u64::MAX) {}
+        job.report()
     }
 }
 
