@@ -646,3 +646,72 @@ fn a_second_ctrl_c_stops_at_once_and_still_leaves_nothing_running() {
         assert_eq!((state.as_str(), n), ("succeeded", 1));
     }
 }
+
+#[test]
+fn a_3d_bell_study_runs_checkpoints_and_exports() {
+    let s = Scratch::new("bell3d");
+    let text = r#"
+[study]
+name = "bell"
+scene = "ch4"
+checkpoint_seconds = 0.5
+
+[base]
+cells_per_length = 8
+domain = [2, 2, 2.5]
+center = [1, 1, 1]
+
+[[sub]]
+name = "tension"
+mode = "swim"
+cycles = 1
+[sub.sweep]
+tension_scale = [0.05, 0.1]
+"#;
+    let f = s.file("bell.toml", text);
+    s.ok(&["submit", f.to_str().unwrap()]);
+    let bad = s.file(
+        "bad.toml",
+        &text
+            .replace("cycles = 1", "cycles = 1.5")
+            .replace("name = \"bell\"", "name = \"half\""),
+    );
+    s.ok(&["submit", bad.to_str().unwrap()]);
+    let out = s.jb(&["run", "--jobs", "2"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = s.ok(&["export", "--csv", "bell"]);
+    let mut rdr = csv::Reader::from_reader(csv.as_bytes());
+    let header = rdr.headers().unwrap().clone();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("no column {name} in {csv}"))
+    };
+    let rows: Vec<csv::StringRecord> = rdr.records().map(|r| r.unwrap()).collect();
+    assert_eq!(rows.len(), 2);
+    let contraction = |r: &csv::StringRecord| r[col("cycle1.contraction")].parse::<f64>().unwrap();
+    let weak = rows
+        .iter()
+        .find(|r| &r[col("tension_scale")] == "0.05")
+        .unwrap();
+    let strong = rows
+        .iter()
+        .find(|r| &r[col("tension_scale")] == "0.1")
+        .unwrap();
+    // More tension, more contraction.
+    assert!(contraction(strong) > contraction(weak), "{csv}");
+    // Half cycles are refused when the job starts: recorded failed with the reason.
+    let db = Db::open_read_only(&s.db()).unwrap();
+    let failed = db.jobs_of("half").unwrap();
+    assert!(failed.iter().all(|j| j.state == "failed"));
+    assert!(failed[0]
+        .reason
+        .as_deref()
+        .unwrap_or("")
+        .contains("whole cycles"));
+}

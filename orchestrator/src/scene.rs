@@ -5,21 +5,42 @@
 //! JSON specification onto a solver run and its report onto named scalar metrics.
 
 use serde_json::{Map, Value};
+use solver::scenes::oblate_bell::{OblateBell, OblateJob};
 use solver::scenes::overrides::{self, OverrideError};
 use solver::scenes::prolate_bell::{BellRun, Mode, ProlateBell, RunOutcome};
 use std::path::Path;
 
 /// The scenes, with a one-line description each.
-pub const SCENES: &[(&str, &str)] = &[(
-    "ch3",
-    "2D prolate bell of springs and beams (seed ch. 3); modes free-vibration, driven",
-)];
+pub const SCENES: &[(&str, &str)] = &[
+    (
+        "ch3",
+        "2D prolate bell of springs and beams (seed ch. 3); modes free-vibration, driven",
+    ),
+    (
+        "ch4",
+        "3D oblate IBFE bell, uniform tension (seed ch. 4, Table 4.1); mode swim",
+    ),
+    (
+        "ch5",
+        "the ch. 4 bell, Re set by viscosity (seed ch. 5); mode swim",
+    ),
+    (
+        "ch6",
+        "3D oblate IBFE bell turning on a tension wave (seed ch. 6, Table 6.1); mode turn",
+    ),
+];
 
 /// A scene by name.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Scene {
     /// The seed's ch. 3 prolate bell.
     Ch3,
+    /// The ch. 4 oblate bell (uniform tension).
+    Ch4,
+    /// The ch. 5 oblate bell (the ch. 4 bell; studies vary Re).
+    Ch5,
+    /// The ch. 6 turning bell.
+    Ch6,
 }
 
 /// Why a scene could not be used.
@@ -88,11 +109,12 @@ pub struct JobResult {
 
 /// A job of a scene that advances in pieces.
 pub struct SceneRun {
-    inner: Ch3Run,
+    inner: Inner,
 }
 
-struct Ch3Run {
-    run: BellRun,
+enum Inner {
+    Ch3(Box<BellRun>),
+    Oblate(Box<OblateJob>),
 }
 
 impl Scene {
@@ -100,6 +122,9 @@ impl Scene {
     pub fn by_name(name: &str) -> Result<Scene, SceneError> {
         match name {
             "ch3" => Ok(Scene::Ch3),
+            "ch4" => Ok(Scene::Ch4),
+            "ch5" => Ok(Scene::Ch5),
+            "ch6" => Ok(Scene::Ch6),
             other => Err(SceneError::UnknownScene(other.to_string())),
         }
     }
@@ -108,6 +133,9 @@ impl Scene {
     pub fn name(self) -> &'static str {
         match self {
             Scene::Ch3 => "ch3",
+            Scene::Ch4 => "ch4",
+            Scene::Ch5 => "ch5",
+            Scene::Ch6 => "ch6",
         }
     }
 
@@ -115,6 +143,8 @@ impl Scene {
     pub fn modes(self) -> &'static [&'static str] {
         match self {
             Scene::Ch3 => &["free-vibration", "driven"],
+            Scene::Ch4 | Scene::Ch5 => &["swim"],
+            Scene::Ch6 => &["turn"],
         }
     }
 
@@ -122,6 +152,7 @@ impl Scene {
     pub fn keys(self) -> Vec<String> {
         match self {
             Scene::Ch3 => overrides::keys(&ProlateBell::default()),
+            _ => overrides::keys(&self.oblate_base()),
         }
     }
 
@@ -141,6 +172,17 @@ impl Scene {
     /// the overrides, goes into a job's identity, so `f = 1` and `f = 1.0` are one job.
     pub fn resolve(self, sets: &[(String, Value)]) -> Result<Value, SceneError> {
         match self {
+            Scene::Ch4 | Scene::Ch5 | Scene::Ch6 => {
+                let p: OblateBell =
+                    overrides::apply(&self.oblate_base(), sets).map_err(SceneError::Param)?;
+                p.validate().map_err(|(key, reason)| {
+                    SceneError::Param(OverrideError::Invalid {
+                        key: key.to_string(),
+                        reason,
+                    })
+                })?;
+                Ok(serde_json::to_value(&p).expect("parameters serialise"))
+            }
             Scene::Ch3 => {
                 let p: ProlateBell =
                     overrides::apply(&ProlateBell::default(), sets).map_err(SceneError::Param)?;
@@ -166,6 +208,13 @@ impl Scene {
                     | "vibration.half_period_frequency"
                     | "vibration.amplitude_ratio"
             ),
+            (Scene::Ch4 | Scene::Ch5 | Scene::Ch6, _) => {
+                name == "max_volume_drift"
+                    || name
+                        .strip_prefix("cycle")
+                        .and_then(|r| r.split_once('.'))
+                        .is_some_and(|(n, _)| n.parse::<u32>().is_ok())
+            }
             (Scene::Ch3, "driven") => {
                 name.starts_with("window.")
                     || name
@@ -205,6 +254,26 @@ impl Scene {
                 }
                 Err(_) => 0.0,
             },
+            _ => {
+                // 84 ms/step at 32 x 32 x 40 with 11 532 cells (h = L/16): about half
+                // fluid, half structure; both scale with their counts.
+                let Ok(p) = serde_json::from_value::<OblateBell>(params.clone()) else {
+                    return 0.0;
+                };
+                let n = p.cells_per_length as f64;
+                let cells_grid: f64 = p.domain.iter().map(|l| l * n).product();
+                let per_step = 0.042 * cells_grid / 40960.0 + 0.042 * (n / 16.0).powi(2);
+                // Steps per cycle scale as 1/h (the structure binds), 257 at L/16.
+                per_step * 257.0 * (n / 16.0) * cycles / p.dt_fraction
+            }
+        }
+    }
+
+    /// The base parameter set of an oblate-bell scene.
+    fn oblate_base(self) -> OblateBell {
+        match self {
+            Scene::Ch6 => OblateBell::turning(),
+            _ => OblateBell::default(),
         }
     }
 
@@ -212,10 +281,22 @@ impl Scene {
     pub fn start(self, params: &Value, mode: &str, cycles: f64) -> Result<SceneRun, SceneError> {
         match self {
             Scene::Ch3 => Ok(SceneRun {
-                inner: Ch3Run {
-                    run: ch3_setup(params, mode, cycles)?,
-                },
+                inner: Inner::Ch3(Box::new(ch3_setup(params, mode, cycles)?)),
             }),
+            _ => {
+                self.check_mode(mode)?;
+                let p: OblateBell = serde_json::from_value(params.clone())
+                    .map_err(|e| SceneError::Invalid(format!("parameters: {e}")))?;
+                if cycles.fract() != 0.0 || cycles < 1.0 {
+                    return Err(SceneError::Invalid(format!(
+                        "the bell runs whole cycles, not {cycles}"
+                    )));
+                }
+                let job = OblateJob::new(&p, cycles as u64).map_err(SceneError::Invalid)?;
+                Ok(SceneRun {
+                    inner: Inner::Oblate(Box::new(job)),
+                })
+            }
         }
     }
 }
@@ -230,43 +311,84 @@ fn ch3_setup(params: &Value, mode: &str, cycles: f64) -> Result<BellRun, SceneEr
 impl SceneRun {
     /// Advances by about `steps` steps.
     pub fn advance(&mut self, steps: u64) -> Progress {
-        let r = &mut self.inner.run;
-        if r.advance(steps) {
+        let done = match &mut self.inner {
+            Inner::Ch3(r) => r.advance(steps),
+            Inner::Oblate(j) => j.advance(steps),
+        };
+        if done {
             Progress::Done
         } else {
-            Progress::Running(r.sim.steps() as f64 / r.derived().steps.max(1) as f64)
+            let (n, total) = self.steps();
+            Progress::Running(n as f64 / total.max(1) as f64)
         }
     }
 
     /// A good piece size: about a tenth of a cycle.
     pub fn chunk(&self) -> u64 {
-        (self.inner.run.derived().steps_per_cycle / 10).max(1)
+        match &self.inner {
+            Inner::Ch3(r) => (r.derived().steps_per_cycle / 10).max(1),
+            Inner::Oblate(j) => (j.run.steps_per_cycle() / 10).max(1),
+        }
     }
 
     /// Steps taken and in all.
     pub fn steps(&self) -> (u64, u64) {
-        let r = &self.inner.run;
-        (r.sim.steps(), r.derived().steps)
+        match &self.inner {
+            Inner::Ch3(r) => (r.sim.steps(), r.derived().steps),
+            Inner::Oblate(j) => (j.run.sim.steps(), j.total_steps()),
+        }
     }
 
     /// Writes a checkpoint (atomically: temporary file and rename).
     pub fn save(&self, path: &Path) -> Result<(), String> {
-        self.inner
-            .run
-            .save_checkpoint(path)
-            .map_err(|e| e.to_string())
+        match &self.inner {
+            Inner::Ch3(r) => r.save_checkpoint(path),
+            Inner::Oblate(j) => j.save_checkpoint(path),
+        }
+        .map_err(|e| e.to_string())
     }
 
     /// Continues from a checkpoint of the same configuration.
     pub fn resume(&mut self, path: &Path) -> Result<(), String> {
-        self.inner.run.resume(path).map_err(|e| e.to_string())
+        match &mut self.inner {
+            Inner::Ch3(r) => r.resume(path),
+            Inner::Oblate(j) => j.resume(path),
+        }
+        .map_err(|e| e.to_string())
     }
 
     /// The time series so far, as CSV text.
     pub fn series_csv(&self) -> String {
-        let mut text = solver::scenes::prolate_bell::SERIES_COLUMNS.join(",");
+        let (columns, rows): (Vec<String>, Vec<Vec<f64>>) = match &self.inner {
+            Inner::Ch3(r) => (
+                solver::scenes::prolate_bell::SERIES_COLUMNS
+                    .iter()
+                    .map(|s| s.to_string())
+                    .collect(),
+                r.probe.series.iter().map(|row| row.to_vec()).collect(),
+            ),
+            Inner::Oblate(j) => (
+                OBLATE_COLUMNS.iter().map(|s| s.to_string()).collect(),
+                j.report()
+                    .series
+                    .iter()
+                    .map(|s| {
+                        vec![
+                            s.t,
+                            s.margin_radius,
+                            s.apex_z,
+                            s.volume_ratio,
+                            s.margin_tension,
+                            s.tilt_deg,
+                            s.offset_deg,
+                        ]
+                    })
+                    .collect(),
+            ),
+        };
+        let mut text = columns.join(",");
         text.push('\n');
-        for row in &self.inner.run.probe.series {
+        for row in rows {
             let line: Vec<String> = row.iter().map(|v| format!("{v:e}")).collect();
             text.push_str(&line.join(","));
             text.push('\n');
@@ -276,7 +398,69 @@ impl SceneRun {
 
     /// The result of the finished run.
     pub fn result(&self) -> JobResult {
-        let report = self.inner.run.report();
+        match &self.inner {
+            Inner::Ch3(r) => ch3_result(r),
+            Inner::Oblate(j) => oblate_result(j),
+        }
+    }
+}
+
+/// Columns of a bell job's `series.csv`.
+const OBLATE_COLUMNS: [&str; 7] = [
+    "t",
+    "margin_radius",
+    "apex_z",
+    "volume_ratio",
+    "margin_tension",
+    "tilt_deg",
+    "offset_deg",
+];
+
+fn oblate_result(j: &OblateJob) -> JobResult {
+    let mut report = j.report();
+    report.series.clear();
+    let value = serde_json::to_value(&report).expect("report serialises");
+    let (outcome, reason, diverged_at) = match &report.diverged {
+        None => ("succeeded".to_string(), None, None),
+        Some(d) => (
+            "diverged".to_string(),
+            Some(d.reason.to_string()),
+            Some(d.time),
+        ),
+    };
+    let mut metrics = Vec::new();
+    if let Some(Value::Array(cycles)) = value.get("cycles") {
+        for c in cycles {
+            let n = c.get("cycle").and_then(Value::as_u64).unwrap_or(0);
+            flatten(&format!("cycle{n}"), c, &mut metrics);
+        }
+    }
+    metrics.retain(|(k, _)| !k.ends_with(".cycle"));
+    metrics.push(("max_volume_drift".into(), report.max_volume_drift));
+    metrics.push(("dt".into(), report.dt));
+    let steps = j.run.sim.steps() as f64;
+    let cost = vec![
+        ("steps".to_string(), steps),
+        ("wall_seconds".to_string(), report.wall_seconds),
+        (
+            "ms_per_step".to_string(),
+            1e3 * report.wall_seconds / steps.max(1.0),
+        ),
+    ];
+    JobResult {
+        outcome,
+        reason,
+        diverged_at,
+        metrics,
+        cost,
+        report: value,
+        series_columns: OBLATE_COLUMNS.iter().map(|s| s.to_string()).collect(),
+    }
+}
+
+fn ch3_result(run: &BellRun) -> JobResult {
+    {
+        let report = run.report();
         let value = serde_json::to_value(&report).expect("report serialises");
         let (outcome, reason, diverged_at) = match &report.outcome {
             RunOutcome::Completed => ("succeeded".to_string(), None, None),
