@@ -173,27 +173,9 @@ impl Scene {
     pub fn resolve(self, sets: &[(String, Value)]) -> Result<Value, SceneError> {
         match self {
             Scene::Ch4 | Scene::Ch5 | Scene::Ch6 => {
-                let p: OblateBell =
-                    overrides::apply(&self.oblate_base(), sets).map_err(SceneError::Param)?;
-                p.validate().map_err(|(key, reason)| {
-                    SceneError::Param(OverrideError::Invalid {
-                        key: key.to_string(),
-                        reason,
-                    })
-                })?;
-                Ok(serde_json::to_value(&p).expect("parameters serialise"))
+                checked(&self.oblate_base(), sets, OblateBell::validate)
             }
-            Scene::Ch3 => {
-                let p: ProlateBell =
-                    overrides::apply(&ProlateBell::default(), sets).map_err(SceneError::Param)?;
-                p.validate().map_err(|(key, reason)| {
-                    SceneError::Param(OverrideError::Invalid {
-                        key: key.to_string(),
-                        reason,
-                    })
-                })?;
-                Ok(serde_json::to_value(&p).expect("parameters serialise"))
-            }
+            Scene::Ch3 => checked(&ProlateBell::default(), sets, ProlateBell::validate),
         }
     }
 
@@ -299,6 +281,22 @@ impl Scene {
             }
         }
     }
+}
+
+/// `base` with `sets` applied and validated, as JSON.
+fn checked<T: serde::Serialize + serde::de::DeserializeOwned>(
+    base: &T,
+    sets: &[(String, Value)],
+    validate: impl Fn(&T) -> Result<(), (&'static str, String)>,
+) -> Result<Value, SceneError> {
+    let p: T = overrides::apply(base, sets).map_err(SceneError::Param)?;
+    validate(&p).map_err(|(key, reason)| {
+        SceneError::Param(OverrideError::Invalid {
+            key: key.to_string(),
+            reason,
+        })
+    })?;
+    Ok(serde_json::to_value(&p).expect("parameters serialise"))
 }
 
 fn ch3_setup(params: &Value, mode: &str, cycles: f64) -> Result<BellRun, SceneError> {
