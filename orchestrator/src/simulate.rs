@@ -1,7 +1,7 @@
 //! `jellybatch simulate SCENE`: one job of a scene, its report printed as JSON.
 
 use solver::scenes::oblate_bell::{OblateBell, OblateBellRun};
-use solver::scenes::overrides::parse_assignment;
+use solver::scenes::overrides::{parse_assignment, OverrideError};
 use solver::scenes::prolate_bell::{BellRun, Mode, ProlateBell, RunOutcome, SERIES_COLUMNS};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -52,26 +52,13 @@ pub fn run(args: SimulateArgs) -> ExitCode {
 }
 
 fn ch3(args: SimulateArgs) -> ExitCode {
-    let base = ProlateBell::default();
-    if args.list {
-        let value = serde_json::to_value(&base).expect("parameters serialise");
-        println!("{}", serde_json::to_string_pretty(&value).unwrap());
-        return ExitCode::SUCCESS;
-    }
+    let params = match parameters(&args, &ProlateBell::default(), ProlateBell::with_overrides) {
+        Ok(p) => p,
+        Err(code) => return code,
+    };
     let mode: Mode = match args.mode.parse() {
         Ok(m) => m,
         Err(e) => return usage(&format!("--mode: {e}")),
-    };
-    let mut sets = Vec::new();
-    for s in &args.sets {
-        match parse_assignment(s) {
-            Ok(kv) => sets.push(kv),
-            Err(e) => return usage(&format!("--set: {e}")),
-        }
-    }
-    let params = match base.with_overrides(&sets) {
-        Ok(p) => p,
-        Err(e) => return usage(&format!("--set: {e}")),
     };
     let cycles = args.cycles.unwrap_or(match mode {
         Mode::FreeVibration => 3.0,
@@ -130,27 +117,40 @@ fn write_series(path: &std::path::Path, rows: &[[f64; 9]]) -> std::io::Result<()
     solver::checkpoint::write_atomically(path, text.as_bytes())
 }
 
+/// The scene's parameters with `--set` applied; `--list-params` (printing the defaults)
+/// and bad input end the command with the returned code.
+fn parameters<T: serde::Serialize>(
+    args: &SimulateArgs,
+    base: &T,
+    apply: impl Fn(&T, &[(String, String)]) -> Result<T, OverrideError>,
+) -> Result<T, ExitCode> {
+    if args.list {
+        let value = serde_json::to_value(base).expect("parameters serialise");
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&value).expect("JSON prints")
+        );
+        return Err(ExitCode::SUCCESS);
+    }
+    let mut sets = Vec::new();
+    for s in &args.sets {
+        match parse_assignment(s) {
+            Ok(kv) => sets.push(kv),
+            Err(e) => return Err(usage(&format!("--set: {e}"))),
+        }
+    }
+    apply(base, &sets).map_err(|e| usage(&format!("--set: {e}")))
+}
+
 fn usage(msg: &str) -> ExitCode {
     eprintln!("jellybatch simulate: {msg}");
     ExitCode::from(2)
 }
 
 fn oblate(args: SimulateArgs, base: OblateBell) -> ExitCode {
-    if args.list {
-        let value = serde_json::to_value(&base).expect("parameters serialise");
-        println!("{}", serde_json::to_string_pretty(&value).unwrap());
-        return ExitCode::SUCCESS;
-    }
-    let mut sets = Vec::new();
-    for s in &args.sets {
-        match parse_assignment(s) {
-            Ok(kv) => sets.push(kv),
-            Err(e) => return usage(&format!("--set: {e}")),
-        }
-    }
-    let params = match base.with_overrides(&sets) {
+    let params = match parameters(&args, &base, OblateBell::with_overrides) {
         Ok(p) => p,
-        Err(e) => return usage(&format!("--set: {e}")),
+        Err(code) => return code,
     };
     let cycles = args.cycles.unwrap_or(2.0);
     if !(cycles >= 1.0 && cycles.fract() == 0.0) {

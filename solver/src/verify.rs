@@ -593,22 +593,7 @@ pub fn membrane_pressure(n: usize) -> Vec<Check> {
         return vec![Check::at_most(&format!("run diverged: {e}"), 1.0, 0.0)];
     }
     let p = sim.fluid().pressure().expect("pressure enabled");
-    let (mut sin, mut nin, mut sout, mut nout) = (0.0, 0, 0.0, 0);
-    for j in 0..n {
-        for i in 0..n {
-            let x = grid.position(None, i, j, 0);
-            let d = ((x[0] - 0.5).powi(2) + (x[1] - 0.5).powi(2)).sqrt();
-            let v = p[grid.index(i, j, 0)];
-            if d < 0.6 * r {
-                sin += v;
-                nin += 1;
-            } else if d > 1.6 * r {
-                sout += v;
-                nout += 1;
-            }
-        }
-    }
-    let (p_in, p_out) = (sin / nin as f64, sout / nout as f64);
+    let (p_in, p_out) = pressure_plateaus(&grid, p, 0.6 * r, 1.6 * r);
     let jump = k / r;
     let area = PI * r * r;
     let mean = p.iter().sum::<f64>() / p.len() as f64;
@@ -625,6 +610,28 @@ pub fn membrane_pressure(n: usize) -> Vec<Check> {
         Check::within("p_out / (-pi R^2 K/R)", p_out / (-area * jump), 0.98, 1.02).reference(1.0),
         Check::at_most("spurious max |u| / (K / mu)", speed / (k / 0.1), 1e-3),
     ]
+}
+
+/// Mean cell pressure of a 2D unit box closer than `inside` to its centre, and farther
+/// than `outside` from it.
+pub(crate) fn pressure_plateaus(grid: &Grid, p: &[f64], inside: f64, outside: f64) -> (f64, f64) {
+    let [nx, ny, _] = grid.n();
+    let (mut sin, mut nin, mut sout, mut nout) = (0.0, 0, 0.0, 0);
+    for j in 0..ny {
+        for i in 0..nx {
+            let x = grid.position(None, i, j, 0);
+            let d = ((x[0] - 0.5).powi(2) + (x[1] - 0.5).powi(2)).sqrt();
+            let v = p[grid.index(i, j, 0)];
+            if d < inside {
+                sin += v;
+                nin += 1;
+            } else if d > outside {
+                sout += v;
+                nout += 1;
+            }
+        }
+    }
+    (sin / nin as f64, sout / nout as f64)
 }
 
 fn lcg(seed: u64) -> impl FnMut() -> f64 {

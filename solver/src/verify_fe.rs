@@ -396,24 +396,10 @@ pub fn thick_shell(ns: &[usize], steps: u64) -> Vec<Check> {
             return checks;
         }
         let p = sim.fluid().pressure().expect("pressure enabled");
-        let (mut sin, mut nin, mut sout, mut nout) = (0.0, 0, 0.0, 0);
-        for j in 0..n {
-            for i in 0..n {
-                let x = grid.position(None, i, j, 0);
-                let d = ((x[0] - 0.5).powi(2) + (x[1] - 0.5).powi(2)).sqrt();
-                let v = p[grid.index(i, j, 0)];
-                // The spurious grid-scale flow, times μ = 1, bends p over a few cells on
-                // both sides of the ring: sample the centre and the box corners.
-                if d < 0.25 * r {
-                    sin += v;
-                    nin += 1;
-                } else if d > 0.6 {
-                    sout += v;
-                    nout += 1;
-                }
-            }
-        }
-        let jump = sin / nin as f64 - sout / nout as f64;
+        // The spurious grid-scale flow, times μ = 1, bends p over a few cells on both
+        // sides of the ring: sample the centre and the box corners.
+        let (p_in, p_out) = crate::verify::pressure_plateaus(&grid, p, 0.25 * r, 0.6);
+        let jump = p_in - p_out;
         let s = sim.fluid().max_speed();
         let speed = s[0].max(s[1]);
         speeds.push(speed);
