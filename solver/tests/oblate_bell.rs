@@ -20,6 +20,21 @@ fn reference_bell_contracts_recovers_and_swims_with_its_volume_kept() {
         // …and a recovery by the end of the cycle.
         assert!(c.radius[2] > 0.9 * c.radius[0], "{c:?}");
     }
+    // Work, cost of transport and Strouhal number (eqs. 5.2.2–5.2.4): the margin moves
+    // against the tension, the bell advances, and St lands in the range swimmers use
+    // (0.2–0.4 for peak efficiency; a coarse-grid bell a few times above is plausible).
+    let peak_tension = r.series.iter().map(|s| s.margin_tension).fold(0.0, f64::max);
+    for c in &r.cycles {
+        let path = 2.0 * c.radial_excursion;
+        assert!(c.work > 0.2 * peak_tension * path, "{c:?}");
+        assert!(c.work < 1.5 * peak_tension * path, "{c:?}");
+    }
+    let second = &r.cycles[1];
+    let cot = second.cot.expect("the bell advanced");
+    let advanced = second.apex[1] - second.apex[0];
+    assert!((cot - second.work / advanced).abs() < 1e-12 * cot);
+    let st = second.strouhal.expect("the bell advanced");
+    assert!((0.1..5.0).contains(&st), "St {st}");
     let advance = r.cycles[1].apex[1] - r.cycles[0].apex[0];
     assert!(advance > 0.05, "apex moved {advance}");
     assert!(

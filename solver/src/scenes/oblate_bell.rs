@@ -278,7 +278,9 @@ pub struct OblateBellRun {
     /// The stable-step estimate.
     pub estimate: DtEstimate,
     reference_volume: f64,
-    beta: Vec<f64>,
+    /// Margin cells (reference height above the tip below `d`), their azimuth ϑ and their
+    /// weight `β · volume / margin volume`, for the margin-mean tension of eq. 5.2.2.
+    margin_cells: Vec<(f64, f64)>,
 }
 
 impl OblateBellRun {
@@ -295,6 +297,8 @@ impl OblateBellRun {
         let mut fibres = Vec::with_capacity(cells);
         let mut beta = Vec::with_capacity(cells);
         let mut vartheta = Vec::with_capacity(cells);
+        let mut margin_cell = Vec::with_capacity(cells);
+        let mesh_volume: Vec<f64> = (0..cells).map(|c| mesh.volume(c)).collect();
         for c in 0..cells {
             let v = mesh.cell(c);
             let centroid: [f64; 3] = std::array::from_fn(|i| {
@@ -307,6 +311,7 @@ impl OblateBellRun {
             fibres.push([-centroid[1] / r, centroid[0] / r, 0.0]);
             beta.push(p.beta(centroid[2] - tip));
             vartheta.push((centroid[0] / r).clamp(-1.0, 1.0).acos());
+            margin_cell.push(centroid[2] - tip < p.shape.d);
         }
         let passive = NeoHookean {
             eta,
@@ -314,13 +319,14 @@ impl OblateBellRun {
         };
         let q = p.clone();
         let b = beta.clone();
+        let theta = vartheta.clone();
         let active = ActiveTension {
             fibres,
             tension: Box::new(move |c, t| {
                 if b[c] == 0.0 {
                     0.0
                 } else {
-                    q.tension() * b[c] * q.alpha(t, vartheta[c])
+                    q.tension() * b[c] * q.alpha(t, theta[c])
                 }
             }),
             max_tension: p.tension(),
@@ -355,6 +361,14 @@ impl OblateBellRun {
             tip_node(1.0).ok_or("no margin tip at +x")?,
             tip_node(-1.0).ok_or("no margin tip at -x")?,
         ];
+        let margin_volume: f64 = (0..cells)
+            .filter(|&c| margin_cell[c])
+            .map(|c| mesh_volume[c])
+            .sum();
+        let margin_cells = (0..cells)
+            .filter(|&c| margin_cell[c] && beta[c] > 0.0)
+            .map(|c| (vartheta[c], beta[c] * mesh_volume[c] / margin_volume))
+            .collect();
         let reference_volume = body.volume(&x0);
         let mut sim = Simulation::new(
             &grid,
@@ -383,7 +397,7 @@ impl OblateBellRun {
             params: p.clone(),
             estimate,
             reference_volume,
-            beta,
+            margin_cells,
         })
     }
 
@@ -392,27 +406,59 @@ impl OblateBellRun {
         (1.0 / (self.params.frequency * self.sim.params().dt)).round() as u64
     }
 
-    /// The bell's state now.
-    pub fn sample(&self) -> BellSample {
+    /// The bell axis `(x, y)`: the centroid of the nodes.
+    fn axis(&self) -> [f64; 2] {
         let x = self.sim.positions();
         let n = x.len() as f64;
-        let axis = [
+        [
             x.iter().map(|p| p[0]).sum::<f64>() / n,
             x.iter().map(|p| p[1]).sum::<f64>() / n,
-        ];
+        ]
+    }
+
+    /// Mean distance of the margin nodes from the axis.
+    fn margin_radius(&self, axis: [f64; 2]) -> f64 {
+        let x = self.sim.positions();
         let m = &self.nodes.margin;
-        let radius = m
-            .iter()
+        m.iter()
             .map(|&k| {
                 let p = x[k as usize];
                 ((p[0] - axis[0]).powi(2) + (p[1] - axis[1]).powi(2)).sqrt()
             })
             .sum::<f64>()
-            / m.len().max(1) as f64;
+            / m.len().max(1) as f64
+    }
+
+    /// Active tension averaged over the margin's volume (eq. 5.2.2's `T_i`).
+    pub fn margin_tension(&self, t: f64) -> f64 {
+        let p = &self.params;
+        if p.wave_travel == 0.0 {
+            let w: f64 = self.margin_cells.iter().map(|&(_, w)| w).sum();
+            return p.tension() * p.alpha(t, 0.0) * w;
+        }
+        p.tension()
+            * self
+                .margin_cells
+                .iter()
+                .map(|&(theta, w)| w * p.alpha(t, theta))
+                .sum::<f64>()
+    }
+
+    /// What the per-step work and cost of transport need: time, margin radius, apex height.
+    fn stroke_state(&self) -> [f64; 3] {
+        let radius = self.margin_radius(self.axis());
+        let apex = self.sim.positions()[self.nodes.apex as usize][2];
+        [self.sim.time(), radius, apex]
+    }
+
+    /// The bell's state now.
+    pub fn sample(&self) -> BellSample {
+        let x = self.sim.positions();
+        let axis = self.axis();
+        let m = &self.nodes.margin;
+        let radius = self.margin_radius(axis);
         let t = self.sim.time();
-        let tension = self.params.tension()
-            * self.params.alpha(t, 0.0)
-            * self.beta.iter().cloned().fold(0.0, f64::max);
+        let tension = self.margin_tension(t);
         let mz = m.iter().map(|&k| x[k as usize][2]).sum::<f64>() / m.len().max(1) as f64;
         let apex = x[self.nodes.apex as usize];
         let tilt_deg = (apex[0] - axis[0]).atan2(apex[2] - mz).to_degrees();
@@ -461,6 +507,17 @@ pub struct BellCycle {
     pub tilt_change_deg: f64,
     /// Change of the margin-tip offset angle over the cycle, degrees.
     pub offset_change_deg: f64,
+    /// Largest radial displacement of the margin, `max R − min R` over the cycle
+    /// (eq. 5.2.4's `D_max^rad`).
+    pub radial_excursion: f64,
+    /// Work of the cycle, `Σ_i |ΔR_i| T_i` over its steps (eq. 5.2.3 summed, not averaged
+    /// per step, so that it does not depend on dt; model notes).
+    pub work: f64,
+    /// Cost of transport, the cycle's work per unit distance the apex advanced
+    /// (eq. 5.2.2 as a ratio of sums; absent when the apex did not move).
+    pub cot: Option<f64>,
+    /// Strouhal number `f D_max^rad / U_avg` (eq. 5.2.4; absent unless the bell advanced).
+    pub strouhal: Option<f64>,
 }
 
 /// What one bell job reports.
@@ -503,8 +560,31 @@ struct Progress {
     done: Vec<BellCycle>,
     cycle_start: BellSample,
     min_radius: f64,
+    /// Largest margin radius of the open cycle.
+    max_radius: f64,
+    /// Work of the open cycle so far.
+    work: f64,
+    /// `[t, margin radius, apex z]` after the last step.
+    last: [f64; 3],
     diverged: Option<Diverged>,
     wall_seconds: f64,
+}
+
+impl Progress {
+    fn start(run: &OblateBellRun) -> Self {
+        let first = run.sample();
+        Progress {
+            series: vec![first],
+            done: Vec::new(),
+            cycle_start: first,
+            min_radius: first.margin_radius,
+            max_radius: first.margin_radius,
+            work: 0.0,
+            last: run.stroke_state(),
+            diverged: None,
+            wall_seconds: 0.0,
+        }
+    }
 }
 
 /// A bell job of a fixed number of cycles that advances in pieces.
@@ -522,18 +602,11 @@ impl OblateJob {
             return Err("cycles must be at least 1".into());
         }
         let run = OblateBellRun::new(params)?;
-        let first = run.sample();
+        let progress = Progress::start(&run);
         Ok(OblateJob {
             run,
             cycles,
-            progress: Progress {
-                series: vec![first],
-                done: Vec::new(),
-                cycle_start: first,
-                min_radius: first.margin_radius,
-                diverged: None,
-                wall_seconds: 0.0,
-            },
+            progress,
         })
     }
 
@@ -560,11 +633,15 @@ impl OblateJob {
                 break;
             }
             left -= 1;
+            let now = self.run.stroke_state();
+            let p = &mut self.progress;
+            p.work += (now[1] - p.last[1]).abs() * self.run.margin_tension(now[0]);
+            p.min_radius = p.min_radius.min(now[1]);
+            p.max_radius = p.max_radius.max(now[1]);
+            p.last = now;
             let n = self.run.sim.steps();
             if n.is_multiple_of(every) {
-                let s = self.run.sample();
-                self.progress.min_radius = self.progress.min_radius.min(s.margin_radius);
-                self.progress.series.push(s);
+                self.progress.series.push(self.run.sample());
             }
             if n.is_multiple_of(spc) {
                 self.close_cycle();
@@ -579,17 +656,27 @@ impl OblateJob {
         let last = self.run.sample();
         let first = p.cycle_start;
         let min = p.min_radius.min(last.margin_radius);
+        let f = self.run.params.frequency;
+        let advance = last.apex_z - first.apex_z;
+        let mean_speed = advance * f;
+        let radial_excursion = p.max_radius.max(last.margin_radius) - min;
         p.done.push(BellCycle {
             cycle: p.done.len() as u64 + 1,
             radius: [first.margin_radius, min, last.margin_radius],
             contraction: 1.0 - min / first.margin_radius,
             apex: [first.apex_z, last.apex_z],
-            mean_speed: (last.apex_z - first.apex_z) * self.run.params.frequency,
+            mean_speed,
             tilt_change_deg: last.tilt_deg - first.tilt_deg,
             offset_change_deg: last.offset_deg - first.offset_deg,
+            radial_excursion,
+            work: p.work,
+            cot: (advance.abs() > 1e-12).then(|| p.work / advance.abs()),
+            strouhal: (mean_speed > 0.0).then(|| f * radial_excursion / mean_speed),
         });
         p.cycle_start = last;
         p.min_radius = last.margin_radius;
+        p.max_radius = last.margin_radius;
+        p.work = 0.0;
     }
 
     /// The report so far.
@@ -658,14 +745,7 @@ impl OblateBellRun {
     pub fn run_cycles(self, cycles: u64) -> OblateReport {
         let mut job = OblateJob {
             cycles,
-            progress: Progress {
-                series: vec![self.sample()],
-                done: Vec::new(),
-                cycle_start: self.sample(),
-                min_radius: self.sample().margin_radius,
-                diverged: None,
-                wall_seconds: 0.0,
-            },
+            progress: Progress::start(&self),
             run: self,
         };
         while !job.advance(u64::MAX) {}
