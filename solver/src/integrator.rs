@@ -51,6 +51,9 @@ pub struct Simulation<S: Immersed<D>, const D: usize> {
     x_half: Vec<[f64; D]>,
     vel: Vec<[f64; D]>,
     vel_half: Vec<[f64; D]>,
+    /// `(u^n + u^{n+1}) / 2` during a step: interpolation is linear, so one interpolation
+    /// of the mean field replaces two of the fields.
+    u_mean: Vec<Vec<f64>>,
     time: f64,
     step: u64,
 }
@@ -79,6 +82,7 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
             x: x0,
             vel: vec![[0.0; D]; n],
             vel_half: vec![[0.0; D]; n],
+            u_mean: grid.zeros_vector(),
             time: 0.0,
             step: 0,
         };
@@ -99,6 +103,12 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
     /// The structure.
     pub fn structure(&self) -> &S {
         &self.structure
+    }
+
+    /// The structure, mutably: for measurements that drive its parts one at a time (the
+    /// benchmarks); changing it between steps changes the run.
+    pub fn structure_mut(&mut self) -> &mut S {
+        &mut self.structure
     }
 
     /// Node positions `X^n`.
@@ -174,22 +184,20 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
             &self.x_half,
             self.fluid.force_mut(),
         );
-        self.structure.interpolate_velocity(
-            &grid,
-            self.fluid.velocity(),
-            &self.x_half,
-            &mut self.vel_half,
-        );
+        for (m, u) in self.u_mean.iter_mut().zip(self.fluid.velocity()) {
+            m.copy_from_slice(u);
+        }
         self.fluid.step(dt);
-        self.structure.interpolate_velocity(
-            &grid,
-            self.fluid.velocity(),
-            &self.x_half,
-            &mut self.vel,
-        );
-        for ((x, a), b) in self.x.iter_mut().zip(&self.vel_half).zip(&self.vel) {
+        for (m, u) in self.u_mean.iter_mut().zip(self.fluid.velocity()) {
+            for (a, b) in m.iter_mut().zip(u) {
+                *a = 0.5 * (*a + b);
+            }
+        }
+        self.structure
+            .interpolate_velocity(&grid, &self.u_mean, &self.x_half, &mut self.vel_half);
+        for (x, v) in self.x.iter_mut().zip(&self.vel_half) {
             for d in 0..D {
-                x[d] += dt * 0.5 * (a[d] + b[d]);
+                x[d] += dt * v[d];
             }
         }
         self.refresh_node_velocity();

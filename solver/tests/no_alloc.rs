@@ -1,8 +1,9 @@
 //! A time step allocates nothing: fluid, spreading, interpolation, forces and guard all
-//! work in buffers made at construction.
+//! work in buffers made at construction (IBFE: after the first steps size them).
 
 use solver::fiber::{CurveSpec, FiberModel, PairForce, Waveform};
 use solver::integrator::{Simulation, StepParams};
+use solver::scenes::oblate_bell::{OblateBell, OblateBellRun};
 use solver::verify::ellipse_markers;
 use solver::{FluidParams, FluidSolver, Grid};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -74,6 +75,25 @@ fn steps_do_not_allocate() {
         fluid3.step(1e-3);
     }
     let fluid_allocs = ALLOCS.load(Ordering::Relaxed) - before;
+
+    // The IBFE bell: nodal forces, point placement, spreading, interpolation, active
+    // tension and the element check all reuse their buffers once the point count settles.
+    let p = OblateBell {
+        cells_per_length: 8,
+        domain: [2.0, 2.0, 2.0],
+        center: [1.0, 1.0, 1.0],
+        ..Default::default()
+    };
+    let mut bell = OblateBellRun::new(&p).unwrap();
+    for _ in 0..3 {
+        bell.sim.step().unwrap();
+    }
+    let before = ALLOCS.load(Ordering::Relaxed);
+    for _ in 0..10 {
+        bell.sim.step().unwrap();
+    }
+    let fe_allocs = ALLOCS.load(Ordering::Relaxed) - before;
+    assert_eq!(fe_allocs, 0, "IBFE bell steps allocated {fe_allocs} times");
     assert_eq!(ib_allocs, 0, "2D IB steps allocated {ib_allocs} times");
     assert_eq!(
         fluid_allocs, 0,

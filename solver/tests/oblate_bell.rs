@@ -23,7 +23,11 @@ fn reference_bell_contracts_recovers_and_swims_with_its_volume_kept() {
     // Work, cost of transport and Strouhal number (eqs. 5.2.2–5.2.4): the margin moves
     // against the tension, the bell advances, and St lands in the range swimmers use
     // (0.2–0.4 for peak efficiency; a coarse-grid bell a few times above is plausible).
-    let peak_tension = r.series.iter().map(|s| s.margin_tension).fold(0.0, f64::max);
+    let peak_tension = r
+        .series
+        .iter()
+        .map(|s| s.margin_tension)
+        .fold(0.0, f64::max);
     for c in &r.cycles {
         let path = 2.0 * c.radial_excursion;
         assert!(c.work > 0.2 * peak_tension * path, "{c:?}");

@@ -31,7 +31,8 @@ pub struct BellShape {
     pub d: f64,
     /// Element edge along the surfaces, in units of the grid spacing h.
     pub edge_per_h: f64,
-    /// Element layers through the thickness (at least one through the thin margin).
+    /// Element layers through the thickness (at least one through the thin margin); 0
+    /// picks [`BellShape::auto_layers`].
     pub layers: usize,
 }
 
@@ -45,7 +46,7 @@ impl Default for BellShape {
             b_m: 0.5,
             d: 0.1,
             edge_per_h: 1.0,
-            layers: 2,
+            layers: 0,
         }
     }
 }
@@ -87,9 +88,6 @@ impl BellShape {
         if !(self.d >= 0.0 && self.d < self.b_m) {
             return Err(("d", format!("must be in [0, b_m), got {}", self.d)));
         }
-        if self.layers == 0 {
-            return Err(("layers", "at least one layer".into()));
-        }
         Ok(())
     }
 
@@ -123,6 +121,15 @@ impl BellShape {
         cap + ring
     }
 
+    /// Layers that keep the elements under the thick apex (`b_ex − b_sub` = 0.15 L against
+    /// 0.02 L at the margin) no more than about 1.6 edges deep, and at least two: deeper
+    /// elements are cut into many slivers by the quadrature-point bisection (two layers
+    /// at h = L/64 gave 43.6 points per element, 8.1 M in all; six give 4.6, 2.6 M).
+    pub fn auto_layers(&self, edge: f64) -> usize {
+        let deepest = (self.b_ex - self.b_sub).max(self.a_ex - self.a_sub);
+        ((deepest / (1.6 * edge)).round() as usize).max(2)
+    }
+
     /// Meshes the bell for grid spacing `h`.
     pub fn mesh(&self, h: f64) -> Result<BellMesh, String> {
         self.validate().map_err(|(k, r)| format!("{k}: {r}"))?;
@@ -148,7 +155,11 @@ impl BellShape {
             })
             .collect();
         let n_phi = ((2.0 * PI * self.a_ex / edge).ceil() as usize).max(8);
-        let layers = self.layers;
+        let layers = if self.layers == 0 {
+            self.auto_layers(edge)
+        } else {
+            self.layers
+        };
         // Nodes: ring i (ψ), azimuth j, layer k; ring 0 is one node per layer (the axis).
         let mut nodes = Vec::new();
         let mut id = vec![0u32; (n_psi + 1) * n_phi * (layers + 1)];

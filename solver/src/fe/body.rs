@@ -53,6 +53,10 @@ pub struct FeBody<const D: usize> {
     qp_v: Vec<[f64; D]>,
     qp: Vec<Qp>,
     stack: Vec<Piece<D>>,
+    /// Positions and spacing the points were last placed for: a step spreads and then
+    /// interpolates at the same midpoint positions, and placing once serves both.
+    placed_x: Vec<[f64; D]>,
+    placed_spacing: f64,
 }
 
 /// A piece of a cell being bisected: barycentric and physical vertices, and depth.
@@ -92,6 +96,8 @@ impl<const D: usize> FeBody<D> {
             qp_v: Vec::new(),
             qp: Vec::new(),
             stack: Vec::new(),
+            placed_x: Vec::new(),
+            placed_spacing: 0.0,
         }
     }
 
@@ -122,6 +128,11 @@ impl<const D: usize> FeBody<D> {
         p
     }
 
+    /// Positions of the quadrature points last placed.
+    pub fn quadrature_positions(&self) -> &[[f64; D]] {
+        &self.qp_x
+    }
+
     /// Lumped nodal masses (reference volumes).
     pub fn lumped_mass(&self) -> &[f64] {
         &self.mass
@@ -147,8 +158,15 @@ impl<const D: usize> FeBody<D> {
     /// and each piece contributes its centroid with its (exactly halved) share of the
     /// volume. Flat and stretched cells get points only where they are long — the thin
     /// bell needs a tenth of the points an isotropic rule would give it.
-    fn place_points(&mut self, grid: &Grid, x: &[[f64; D]]) {
+    /// Does nothing when the points already stand for these positions and this grid.
+    pub fn place_points(&mut self, grid: &Grid, x: &[[f64; D]]) {
         let spacing = grid.h_min() / self.point_density;
+        if spacing == self.placed_spacing && self.placed_x.as_slice() == x {
+            return;
+        }
+        self.placed_spacing = spacing;
+        self.placed_x.clear();
+        self.placed_x.extend_from_slice(x);
         // Neighbouring centroids of pieces no longer than 2s lie about s apart.
         let s2 = 4.0 * spacing * spacing;
         self.qp_x.clear();
@@ -305,6 +323,8 @@ impl<const D: usize> Immersed<D> for FeBody<D> {
         }
         self.split = split;
         spread(grid, &self.qp_x, &self.qp_v, f);
+        // Back to the volume points alone, which interpolation reuses.
+        self.qp_x.truncate(self.qp.len());
         self.nodal = nodal;
     }
 

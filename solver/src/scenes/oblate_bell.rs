@@ -116,6 +116,13 @@ impl OblateBell {
             frequency: 1.0 / 3.0,
             re: 3333.3,
             wave_travel: 1.0,
+            // Its stronger tension moves the margin faster than the estimate assumes: at
+            // the estimated step the first run stopped with CFL 1.008 (model notes, ch. 6).
+            dt_fraction: 0.5,
+            // The bell rises about 0.25 L per cycle; a taller box keeps it off its own
+            // periodic image for several cycles.
+            domain: [3.0, 3.0, 5.0],
+            center: [1.5, 1.5, 1.2],
             ..Default::default()
         }
     }
@@ -240,9 +247,9 @@ pub struct BellNodes {
     pub margin: Vec<u32>,
     /// The apex node on the exumbrella.
     pub apex: u32,
-    /// Margin-tip nodes on the side where the turning wave starts (ϑ = 0, +x) and
-    /// opposite it (ϑ = π, −x).
-    pub tips: [u32; 2],
+    /// Margin nodes within 30° of the side where the turning wave starts (ϑ = 0, +x, the
+    /// inside of the turn) and of the opposite side (ϑ = π, −x, the outside).
+    pub sides: [Vec<u32>; 2],
     /// Reference positions relative to the bell centre.
     pub reference: Vec<[f64; 3]>,
 }
@@ -262,8 +269,9 @@ pub struct BellSample {
     pub margin_tension: f64,
     /// Tilt of the bell axis (margin centroid → apex) from +z toward +x, degrees.
     pub tilt_deg: f64,
-    /// Angle of the line between the two margin tips (ϑ = π → ϑ = 0) above horizontal in
-    /// the x–z plane, degrees: the "vertical offset" of the inside and outside of the turn.
+    /// Angle above horizontal, in the x–z plane, of the line from the outside of the turn
+    /// to the inside (mean positions of the margin within 30° of ϑ = π and of ϑ = 0),
+    /// degrees: the seed's "vertical offset" of the inside and outside of the turn.
     pub offset_deg: f64,
 }
 
@@ -339,28 +347,28 @@ impl OblateBellRun {
             .iter()
             .map(|n| std::array::from_fn(|i| n[i] + p.center[i]))
             .collect();
-        let margin = (0..bell.nodes.len() as u32)
+        let margin: Vec<u32> = (0..bell.nodes.len() as u32)
             .filter(|&n| bell.nodes[n as usize][2] - tip < p.shape.d)
             .collect();
         let apex = (0..bell.nodes.len())
             .filter(|&n| bell.nodes[n][0] == 0.0 && bell.nodes[n][1] == 0.0)
             .max_by(|&a, &b| bell.nodes[a][2].total_cmp(&bell.nodes[b][2]))
             .ok_or("no apex node")? as u32;
-        let tip_node = |sign: f64| -> Option<u32> {
-            (0..bell.nodes.len())
-                .filter(|&n| bell.nodes[n][0] * sign > 0.0)
-                .min_by(|&a, &b| {
-                    let key = |n: usize| (bell.nodes[n][2], bell.nodes[n][1].abs());
-                    key(a)
-                        .partial_cmp(&key(b))
-                        .unwrap_or(std::cmp::Ordering::Equal)
+        let side = |theta0: f64| -> Vec<u32> {
+            margin
+                .iter()
+                .copied()
+                .filter(|&n| {
+                    let p = bell.nodes[n as usize];
+                    let theta = p[1].atan2(p[0]).abs();
+                    (theta - theta0).abs() < PI / 6.0
                 })
-                .map(|n| n as u32)
+                .collect()
         };
-        let tips = [
-            tip_node(1.0).ok_or("no margin tip at +x")?,
-            tip_node(-1.0).ok_or("no margin tip at -x")?,
-        ];
+        let sides = [side(0.0), side(PI)];
+        if sides.iter().any(|s| s.is_empty()) {
+            return Err("no margin nodes on the sides of the turn".into());
+        }
         let margin_volume: f64 = (0..cells)
             .filter(|&c| margin_cell[c])
             .map(|c| mesh_volume[c])
@@ -391,7 +399,7 @@ impl OblateBellRun {
             nodes: BellNodes {
                 margin,
                 apex,
-                tips,
+                sides,
                 reference: bell.nodes,
             },
             params: p.clone(),
@@ -462,10 +470,11 @@ impl OblateBellRun {
         let mz = m.iter().map(|&k| x[k as usize][2]).sum::<f64>() / m.len().max(1) as f64;
         let apex = x[self.nodes.apex as usize];
         let tilt_deg = (apex[0] - axis[0]).atan2(apex[2] - mz).to_degrees();
-        let (a, b) = (
-            x[self.nodes.tips[0] as usize],
-            x[self.nodes.tips[1] as usize],
-        );
+        let mean = |nodes: &[u32]| -> [f64; 3] {
+            let n = nodes.len() as f64;
+            std::array::from_fn(|i| nodes.iter().map(|&k| x[k as usize][i]).sum::<f64>() / n)
+        };
+        let (a, b) = (mean(&self.nodes.sides[0]), mean(&self.nodes.sides[1]));
         let offset_deg = (a[2] - b[2]).atan2(a[0] - b[0]).to_degrees();
         BellSample {
             t,
