@@ -435,6 +435,14 @@ fn oblate_result(j: &OblateJob) -> JobResult {
     }
     metrics.retain(|(k, _)| !k.ends_with(".cycle"));
     metrics.push(("max_volume_drift".into(), report.max_volume_drift));
+    for (k, v) in [
+        ("turn_rate_deg", report.turn_rate_deg),
+        ("tilt_rate_deg", report.tilt_rate_deg),
+    ] {
+        if let Some(v) = v {
+            metrics.push((k.into(), v));
+        }
+    }
     metrics.push(("dt".into(), report.dt));
     let steps = j.run.sim.steps() as f64;
     let cost = vec![

@@ -516,6 +516,11 @@ pub struct BellCycle {
     pub tilt_change_deg: f64,
     /// Change of the margin-tip offset angle over the cycle, degrees.
     pub offset_change_deg: f64,
+    /// Axis tilt at the cycle's end, degrees from the start (+z).
+    pub tilt_end_deg: f64,
+    /// Offset angle of the inside against the outside of the turn at the cycle's end,
+    /// degrees: the seed's angular displacement at the end of each turning cycle (Fig. 6.3).
+    pub offset_end_deg: f64,
     /// Largest radial displacement of the margin, `max R − min R` over the cycle
     /// (eq. 5.2.4's `D_max^rad`).
     pub radial_excursion: f64,
@@ -554,6 +559,12 @@ pub struct OblateReport {
     pub cycles: Vec<BellCycle>,
     /// Largest `|V/V₀ − 1|` of the solid.
     pub max_volume_drift: f64,
+    /// Mean change per cycle of the offset angle of the inside against the outside of
+    /// the turn, from the end of cycle 1 to the end of the last (the first cycle's
+    /// start-up turn left out), degrees; absent before two cycles.
+    pub turn_rate_deg: Option<f64>,
+    /// The same for the axis tilt.
+    pub tilt_rate_deg: Option<f64>,
     /// The samples (20 per cycle).
     pub series: Vec<BellSample>,
     /// Wall seconds of the stepping.
@@ -677,6 +688,8 @@ impl OblateJob {
             mean_speed,
             tilt_change_deg: last.tilt_deg - first.tilt_deg,
             offset_change_deg: last.offset_deg - first.offset_deg,
+            tilt_end_deg: last.tilt_deg,
+            offset_end_deg: last.offset_deg,
             radial_excursion,
             work: p.work,
             cot: (advance.abs() > 1e-12).then(|| p.work / advance.abs()),
@@ -698,6 +711,10 @@ impl OblateJob {
             .map(|s| (s.volume_ratio - 1.0).abs())
             .fold(0.0, f64::max);
         let g = run.sim.grid().n();
+        let rate = |f: fn(&BellCycle) -> f64| {
+            let (first, last) = (p.done.first()?, p.done.last()?);
+            (p.done.len() >= 2).then(|| (f(last) - f(first)) / (p.done.len() - 1) as f64)
+        };
         OblateReport {
             params: run.params.clone(),
             grid: [g[0], g[1], g[2]],
@@ -710,6 +727,8 @@ impl OblateJob {
             diverged: p.diverged.clone(),
             cycles: p.done.clone(),
             max_volume_drift,
+            turn_rate_deg: rate(|c| c.offset_end_deg),
+            tilt_rate_deg: rate(|c| c.tilt_end_deg),
             series: p.series.clone(),
             wall_seconds: p.wall_seconds,
         }
