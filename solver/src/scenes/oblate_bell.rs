@@ -34,7 +34,8 @@ pub struct OblateBell {
     /// Largest active tension `T_max` as Table 4.1 gives it.
     pub t_max: f64,
     /// Factor on `T_max`: the table's ratio of tension to modulus collapses the bell in
-    /// this model; 0.1 is the reading that contracts and swims (model notes, ch. 4).
+    /// this model; 0.15 (ch. 4–5) and 0.1 (ch. 6) both put the applied tension at about
+    /// 30 η_base, the reading that contracts and swims (model notes, ch. 4).
     pub tension_scale: f64,
     /// Spatial transition of the musculature `θ_s`.
     pub theta_s: f64,
@@ -78,7 +79,7 @@ impl Default for OblateBell {
             eta_top: 150.0,
             kappa: 2000.0,
             t_max: 6000.0,
-            tension_scale: 0.1,
+            tension_scale: 0.15,
             theta_s: 350.0,
             theta_a: 16.0,
             theta_r: 6.0,
@@ -99,6 +100,9 @@ impl Default for OblateBell {
     }
 }
 
+/// Red-refinement level of the cell average of β (8³ = 512 equal-volume points).
+const BETA_LEVEL: usize = 3;
+
 fn sigmoid(x: f64) -> f64 {
     1.0 / (1.0 + (-x).exp())
 }
@@ -110,6 +114,8 @@ impl OblateBell {
             eta_base: 45.0,
             eta_top: 180.0,
             t_max: 15000.0,
+            // 0.1 × 15000 / 45 = 33, the ratio to η_base of ch. 4's 0.15 × 6000 / 30 = 30.
+            tension_scale: 0.1,
             theta_a: 32.0,
             theta_r: 32.0,
             tau_len: 0.4,
@@ -220,6 +226,37 @@ impl OblateBell {
         }
     }
 
+    /// `β` averaged over a reference cell (corners relative to the bell centre, margin tip
+    /// at height `tip`): the muscle band is 0.035 L high, less than an element at h = L/16,
+    /// and β taken at centroids made its volume resolution-dependent (+12 % at L/16, −16 %
+    /// at L/32 against the converged value); averaged over 512 points per cell it is
+    /// within a few tenths of a percent at every h (model notes, ch. 4).
+    pub fn cell_beta(
+        &self,
+        corners: &[[f64; 3]; 4],
+        tip: f64,
+        rules: &crate::fe::quadrature::Rules,
+    ) -> f64 {
+        let z: [f64; 4] = std::array::from_fn(|j| corners[j][2] - tip);
+        let (lo, hi) = z
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
+        if lo >= self.beta_cutoff {
+            return 0.0;
+        }
+        if hi < self.beta_cutoff && (self.beta(hi) - self.beta(lo)).abs() < 1e-12 {
+            return self.beta(0.25 * z.iter().sum::<f64>());
+        }
+        let pts = rules.points(BETA_LEVEL);
+        let n = pts.len() / 4;
+        pts.chunks_exact(4)
+            .map(|l| self.beta(l.iter().zip(&z).map(|(a, b)| a * b).sum()))
+            .sum::<f64>()
+            / n as f64
+    }
+
     /// `γ` of eq. 4.2.11 at a reference point relative to the bell centre.
     pub fn gamma(p: &[f64; 3]) -> f64 {
         if p[2] > 0.0 {
@@ -307,6 +344,7 @@ impl OblateBellRun {
         let mut vartheta = Vec::with_capacity(cells);
         let mut margin_cell = Vec::with_capacity(cells);
         let mesh_volume: Vec<f64> = (0..cells).map(|c| mesh.volume(c)).collect();
+        let rules = crate::fe::quadrature::Rules::new(3, BETA_LEVEL);
         for c in 0..cells {
             let v = mesh.cell(c);
             let centroid: [f64; 3] = std::array::from_fn(|i| {
@@ -317,7 +355,8 @@ impl OblateBellRun {
                 .sqrt()
                 .max(1e-12);
             fibres.push([-centroid[1] / r, centroid[0] / r, 0.0]);
-            beta.push(p.beta(centroid[2] - tip));
+            let corners: [[f64; 3]; 4] = std::array::from_fn(|j| bell.nodes[v[j] as usize]);
+            beta.push(p.cell_beta(&corners, tip, &rules));
             vartheta.push((centroid[0] / r).clamp(-1.0, 1.0).acos());
             margin_cell.push(centroid[2] - tip < p.shape.d);
         }
