@@ -320,6 +320,12 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
     /// `2/ω_max`; viscosity did not move them, so it is left out. The estimate returned is
     /// [`STRUCTURAL_SAFETY`]` · 2/ω_max`. `speed` and `cfl` give the advective limit.
     pub fn estimate_dt(&mut self, speed: f64, cfl: f64) -> DtEstimate {
+        self.estimate_dt_at(self.time, speed, cfl)
+    }
+
+    /// [`Simulation::estimate_dt`] with the structure's forces taken at time `t`: a
+    /// time-dependent force (an active tension) stiffens the structure most at its peak.
+    pub fn estimate_dt_at(&mut self, t: f64, speed: f64, cfl: f64) -> DtEstimate {
         let grid = self.fluid.grid().clone();
         let advective = if speed > 0.0 {
             cfl * grid.h_min() / speed
@@ -336,7 +342,6 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
         }
         let eps = 1e-6 * grid.h_min();
         let rho = self.fluid.params().rho;
-        let t = self.time;
         let mut v = start_vector::<D>(n);
         let mut xp = self.x.clone();
         let mut xm = self.x.clone();

@@ -424,8 +424,14 @@ impl OblateBellRun {
             x0,
             StepParams::new(0.0),
         );
-        // Peak speeds of a swimming bell stay near a diameter per period.
-        let estimate = sim.estimate_dt(2.0 * p.frequency, 0.5);
+        // Peak speeds of a swimming bell stay near a diameter per period. The tension
+        // stiffens the margin most at full activation: the estimate is taken there.
+        let period = 1.0 / p.frequency;
+        let peak = (0..200)
+            .map(|k| k as f64 * period / 200.0)
+            .max_by(|a, b| p.alpha(*a, 0.0).total_cmp(&p.alpha(*b, 0.0)))
+            .unwrap_or(0.0);
+        let estimate = sim.estimate_dt_at(peak, 2.0 * p.frequency, 0.5);
         let dt = if p.dt > 0.0 {
             p.dt
         } else {
