@@ -5,9 +5,10 @@
 //! JSON specification onto a solver run and its report onto named scalar metrics.
 
 use serde_json::{Map, Value};
-use solver::scenes::oblate_bell::{OblateBell, OblateJob};
+use solver::scenes::oblate_bell::{OblateBell, OblateJob, SAMPLE_COLUMNS};
 use solver::scenes::overrides::{self, OverrideError};
-use solver::scenes::prolate_bell::{BellRun, Mode, ProlateBell, RunOutcome};
+use solver::scenes::prolate_bell::{BellRun, Mode, ProlateBell, RunOutcome, SERIES_COLUMNS};
+use solver::Diverged;
 use std::path::Path;
 
 /// The scenes, with a one-line description each.
@@ -357,41 +358,13 @@ impl SceneRun {
 
     /// The time series so far, as CSV text.
     pub fn series_csv(&self) -> String {
-        let (columns, rows): (Vec<String>, Vec<Vec<f64>>) = match &self.inner {
-            Inner::Ch3(r) => (
-                solver::scenes::prolate_bell::SERIES_COLUMNS
-                    .iter()
-                    .map(|s| s.to_string())
-                    .collect(),
-                r.probe.series.iter().map(|row| row.to_vec()).collect(),
-            ),
-            Inner::Oblate(j) => (
-                OBLATE_COLUMNS.iter().map(|s| s.to_string()).collect(),
-                j.report()
-                    .series
-                    .iter()
-                    .map(|s| {
-                        vec![
-                            s.t,
-                            s.margin_radius,
-                            s.apex_z,
-                            s.volume_ratio,
-                            s.margin_tension,
-                            s.tilt_deg,
-                            s.offset_deg,
-                        ]
-                    })
-                    .collect(),
-            ),
-        };
-        let mut text = columns.join(",");
-        text.push('\n');
-        for row in rows {
-            let line: Vec<String> = row.iter().map(|v| format!("{v:e}")).collect();
-            text.push_str(&line.join(","));
-            text.push('\n');
+        match &self.inner {
+            Inner::Ch3(r) => series_text(&SERIES_COLUMNS, &r.probe.series),
+            Inner::Oblate(j) => {
+                let rows: Vec<[f64; 7]> = j.series().iter().map(|s| s.row()).collect();
+                series_text(&SAMPLE_COLUMNS, &rows)
+            }
         }
-        text
     }
 
     /// The result of the finished run.
@@ -403,37 +376,37 @@ impl SceneRun {
     }
 }
 
-/// Columns of a bell job's `series.csv`.
-const OBLATE_COLUMNS: [&str; 7] = [
-    "t",
-    "margin_radius",
-    "apex_z",
-    "volume_ratio",
-    "margin_tension",
-    "tilt_deg",
-    "offset_deg",
-];
-
-fn oblate_result(j: &OblateJob) -> JobResult {
-    let mut report = j.report();
-    report.series.clear();
-    let value = serde_json::to_value(&report).expect("report serialises");
-    let (outcome, reason, diverged_at) = match &report.diverged {
+/// Outcome, reason and time of divergence of a run that stopped at `diverged`, if any.
+fn outcome_of(diverged: Option<&Diverged>) -> (String, Option<String>, Option<f64>) {
+    match diverged {
         None => ("succeeded".to_string(), None, None),
         Some(d) => (
             "diverged".to_string(),
             Some(d.reason.to_string()),
             Some(d.time),
         ),
-    };
-    let mut metrics = Vec::new();
-    if let Some(Value::Array(cycles)) = value.get("cycles") {
-        for c in cycles {
-            let n = c.get("cycle").and_then(Value::as_u64).unwrap_or(0);
-            flatten(&format!("cycle{n}"), c, &mut metrics);
-        }
     }
-    metrics.retain(|(k, _)| !k.ends_with(".cycle"));
+}
+
+/// CSV text of a time series: a header of `columns`, then one line per row.
+pub fn series_text<R: AsRef<[f64]>>(columns: &[&str], rows: &[R]) -> String {
+    let mut text = columns.join(",");
+    text.push('\n');
+    for row in rows {
+        let line: Vec<String> = row.as_ref().iter().map(|v| format!("{v:e}")).collect();
+        text.push_str(&line.join(","));
+        text.push('\n');
+    }
+    text
+}
+
+fn oblate_result(j: &OblateJob) -> JobResult {
+    let mut report = j.report();
+    report.series.clear();
+    let value = serde_json::to_value(&report).expect("report serialises");
+    let (outcome, reason, diverged_at) = outcome_of(report.diverged.as_ref());
+    let mut metrics = Vec::new();
+    flatten_cycles(&value, &mut metrics);
     metrics.push(("max_volume_drift".into(), report.max_volume_drift));
     for (k, v) in [
         ("turn_rate_deg", report.turn_rate_deg),
@@ -460,59 +433,56 @@ fn oblate_result(j: &OblateJob) -> JobResult {
         metrics,
         cost,
         report: value,
-        series_columns: OBLATE_COLUMNS.iter().map(|s| s.to_string()).collect(),
+        series_columns: SAMPLE_COLUMNS.iter().map(|s| s.to_string()).collect(),
     }
 }
 
 fn ch3_result(run: &BellRun) -> JobResult {
-    {
-        let report = run.report();
-        let value = serde_json::to_value(&report).expect("report serialises");
-        let (outcome, reason, diverged_at) = match &report.outcome {
-            RunOutcome::Completed => ("succeeded".to_string(), None, None),
-            RunOutcome::Diverged(d) => (
-                "diverged".to_string(),
-                Some(d.reason.to_string()),
-                Some(d.time),
-            ),
-        };
-        let mut metrics = Vec::new();
-        if let Some(v) = value.get("vibration") {
-            flatten("vibration", v, &mut metrics);
-        }
-        if let Some(Value::Array(cycles)) = value.get("cycles") {
-            for c in cycles {
-                let n = c.get("cycle").and_then(Value::as_u64).unwrap_or(0);
-                flatten(&format!("cycle{n}"), c, &mut metrics);
-            }
-        }
-        if let Some(v) = value.get("window") {
-            flatten("window", v, &mut metrics);
-        }
-        if let Some(v) = value.get("conservation") {
-            flatten("conservation", v, &mut metrics);
-        }
-        metrics.retain(|(k, _)| !k.ends_with(".cycle"));
-        metrics.push(("time".into(), report.time));
-        metrics.push(("dt".into(), report.derived.dt));
-        let cost = vec![
-            ("steps".to_string(), report.steps_taken as f64),
-            ("wall_seconds".to_string(), report.wall_seconds),
-            ("ms_per_step".to_string(), report.ms_per_step),
-        ];
-        JobResult {
-            outcome,
-            reason,
-            diverged_at,
-            metrics,
-            cost,
-            report: value,
-            series_columns: solver::scenes::prolate_bell::SERIES_COLUMNS
-                .iter()
-                .map(|s| s.to_string())
-                .collect(),
+    let report = run.report();
+    let value = serde_json::to_value(&report).expect("report serialises");
+    let (outcome, reason, diverged_at) = outcome_of(match &report.outcome {
+        RunOutcome::Completed => None,
+        RunOutcome::Diverged(d) => Some(d),
+    });
+    let mut metrics = Vec::new();
+    if let Some(v) = value.get("vibration") {
+        flatten("vibration", v, &mut metrics);
+    }
+    flatten_cycles(&value, &mut metrics);
+    if let Some(v) = value.get("window") {
+        flatten("window", v, &mut metrics);
+    }
+    if let Some(v) = value.get("conservation") {
+        flatten("conservation", v, &mut metrics);
+    }
+    metrics.push(("time".into(), report.time));
+    metrics.push(("dt".into(), report.derived.dt));
+    let cost = vec![
+        ("steps".to_string(), report.steps_taken as f64),
+        ("wall_seconds".to_string(), report.wall_seconds),
+        ("ms_per_step".to_string(), report.ms_per_step),
+    ];
+    JobResult {
+        outcome,
+        reason,
+        diverged_at,
+        metrics,
+        cost,
+        report: value,
+        series_columns: SERIES_COLUMNS.iter().map(|s| s.to_string()).collect(),
+    }
+}
+
+/// Appends each entry of the report's `cycles` as `cycleN.key`, without the cycle number
+/// itself.
+fn flatten_cycles(report: &Value, out: &mut Vec<(String, f64)>) {
+    if let Some(Value::Array(cycles)) = report.get("cycles") {
+        for c in cycles {
+            let n = c.get("cycle").and_then(Value::as_u64).unwrap_or(0);
+            flatten(&format!("cycle{n}"), c, out);
         }
     }
+    out.retain(|(k, _)| !k.ends_with(".cycle"));
 }
 
 /// Appends the finite numeric leaves of `v` as `prefix.key` (arrays and strings skipped:

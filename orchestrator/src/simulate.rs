@@ -1,6 +1,7 @@
 //! `jellybatch simulate SCENE`: one job of a scene, its report printed as JSON.
 
-use solver::scenes::oblate_bell::{OblateBell, OblateBellRun};
+use orchestrator::scene::series_text;
+use solver::scenes::oblate_bell::{OblateBell, OblateBellRun, SAMPLE_COLUMNS};
 use solver::scenes::overrides::{parse_assignment, OverrideError};
 use solver::scenes::prolate_bell::{BellRun, Mode, ProlateBell, RunOutcome, SERIES_COLUMNS};
 use std::path::PathBuf;
@@ -107,14 +108,7 @@ fn ch3(args: SimulateArgs) -> ExitCode {
 }
 
 fn write_series(path: &std::path::Path, rows: &[[f64; 9]]) -> std::io::Result<()> {
-    let mut text = SERIES_COLUMNS.join(",");
-    text.push('\n');
-    for r in rows {
-        let line: Vec<String> = r.iter().map(|v| format!("{v:.9e}")).collect();
-        text.push_str(&line.join(","));
-        text.push('\n');
-    }
-    solver::checkpoint::write_atomically(path, text.as_bytes())
+    solver::checkpoint::write_atomically(path, series_text(&SERIES_COLUMNS, rows).as_bytes())
 }
 
 /// The scene's parameters with `--set` applied; `--list-params` (printing the defaults)
@@ -171,21 +165,8 @@ fn oblate(args: SimulateArgs, base: OblateBell) -> ExitCode {
     );
     let mut report = run.run_cycles(cycles as u64);
     if let Some(path) = &args.series {
-        let mut text = String::from(
-            "t,margin_radius,apex_z,volume_ratio,margin_tension,tilt_deg,offset_deg\n",
-        );
-        for s in &report.series {
-            text.push_str(&format!(
-                "{:e},{:e},{:e},{:e},{:e},{:e},{:e}\n",
-                s.t,
-                s.margin_radius,
-                s.apex_z,
-                s.volume_ratio,
-                s.margin_tension,
-                s.tilt_deg,
-                s.offset_deg
-            ));
-        }
+        let rows: Vec<[f64; 7]> = report.series.iter().map(|s| s.row()).collect();
+        let text = series_text(&SAMPLE_COLUMNS, &rows);
         if let Err(e) = solver::checkpoint::write_atomically(path, text.as_bytes()) {
             eprintln!("jellybatch simulate: --series {}: {e}", path.display());
             return ExitCode::FAILURE;

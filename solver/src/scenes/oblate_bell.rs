@@ -312,6 +312,32 @@ pub struct BellSample {
     pub offset_deg: f64,
 }
 
+/// Columns of a bell job's time series, the order of [`BellSample::row`].
+pub const SAMPLE_COLUMNS: [&str; 7] = [
+    "t",
+    "margin_radius",
+    "apex_z",
+    "volume_ratio",
+    "margin_tension",
+    "tilt_deg",
+    "offset_deg",
+];
+
+impl BellSample {
+    /// The sample as a row of [`SAMPLE_COLUMNS`].
+    pub fn row(&self) -> [f64; 7] {
+        [
+            self.t,
+            self.margin_radius,
+            self.apex_z,
+            self.volume_ratio,
+            self.margin_tension,
+            self.tilt_deg,
+            self.offset_deg,
+        ]
+    }
+}
+
 /// A bell job.
 pub struct OblateBellRun {
     /// The simulation.
@@ -744,6 +770,11 @@ impl OblateJob {
         p.min_radius = last.margin_radius;
         p.max_radius = last.margin_radius;
         p.work = 0.0;
+    }
+
+    /// The samples so far (20 per cycle).
+    pub fn series(&self) -> &[BellSample] {
+        &self.progress.series
     }
 
     /// The report so far.
