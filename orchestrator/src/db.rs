@@ -880,6 +880,23 @@ impl Db {
         Ok(n)
     }
 
+    /// The full key of the one job whose key starts with `prefix`.
+    pub fn find_key(&self, prefix: &str) -> Result<String> {
+        let mut stmt = self
+            .conn
+            .prepare("SELECT key FROM jobs WHERE key LIKE ?1 || '%'")?;
+        let found: Vec<String> = stmt
+            .query_map([prefix], |r| r.get(0))?
+            .collect::<std::result::Result<_, _>>()?;
+        match found.len() {
+            1 => Ok(found.into_iter().next().expect("one")),
+            0 => Err(DbError::Other(format!("no job with key {prefix}"))),
+            n => Err(DbError::Other(format!(
+                "{n} jobs have keys starting with {prefix}"
+            ))),
+        }
+    }
+
     fn select_ids(&self, study: Option<&str>, keys: &[String]) -> Result<Vec<i64>> {
         let mut ids = Vec::new();
         if let Some(s) = study {

@@ -8,6 +8,7 @@
 pub mod chart;
 pub mod db;
 pub mod export;
+pub mod fields;
 pub mod jobspec;
 pub mod plan;
 pub mod proc;

@@ -10,7 +10,7 @@ use std::process::ExitCode;
 mod example;
 mod simulate;
 
-use orchestrator::{db, export, plan, report, rundir, runone, status, study, supervisor};
+use orchestrator::{db, export, fields, plan, report, rundir, runone, status, study, supervisor};
 use std::path::{Path, PathBuf};
 
 const EXAMPLES: &str = "Examples:
@@ -49,11 +49,18 @@ enum Command {
         /// Study files (TOML).
         #[arg(required = true)]
         files: Vec<PathBuf>,
+        /// Submit each file under this profile (`[profile.NAME]`, e.g. `quick`): the same
+        /// sweeps on its coarser numerics, as study `<name>-<profile>`.
+        #[arg(long)]
+        profile: Option<String>,
     },
     /// Print the jobs a study file would create and their estimated cost; writes nothing.
     Plan {
         /// The study file.
         file: PathBuf,
+        /// Plan this profile of the file (`[profile.NAME]`).
+        #[arg(long)]
+        profile: Option<String>,
         /// Jobs at once for the wall-time projection.
         #[arg(long, default_value_t = default_jobs())]
         jobs: usize,
@@ -105,6 +112,18 @@ enum Command {
     Report {
         /// Only this study.
         study: Option<String>,
+        /// Directory for the charts.
+        #[arg(long, default_value = "results/reports")]
+        out: PathBuf,
+    },
+    /// Draw a job's saved vorticity snapshot nearest to each given time (PNG and SVG), with
+    /// the structure on top: the full field in 2D, the xz-plane through the bell in 3D.
+    PlotField {
+        /// The job's key or a unique prefix of it.
+        job: String,
+        /// Simulation times (repeatable; the nearest saved snapshot is drawn).
+        #[arg(long = "time", required = true)]
+        times: Vec<f64>,
         /// Directory for the charts.
         #[arg(long, default_value = "results/reports")]
         out: PathBuf,
@@ -181,8 +200,13 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let db = cli.db.clone();
     match cli.command {
-        Command::Submit { files } => submit(&db, &files),
-        Command::Plan { file, jobs, json } => match study::load(&file) {
+        Command::Submit { files, profile } => submit(&db, &files, profile.as_deref()),
+        Command::Plan {
+            file,
+            profile,
+            jobs,
+            json,
+        } => match study::load_profile(&file, profile.as_deref()) {
             Ok(s) => {
                 plan::print(&s, jobs, json);
                 ExitCode::SUCCESS
@@ -217,6 +241,13 @@ fn main() -> ExitCode {
         Command::Report { study, out } => {
             with_reader(&db, |d| report::run(d, study.as_deref(), &out).map(|_| ()))
         }
+        Command::PlotField { job, times, out } => with_reader(&db, |d| {
+            let key = d.find_key(&job).map_err(|e| e.to_string())?;
+            for png in fields::plot(&d.run_dir(&key), &key[..10], &times, &out)? {
+                println!("{} (and .svg)", png.display());
+            }
+            Ok(())
+        }),
         Command::Cancel { study, keys } => with_writer(&db, |d| {
             let n = d
                 .cancel(study.as_deref(), &keys)
@@ -355,11 +386,11 @@ fn with_writer(path: &Path, f: impl FnOnce(&mut db::Db) -> Result<(), String>) -
     )
 }
 
-fn submit(db_path: &Path, files: &[PathBuf]) -> ExitCode {
+fn submit(db_path: &Path, files: &[PathBuf], profile: Option<&str>) -> ExitCode {
     // Every file is checked before the database is opened: one bad file changes nothing.
     let mut studies = Vec::new();
     for f in files {
-        match study::load(f) {
+        match study::load_profile(f, profile) {
             Ok(s) => studies.push(s),
             Err(e) => return bad_input(&e.to_string()),
         }

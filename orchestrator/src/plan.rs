@@ -4,9 +4,27 @@
 use crate::status::human;
 use crate::study::Study;
 
+/// Each job's cost, with a job that appears twice (two sub-studies share it: it runs
+/// once) counted at its first appearance only.
+pub fn distinct_costs(study: &Study) -> Vec<f64> {
+    let mut seen = std::collections::HashSet::new();
+    study
+        .jobs
+        .iter()
+        .map(|j| {
+            if seen.insert(j.spec.key()) {
+                j.cost_seconds
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
 /// Projected wall seconds with `slots` jobs at once: longest expected first onto the least
 /// loaded slot, a job starting no earlier than its upstream jobs end.
 pub fn makespan(study: &Study, slots: usize) -> f64 {
+    let cost = distinct_costs(study);
     let n = study.jobs.len();
     let mut end = vec![0.0f64; n];
     let mut free = vec![0.0f64; slots.max(1)];
@@ -14,11 +32,7 @@ pub fn makespan(study: &Study, slots: usize) -> f64 {
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by(|&a, &b| {
         let depth = |i: usize| study.jobs[i].upstream.len();
-        depth(a).cmp(&depth(b)).then(
-            study.jobs[b]
-                .cost_seconds
-                .total_cmp(&study.jobs[a].cost_seconds),
-        )
+        depth(a).cmp(&depth(b)).then(cost[b].total_cmp(&cost[a]))
     });
     let mut done = vec![false; n];
     let mut remaining = order;
@@ -39,7 +53,7 @@ pub fn makespan(study: &Study, slots: usize) -> f64 {
             .min_by(|a, b| a.1.total_cmp(b.1))
             .expect("at least one slot");
         let start = free[slot].max(ready);
-        end[i] = start + study.jobs[i].cost_seconds;
+        end[i] = start + cost[i];
         free[slot] = end[i];
         done[i] = true;
     }
@@ -48,7 +62,13 @@ pub fn makespan(study: &Study, slots: usize) -> f64 {
 
 /// Prints the plan.
 pub fn print(study: &Study, slots: usize, as_json: bool) {
-    let total: f64 = study.jobs.iter().map(|j| j.cost_seconds).sum();
+    let cost = distinct_costs(study);
+    let total: f64 = cost.iter().sum();
+    let distinct = cost
+        .iter()
+        .zip(&study.jobs)
+        .filter(|(c, j)| **c > 0.0 || j.cost_seconds == 0.0)
+        .count();
     let wall = makespan(study, slots);
     if as_json {
         let jobs: Vec<_> = study
@@ -66,7 +86,8 @@ pub fn print(study: &Study, slots: usize, as_json: bool) {
             "{}",
             serde_json::to_string_pretty(&serde_json::json!({
                 "study": study.name, "scene": study.scene.name(), "jobs": jobs,
-                "job_count": study.jobs.len(), "estimated_core_seconds": total,
+                "job_count": study.jobs.len(), "distinct_jobs": distinct,
+                "profiles": study.profiles, "estimated_core_seconds": total,
                 "projected_wall_seconds": wall, "slots": slots,
             }))
             .expect("plan serialises")
@@ -74,17 +95,31 @@ pub fn print(study: &Study, slots: usize, as_json: bool) {
         return;
     }
     println!(
-        "study {} ({}): {} jobs in {} sub-studies",
+        "study {} ({}): {} jobs in {} sub-studies, {distinct} distinct",
         study.name,
         study.scene.name(),
         study.jobs.len(),
         study.subs.len()
     );
     for sub in &study.subs {
-        let jobs: Vec<_> = study.jobs.iter().filter(|j| &j.sub == sub).collect();
-        let cost: f64 = jobs.iter().map(|j| j.cost_seconds).sum();
-        println!("  {sub}: {} jobs, ~{} on one core", jobs.len(), human(cost));
-        for j in jobs {
+        let jobs: Vec<(usize, _)> = study
+            .jobs
+            .iter()
+            .enumerate()
+            .filter(|(_, j)| &j.sub == sub)
+            .collect();
+        let sub_cost: f64 = jobs.iter().map(|(i, _)| cost[*i]).sum();
+        println!(
+            "  {sub}: {} jobs, ~{} on one core",
+            jobs.len(),
+            human(sub_cost)
+        );
+        for (i, j) in jobs {
+            let shared = if cost[i] == 0.0 && j.cost_seconds > 0.0 {
+                "  (also above: runs once)"
+            } else {
+                ""
+            };
             let labels: Vec<String> = j
                 .labels
                 .iter()
@@ -103,7 +138,7 @@ pub fn print(study: &Study, slots: usize, as_json: bool) {
                 )
             };
             println!(
-                "    {} {} {} cycles {:<40} ~{}{deps}",
+                "    {} {} {} cycles {:<40} ~{}{deps}{shared}",
                 &j.spec.key()[..10],
                 j.spec.mode,
                 j.spec.cycles,
@@ -117,4 +152,7 @@ pub fn print(study: &Study, slots: usize, as_json: bool) {
         human(total),
         human(wall)
     );
+    if !study.profiles.is_empty() {
+        println!("profiles: {} (--profile NAME)", study.profiles.join(", "));
+    }
 }

@@ -129,6 +129,15 @@ fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, Strin
     let mut last_checkpoint = Instant::now();
     let mut last_progress = Instant::now() - Duration::from_secs(10);
     let chunk = run.chunk();
+    let snap_every = run.snapshot_interval();
+    let snapshot = |run: &crate::scene::SceneRun| -> Result<(), String> {
+        let done = run.steps().0;
+        if done.is_multiple_of(snap_every) {
+            crate::fields::write(&rd.0, done, &run.field_slice()).map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    };
+    snapshot(&run)?;
     loop {
         if STOP.load(Ordering::SeqCst) {
             run.save(&rd.checkpoint())?;
@@ -138,7 +147,9 @@ fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, Strin
             ));
             return Ok(ExitCode::from(EXIT_INTERRUPTED));
         }
-        let state = run.advance(chunk);
+        let to_snapshot = snap_every - run.steps().0 % snap_every;
+        let state = run.advance(chunk.min(to_snapshot));
+        snapshot(&run)?;
         if last_progress.elapsed() >= Duration::from_secs(1) || matches!(state, Progress::Done) {
             let (done, total) = run.steps();
             let fraction = done as f64 / total.max(1) as f64;

@@ -118,6 +118,11 @@ enum Inner {
     Oblate(Box<OblateJob>),
 }
 
+/// Seconds per step of the bell's Lagrangian work at L/32 (see `Scene::estimate_seconds`).
+const OBLATE_STRUCTURE_S: f64 = 0.45;
+/// Seconds per grid cell per step of the bell scenes' fluid solve.
+const OBLATE_CELL_S: f64 = 3e-7;
+
 impl Scene {
     /// The scene called `name`.
     pub fn by_name(name: &str) -> Result<Scene, SceneError> {
@@ -238,16 +243,22 @@ impl Scene {
                 Err(_) => 0.0,
             },
             _ => {
-                // 84 ms/step at 32 x 32 x 40 with 11 532 cells (h = L/16): about half
-                // fluid, half structure; both scale with their counts.
                 let Ok(p) = serde_json::from_value::<OblateBell>(params.clone()) else {
                     return 0.0;
                 };
                 let n = p.cells_per_length as f64;
                 let cells_grid: f64 = p.domain.iter().map(|l| l * n).product();
-                let per_step = 0.042 * cells_grid / 40960.0 + 0.042 * (n / 16.0).powi(2);
-                // Steps per cycle scale as 1/h (the structure binds), 257 at L/16.
-                per_step * 257.0 * (n / 16.0) * cycles / p.dt_fraction
+                // Measured with two jobs at once (each slows the other through memory
+                // bandwidth): the Lagrangian work (placement, spreading, interpolation)
+                // grows as n³ and was 0.45 s/step at L/32; the fluid ~3e-7 s per cell.
+                let per_step = OBLATE_STRUCTURE_S * (n / 32.0).powi(3) + OBLATE_CELL_S * cells_grid;
+                // The stable step scales as h: 7.8e-3 at L/16 for every bell we ran.
+                let dt = if p.dt > 0.0 {
+                    p.dt
+                } else {
+                    7.8e-3 * (16.0 / n) * p.dt_fraction
+                };
+                per_step * (cycles / p.frequency / dt).ceil()
             }
         }
     }
@@ -327,6 +338,23 @@ impl SceneRun {
         match &self.inner {
             Inner::Ch3(r) => (r.derived().steps_per_cycle / 10).max(1),
             Inner::Oblate(j) => (j.run.steps_per_cycle() / 10).max(1),
+        }
+    }
+
+    /// Steps between field snapshots: a quarter cycle in 2D (245 kB each at L/64), an
+    /// eighth in 3D (the xz-slice is small; seed Fig. 4.2 draws eight per cycle).
+    pub fn snapshot_interval(&self) -> u64 {
+        match &self.inner {
+            Inner::Ch3(r) => (r.derived().steps_per_cycle / 4).max(1),
+            Inner::Oblate(j) => (j.run.steps_per_cycle() / 8).max(1),
+        }
+    }
+
+    /// The field snapshot now (vorticity with the structure's outline).
+    pub fn field_slice(&self) -> solver::vorticity::FieldSlice {
+        match &self.inner {
+            Inner::Ch3(r) => r.field_slice(),
+            Inner::Oblate(j) => j.run.field_slice(),
         }
     }
 

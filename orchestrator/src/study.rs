@@ -78,6 +78,21 @@ struct StudyToml {
     base: BTreeMap<Spanned<String>, Spanned<toml::Value>>,
     #[serde(default)]
     sub: Vec<Spanned<SubToml>>,
+    #[serde(default)]
+    profile: BTreeMap<Spanned<String>, Spanned<ProfileToml>>,
+}
+
+/// A named variant of a study: the same sweeps with other base numerics and at most
+/// `max_cycles` cycles per job (e.g. `[profile.quick]` for smoke tests).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ProfileToml {
+    #[serde(default)]
+    description: Option<String>,
+    #[serde(default)]
+    base: BTreeMap<Spanned<String>, Spanned<toml::Value>>,
+    #[serde(default)]
+    max_cycles: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -145,6 +160,8 @@ pub struct Study {
     pub options: StudyOptions,
     /// The sub-studies' names, in file order.
     pub subs: Vec<String>,
+    /// The profiles the file defines (`[profile.NAME]`).
+    pub profiles: Vec<String>,
     /// The jobs, upstream jobs before the jobs that depend on them.
     pub jobs: Vec<PlannedJob>,
 }
@@ -239,6 +256,12 @@ fn key_at(text: &str, offset: usize) -> String {
 
 /// Reads and expands a study file.
 pub fn load(path: &Path) -> Result<Study, StudyError> {
+    load_profile(path, None)
+}
+
+/// Reads and expands a study file under a profile (`None`: the file as written). The
+/// profile's study is named `<name>-<profile>`, so its jobs and results stay apart.
+pub fn load_profile(path: &Path, profile: Option<&str>) -> Result<Study, StudyError> {
     let text = std::fs::read_to_string(path).map_err(|e| StudyError {
         file: path.to_path_buf(),
         line: 0,
@@ -246,11 +269,16 @@ pub fn load(path: &Path) -> Result<Study, StudyError> {
         key: String::new(),
         reason: format!("cannot read: {e}"),
     })?;
-    parse(path, &text)
+    parse_profile(path, &text, profile)
 }
 
 /// Parses and expands study text (`path` is used in messages).
 pub fn parse(path: &Path, text: &str) -> Result<Study, StudyError> {
+    parse_profile(path, text, None)
+}
+
+/// [`parse`] under a profile (see [`load_profile`]).
+pub fn parse_profile(path: &Path, text: &str, profile: Option<&str>) -> Result<Study, StudyError> {
     let cx = Ctx { path, text };
     let raw: StudyToml = toml::from_str(text).map_err(|e| {
         let span = e.span().unwrap_or(0..0);
@@ -263,13 +291,45 @@ pub fn parse(path: &Path, text: &str) -> Result<Study, StudyError> {
     let header = raw.study.get_ref();
     let scene = Scene::by_name(header.scene.get_ref())
         .map_err(|e| cx.err(header.scene.span(), "study.scene", e.to_string()))?;
-    let name = header.name.get_ref().trim().to_string();
+    let mut name = header.name.get_ref().trim().to_string();
     if name.is_empty() || name.contains(char::is_whitespace) {
         return Err(cx.err(
             header.name.span(),
             "study.name",
             "must be a non-empty name without spaces",
         ));
+    }
+    let mut description = header.description.clone();
+    let mut max_cycles = f64::INFINITY;
+    if let Some(pname) = profile {
+        let names: Vec<String> = raw.profile.keys().map(|k| k.get_ref().clone()).collect();
+        let Some((_, prof)) = raw.profile.iter().find(|(k, _)| k.get_ref() == pname) else {
+            return Err(cx.err(
+                0..0,
+                &format!("profile.{pname}"),
+                if names.is_empty() {
+                    "the file defines no [profile.*] tables".to_string()
+                } else {
+                    format!("no such profile; the file defines: {}", names.join(", "))
+                },
+            ));
+        };
+        let prof = prof.get_ref();
+        if let Some(m) = &prof.max_cycles {
+            if !(m.get_ref().is_finite() && *m.get_ref() > 0.0) {
+                return Err(cx.err(
+                    m.span(),
+                    &format!("profile.{pname}.max_cycles"),
+                    "must be a positive number of cycles",
+                ));
+            }
+            max_cycles = *m.get_ref();
+        }
+        name = format!("{name}-{pname}");
+        description = prof
+            .description
+            .clone()
+            .unwrap_or_else(|| format!("{description} (profile {pname})"));
     }
     let count = |v: &Option<Spanned<i64>>, key: &str| -> Result<u32, StudyError> {
         match v {
@@ -317,6 +377,20 @@ pub fn parse(path: &Path, text: &str) -> Result<Study, StudyError> {
         check_key(k, "base")?;
         base.push((k.get_ref().clone(), v.span(), to_json(v.get_ref())));
     }
+    if let Some(pname) = profile {
+        let prof = raw
+            .profile
+            .iter()
+            .find(|(k, _)| k.get_ref() == pname)
+            .map(|(_, p)| p.get_ref())
+            .expect("checked above");
+        let section = format!("profile.{pname}.base");
+        for (k, v) in &prof.base {
+            check_key(k, &section)?;
+            base.retain(|(b, _, _)| b != k.get_ref());
+            base.push((k.get_ref().clone(), v.span(), to_json(v.get_ref())));
+        }
+    }
 
     // Expand every sub-study; dependencies are matched afterwards, once all jobs exist.
     let mut jobs: Vec<PlannedJob> = Vec::new();
@@ -348,6 +422,7 @@ pub fn parse(path: &Path, text: &str) -> Result<Study, StudyError> {
                 "must be a positive number of cycles",
             ));
         }
+        let cycles = cycles.min(max_cycles);
         let combine = match &s.combine {
             None => "grid".to_string(),
             Some(c) if c.get_ref() == "grid" || c.get_ref() == "zip" => c.get_ref().clone(),
@@ -533,10 +608,11 @@ pub fn parse(path: &Path, text: &str) -> Result<Study, StudyError> {
         path: path.to_path_buf(),
         text: text.to_string(),
         name,
-        description: header.description.clone(),
+        description,
         scene,
         options,
         subs: sub_names,
+        profiles: raw.profile.keys().map(|k| k.get_ref().clone()).collect(),
         jobs,
     })
 }

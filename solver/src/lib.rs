@@ -38,6 +38,7 @@ pub mod scenes;
 pub mod structure;
 pub mod verify;
 pub mod verify_fe;
+pub mod vorticity;
 
 pub use fluid::{FluidParams, FluidSolver};
 pub use grid::Grid;

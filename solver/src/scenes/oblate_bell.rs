@@ -480,6 +480,34 @@ impl OblateBellRun {
         })
     }
 
+    /// The y-vorticity on the xz-plane through the bell's initial axis, with the cut of the
+    /// bell's surface by that plane as its outline (seed Fig. 4.2).
+    pub fn field_slice(&self) -> crate::vorticity::FieldSlice {
+        use crate::vorticity::{plane_cut, plane_index, vorticity_y_plane};
+        let g = self.sim.grid();
+        let [nx, _, nz] = g.n();
+        let [hx, hy, hz] = g.h();
+        let [lx, _, lz] = g.len();
+        let j = plane_index(g, self.params.center[1]);
+        let y0 = (j as f64 + 0.5) * hy;
+        let w = vorticity_y_plane(g, self.sim.fluid().velocity(), j);
+        let mesh = &self.sim.structure().mesh;
+        let facets = mesh.boundary_facets();
+        let outline = plane_cut(mesh, &facets, self.sim.positions(), y0)
+            .into_iter()
+            .map(|s| s.to_vec())
+            .collect();
+        crate::vorticity::FieldSlice {
+            t: self.sim.time(),
+            label: format!("vorticity ω_y, plane y = {y0:.3}"),
+            na: nx,
+            nb: nz,
+            extent: [-0.5 * hx, lx - 0.5 * hx, -0.5 * hz, lz - 0.5 * hz],
+            values: w.iter().map(|&v| v as f32).collect(),
+            outline,
+        }
+    }
+
     /// Steps per cycle.
     pub fn steps_per_cycle(&self) -> u64 {
         (1.0 / (self.params.frequency * self.sim.params().dt)).round() as u64

@@ -985,6 +985,24 @@ impl BellRun {
         &self.derived
     }
 
+    /// The vorticity now, with the bell's markers as its outline (a snapshot plot's data).
+    pub fn field_slice(&self) -> crate::vorticity::FieldSlice {
+        let g = self.sim.grid();
+        let [nx, ny, _] = g.n();
+        let [hx, hy, _] = g.h();
+        let [lx, ly, _] = g.len();
+        let w = crate::vorticity::vorticity_2d(g, self.sim.fluid().velocity());
+        crate::vorticity::FieldSlice {
+            t: self.sim.time(),
+            label: "vorticity ω_z".into(),
+            na: nx,
+            nb: ny,
+            extent: [-0.5 * hx, lx - 0.5 * hx, -0.5 * hy, ly - 0.5 * hy],
+            values: w.iter().map(|&v| v as f32).collect(),
+            outline: vec![self.sim.positions().to_vec()],
+        }
+    }
+
     /// Whether the run has nothing left to do.
     pub fn done(&self) -> bool {
         self.diverged.is_some() || self.sim.steps() >= self.derived.steps
