@@ -284,6 +284,8 @@ pub struct StudyRow {
     pub description: String,
     /// File it was submitted from.
     pub path: String,
+    /// The study file's text as submitted.
+    pub text: String,
 }
 
 fn configure(conn: &Connection) -> Result<()> {
@@ -947,9 +949,9 @@ impl Db {
 
     /// All studies.
     pub fn studies(&self) -> Result<Vec<StudyRow>> {
-        let mut stmt = self
-            .conn
-            .prepare("SELECT id, name, scene, description, path FROM studies ORDER BY id")?;
+        let mut stmt = self.conn.prepare(
+            "SELECT id, name, scene, description, path, spec_text FROM studies ORDER BY id",
+        )?;
         let rows = stmt.query_map([], |r| {
             Ok(StudyRow {
                 id: r.get(0)?,
@@ -957,6 +959,7 @@ impl Db {
                 scene: r.get(2)?,
                 description: r.get(3)?,
                 path: r.get(4)?,
+                text: r.get(5)?,
             })
         })?;
         Ok(rows.collect::<std::result::Result<_, _>>()?)

@@ -10,6 +10,7 @@ pub mod db;
 pub mod export;
 pub mod fields;
 pub mod jobspec;
+pub mod ladder;
 pub mod plan;
 pub mod proc;
 pub mod progress;

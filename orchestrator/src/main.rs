@@ -116,6 +116,12 @@ enum Command {
         #[arg(long, default_value = "results/reports")]
         out: PathBuf,
     },
+    /// Print, for each resolution ladder of a study, the cheapest rung whose metrics are all
+    /// within the ladder's tolerance of the finest rung, as the numerics to adopt.
+    Recommend {
+        /// The study.
+        study: String,
+    },
     /// Draw a job's saved vorticity snapshot nearest to each given time (PNG and SVG), with
     /// the structure on top: the full field in 2D, the xz-plane through the bell in 3D.
     PlotField {
@@ -241,6 +247,17 @@ fn main() -> ExitCode {
         Command::Report { study, out } => {
             with_reader(&db, |d| report::run(d, study.as_deref(), &out).map(|_| ()))
         }
+        Command::Recommend { study } => with_reader(&db, |d| {
+            let ladders = report::ladders(d, &study)?;
+            if ladders.is_empty() {
+                return Err(format!("study `{study}` declares no [[ladder]]"));
+            }
+            for e in &ladders {
+                report::print_ladder(e);
+                println!("{}", report::recommendation(e));
+            }
+            Ok(())
+        }),
         Command::PlotField { job, times, out } => with_reader(&db, |d| {
             let key = d.find_key(&job).map_err(|e| e.to_string())?;
             for png in fields::plot(&d.run_dir(&key), &key[..10], &times, &out)? {

@@ -18,49 +18,77 @@ struct Plotted {
     inverse: bool,
 }
 
-fn plotted(mode: &str) -> &'static [Plotted] {
-    match mode {
-        "free-vibration" => &[
-            Plotted {
-                name: "vibration.natural_frequency",
-                label: "natural frequency",
-                inverse: false,
-            },
-            Plotted {
-                name: "vibration.amplitude_ratio",
-                label: "amplitude ratio (2nd/1st swing)",
-                inverse: false,
-            },
-        ],
-        _ => &[
-            Plotted {
-                name: "window.amplitude",
-                label: "max amplitude D_s",
-                inverse: false,
-            },
-            Plotted {
-                name: "window.mean_speed",
-                label: "mean forward speed U",
-                inverse: false,
-            },
-            Plotted {
-                name: "window.strouhal",
-                label: "inverse Strouhal 1/St",
-                inverse: true,
-            },
-            Plotted {
-                name: "window.cot",
-                label: "cost of transport",
-                inverse: false,
-            },
-        ],
+const fn pl(name: &'static str, label: &'static str, inverse: bool) -> Plotted {
+    Plotted {
+        name,
+        label,
+        inverse,
     }
 }
 
+const FREE_VIBRATION: [Plotted; 2] = [
+    pl("vibration.natural_frequency", "natural frequency", false),
+    pl(
+        "vibration.amplitude_ratio",
+        "amplitude ratio (2nd/1st swing)",
+        false,
+    ),
+];
+const SWIM: [Plotted; 5] = [
+    pl("cycle{last}.mean_speed", "speed U, last cycle", false),
+    pl("cycle{last}.cot", "COT (eq. 5.2.2), last cycle", false),
+    pl("cycle{last}.work", "work W (eq. 5.2.3), last cycle", false),
+    pl(
+        "cycle{last}.strouhal",
+        "inverse Strouhal 1/St, last cycle",
+        true,
+    ),
+    pl(
+        "cycle{last}.contraction",
+        "radial contraction, last cycle",
+        false,
+    ),
+];
+const TURN: [Plotted; 4] = [
+    pl("turn_rate_deg", "turn per cycle (offset, deg)", false),
+    pl("tilt_rate_deg", "axis tilt per cycle (deg)", false),
+    pl(
+        "cycle{last}.offset_end_deg",
+        "offset angle at the end (deg)",
+        false,
+    ),
+    pl("cycle{last}.mean_speed", "speed U, last cycle", false),
+];
+const DRIVEN: [Plotted; 6] = [
+    pl("window.amplitude", "max amplitude D_s", false),
+    pl("window.mean_speed", "mean forward speed U", false),
+    pl("window.strouhal", "inverse Strouhal 1/St", true),
+    pl("window.distance_per_pulse", "distance per pulse D", false),
+    pl("window.power", "power input P_in", false),
+    pl("window.cot", "cost of transport", false),
+];
+
+/// What a report draws per mode. `{last}` stands for a job's last cycle (ch. 5 reads COT,
+/// W and St over the 8th).
+fn plotted(mode: &str) -> &'static [Plotted] {
+    match mode {
+        "free-vibration" => &FREE_VIBRATION,
+        "swim" => &SWIM,
+        "turn" => &TURN,
+        _ => &DRIVEN,
+    }
+}
+
+/// `name` with `{last}` replaced by the job's last cycle.
+fn metric_name(j: &JobRow, name: &str) -> String {
+    name.replace("{last}", &format!("{}", j.spec.cycles.round() as u64))
+}
+
 fn metric(j: &JobRow, name: &str) -> Option<f64> {
+    let name = metric_name(j, name);
     j.metrics
         .iter()
-        .find(|(n, _, k)| n == name && k == "physics")
+        .find(|(n, _, k)| *n == name && k == "physics")
         .map(|m| m.1)
 }
 
@@ -71,6 +99,14 @@ fn param(j: &JobRow, key: &str) -> Option<f64> {
         .params
         .get(key)
         .and_then(Value::as_f64)
+}
+
+/// Whether an axis reads best on a log scale: a geometric ladder, or positive values that
+/// span more than two decades (Re = 1 … 5000).
+fn log_axis(xs: &[f64]) -> bool {
+    let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = xs.iter().copied().fold(0.0, f64::max);
+    geometric(xs) || (lo > 0.0 && hi / lo >= 100.0)
 }
 
 fn geometric(xs: &[f64]) -> bool {
@@ -135,7 +171,7 @@ fn sub_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> {
     let mode = jobs.first()?.spec.mode.clone();
     let axes = axes(jobs);
     let (xkey, xs) = axes.first().filter(|a| a.1.len() >= 2)?.clone();
-    let log_x = geometric(&xs);
+    let log_x = log_axis(&xs);
     let others: Vec<String> = axes[1..].iter().map(|a| a.0.clone()).collect();
     // A dependent value on the x axis (e.g. the measured natural frequency) gets a marker.
     let mut vlines = Vec::new();
@@ -221,8 +257,9 @@ fn per_pulse_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> 
     }
     let mut charts = Vec::new();
     for (what, label) in [
-        ("mean_speed", "speed U^P"),
         ("amplitude", "amplitude D_s^P"),
+        ("mean_speed", "speed U^P"),
+        ("inverse_strouhal", "inverse Strouhal 1/St"),
     ] {
         for &p in &pulses {
             let mut curves: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
@@ -241,7 +278,7 @@ fn per_pulse_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> 
                 title: format!("{label}, P = {p}"),
                 x_label: xkey.clone(),
                 y_label: label.to_string(),
-                log_x: geometric(&xs),
+                log_x: log_axis(&xs),
                 log_y: false,
                 series: curves
                     .into_iter()
@@ -266,6 +303,142 @@ fn per_pulse_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> 
     })
 }
 
+/// A job's time series (`series.csv`) as named columns.
+fn read_series(path: &std::path::Path) -> Option<BTreeMap<String, Vec<f64>>> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let mut lines = text.lines();
+    let names: Vec<String> = lines.next()?.split(',').map(str::to_string).collect();
+    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
+    for line in lines {
+        for (c, v) in cols.iter_mut().zip(line.split(',')) {
+            c.push(v.parse().ok()?);
+        }
+    }
+    Some(names.into_iter().zip(cols).collect())
+}
+
+/// Central differences of `y(t)` (one-sided at the ends).
+fn rate(t: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
+    let n = t.len().min(y.len());
+    (0..n)
+        .filter_map(|i| {
+            let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
+            (t[b] > t[a]).then(|| (t[i], (y[b] - y[a]) / (t[b] - t[a])))
+        })
+        .collect()
+}
+
+/// The curve name of a job: its swept values.
+fn curve_label(j: &JobRow) -> String {
+    let v: Vec<String> = axes(&[j])
+        .iter()
+        .filter_map(|(k, _)| param(j, k).map(|v| format!("{k}={}", fmt(v))))
+        .collect();
+    if v.is_empty() {
+        j.key[..10].to_string()
+    } else {
+        v.join(", ")
+    }
+}
+
+/// Time series of the 3D bell, one curve per job: apex displacement, mean margin radius
+/// and forward speed against time, and distance per cycle (seed Figs. 4.9, 4.13, 4.17,
+/// 4.20, 5.1); for turning, the offset angle and axis tilt too, and the offset angle at
+/// the end of each cycle (Fig. 6.3).
+fn series_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> {
+    let mode = jobs.first()?.spec.mode.clone();
+    if mode != "swim" && mode != "turn" {
+        return None;
+    }
+    let mut panels: Vec<(&str, &str, &str, Vec<Series>)> = vec![
+        (
+            "apex displacement",
+            "t",
+            "z_apex(t) - z_apex(0)",
+            Vec::new(),
+        ),
+        ("mean margin radius", "t", "R", Vec::new()),
+        ("forward speed", "t", "dz_apex/dt", Vec::new()),
+        ("distance per cycle", "cycle", "U^P / f", Vec::new()),
+    ];
+    if mode == "turn" {
+        panels.push(("offset angle (Fig. 6.3)", "t", "deg", Vec::new()));
+        panels.push(("axis tilt", "t", "deg", Vec::new()));
+        panels.push(("offset angle at cycle ends", "cycle", "deg", Vec::new()));
+    }
+    let mut any = false;
+    for j in jobs.iter().filter(|j| j.state == "succeeded") {
+        let Some(cols) = j.series.as_deref().and_then(read_series) else {
+            continue;
+        };
+        let (Some(t), Some(z), Some(r)) =
+            (cols.get("t"), cols.get("apex_z"), cols.get("margin_radius"))
+        else {
+            continue;
+        };
+        any = true;
+        let label = curve_label(j);
+        let z0 = z.first().copied().unwrap_or(0.0);
+        let line = |pts: Vec<(f64, f64)>| Series::new(label.clone(), pts, Style::Line);
+        panels[0]
+            .3
+            .push(line(t.iter().zip(z).map(|(&a, &b)| (a, b - z0)).collect()));
+        panels[1]
+            .3
+            .push(line(t.iter().zip(r).map(|(&a, &b)| (a, b)).collect()));
+        panels[2].3.push(line(rate(t, z)));
+        let f = param(j, "frequency").unwrap_or(1.0);
+        let cycles = j.spec.cycles.round() as u32;
+        let per_cycle = |what: &str, scale: f64| -> Vec<(f64, f64)> {
+            (1..=cycles)
+                .filter_map(|c| {
+                    metric(j, &format!("cycle{c}.{what}")).map(|v| (c as f64, v * scale))
+                })
+                .collect()
+        };
+        panels[3].3.push(Series::new(
+            label.clone(),
+            per_cycle("mean_speed", 1.0 / f),
+            Style::LinePoints,
+        ));
+        if mode == "turn" {
+            for (i, col) in [(4, "offset_deg"), (5, "tilt_deg")] {
+                if let Some(y) = cols.get(col) {
+                    panels[i]
+                        .3
+                        .push(line(t.iter().zip(y).map(|(&a, &b)| (a, b)).collect()));
+                }
+            }
+            panels[6].3.push(Series::new(
+                label.clone(),
+                per_cycle("offset_end_deg", 1.0),
+                Style::LinePoints,
+            ));
+        }
+    }
+    if !any {
+        return None;
+    }
+    let charts: Vec<Chart> = panels
+        .into_iter()
+        .map(|(title, x, y, series)| Chart {
+            title: title.to_string(),
+            x_label: x.to_string(),
+            y_label: y.to_string(),
+            log_x: false,
+            log_y: false,
+            series,
+            vlines: Vec::new(),
+            note: None,
+        })
+        .collect();
+    Some(Figure {
+        title: format!("{study} / {sub} ({mode}): time series"),
+        cols: if charts.len() > 4 { 4 } else { 2 },
+        charts,
+    })
+}
+
 fn print_table(sub: &str, jobs: &[&JobRow]) {
     let Some(first) = jobs.first() else { return };
     let keys: Vec<String> = axes(jobs).into_iter().map(|a| a.0).collect();
@@ -274,7 +447,11 @@ fn print_table(sub: &str, jobs: &[&JobRow]) {
     let mut header: Vec<String> = vec!["key".into()];
     header.extend(keys.iter().cloned());
     header.push("state".into());
-    header.extend(metrics.iter().map(|m| m.name.to_string()));
+    header.extend(
+        metrics
+            .iter()
+            .map(|m| metric_name(first, m.name).replace(".", " ")),
+    );
     let widths: Vec<usize> = header.iter().map(|h| h.len().max(10) + 2).collect();
     let line = |cells: &[String]| -> String {
         cells
@@ -304,6 +481,177 @@ fn print_table(sub: &str, jobs: &[&JobRow]) {
     }
 }
 
+/// Prints a ladder's table: per rung its setting, cost, metric values and errors.
+pub fn print_ladder(e: &crate::ladder::Evaluated) {
+    let l = &e.spec;
+    println!(
+        "  ladder over {} in `{}` (finest: {}), tolerance {} %",
+        l.by,
+        l.sub,
+        l.finest,
+        fmt(100.0 * l.tolerance)
+    );
+    for (m, name) in l.metrics.iter().enumerate() {
+        println!("    {name}:");
+        for (i, r) in e.rungs.iter().enumerate() {
+            let mark = if e.recommended == Some(i) {
+                "  <- recommended"
+            } else {
+                ""
+            };
+            let v = r.values[m].map(fmt).unwrap_or_else(|| "-".into());
+            let err = r.errors[m]
+                .map(|x| format!("{:.1} %", 100.0 * x))
+                .unwrap_or_else(|| "-".into());
+            let wall = r
+                .wall_seconds
+                .map(|w| format!("{w:.0} s"))
+                .unwrap_or_else(|| "-".into());
+            let state = if r.state == "succeeded" {
+                String::new()
+            } else {
+                format!("  ({})", r.state)
+            };
+            println!(
+                "      {}={:<8} value {v:>12}  error vs finest {err:>8}  wall {wall:>8}{mark}{state}",
+                l.by,
+                fmt(r.at)
+            );
+        }
+        if let Some(rich) = &e.richardson[m] {
+            println!(
+                "      Richardson: order {:.2}, extrapolated {}, finest rung's error {:.1} %",
+                rich.order,
+                fmt(rich.value),
+                100.0 * rich.finest_error
+            );
+        }
+    }
+}
+
+/// The error-vs-cost chart of a ladder: one curve per metric (relative error against the
+/// finest rung, log–log over wall seconds), the tolerance as a line, the recommended
+/// rung's cost as a dashed marker.
+fn ladder_figure(study: &str, e: &crate::ladder::Evaluated) -> Option<Figure> {
+    let l = &e.spec;
+    let mut series = Vec::new();
+    let mut xs: Vec<f64> = Vec::new();
+    for (m, name) in l.metrics.iter().enumerate() {
+        let pts: Vec<(f64, f64)> = e
+            .rungs
+            .iter()
+            .filter_map(|r| Some((r.wall_seconds?, r.errors[m]?)))
+            .filter(|(w, err)| *w > 0.0 && *err > 0.0)
+            .collect();
+        xs.extend(pts.iter().map(|p| p.0));
+        series.push(Series::new(name.clone(), pts, Style::LinePoints));
+        if let (Some(rich), Some(last)) = (&e.richardson[m], e.rungs.last()) {
+            if let Some(w) = last.wall_seconds {
+                if rich.finest_error > 0.0 {
+                    series.push(Series::new(
+                        format!("{name}: finest vs Richardson"),
+                        vec![(w, rich.finest_error)],
+                        Style::Points,
+                    ));
+                }
+            }
+        }
+    }
+    if xs.is_empty() {
+        return None;
+    }
+    let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = xs.iter().copied().fold(0.0, f64::max);
+    series.push(Series::new(
+        format!("tolerance {} %", fmt(100.0 * l.tolerance)),
+        vec![(lo * 0.8, l.tolerance), (hi * 1.25, l.tolerance)],
+        Style::Line,
+    ));
+    let vlines = e
+        .recommended
+        .and_then(|i| {
+            let r = &e.rungs[i];
+            Some((
+                r.wall_seconds?,
+                format!("recommended {}={}", l.by, fmt(r.at)),
+            ))
+        })
+        .into_iter()
+        .collect();
+    let labels: Vec<String> = e
+        .rungs
+        .iter()
+        .map(|r| {
+            format!(
+                "{}={}: {}",
+                l.by,
+                fmt(r.at),
+                r.wall_seconds
+                    .map(|w| format!("{w:.0} s"))
+                    .unwrap_or_default()
+            )
+        })
+        .collect();
+    Some(Figure {
+        title: format!("{study}: error vs cost over {} (sub-study {})", l.by, l.sub),
+        cols: 1,
+        charts: vec![Chart {
+            title: "relative error against the finest rung".into(),
+            x_label: "wall seconds (one core)".into(),
+            y_label: "relative error".into(),
+            log_x: true,
+            log_y: true,
+            series,
+            vlines,
+            note: Some(labels.join("; ")),
+        }],
+    })
+}
+
+/// What `recommend` says about a ladder: the rung to adopt, its worst error and its cost
+/// against the finest rung, as a line to put in a study's `[base]`.
+pub fn recommendation(e: &crate::ladder::Evaluated) -> String {
+    let l = &e.spec;
+    let Some(i) = e.recommended else {
+        return format!(
+            "  no recommendation: the finest rung of `{}` has not succeeded with every metric",
+            l.sub
+        );
+    };
+    let r = &e.rungs[i];
+    let finest = e.rungs.last().expect("a rung");
+    let worst = r.errors.iter().flatten().copied().fold(0.0, f64::max);
+    let cost = match (r.wall_seconds, finest.wall_seconds) {
+        (Some(a), Some(b)) if i + 1 < e.rungs.len() && a > 0.0 => {
+            format!(
+                " at 1/{:.1} of the finest rung's cost ({a:.0} s vs {b:.0} s)",
+                b / a
+            )
+        }
+        _ => String::new(),
+    };
+    let what = if i + 1 == e.rungs.len() {
+        format!(
+            "no cheaper rung is within {} %: keep the finest",
+            fmt(100.0 * l.tolerance)
+        )
+    } else {
+        format!("{:.1} % worst error{cost}", 100.0 * worst)
+    };
+    format!("  recommended: {} = {}   # {what}", l.by, r.setting)
+}
+
+/// The ladders of a study, evaluated.
+pub fn ladders(db: &Db, study: &str) -> Result<Vec<crate::ladder::Evaluated>, String> {
+    let row = db.study(study).map_err(|e| e.to_string())?;
+    let specs = crate::ladder::ladders_of(&row.text)?;
+    let jobs = db.jobs_of(study).map_err(|e| e.to_string())?;
+    specs
+        .iter()
+        .map(|l| crate::ladder::evaluate(l, &jobs))
+        .collect()
+}
+
 /// Writes the report of one study (or all) and prints its tables; returns the chart files.
 pub fn run(db: &Db, study: Option<&str>, out: &Path) -> Result<Vec<PathBuf>, String> {
     let studies = match study {
@@ -327,9 +675,21 @@ pub fn run(db: &Db, study: Option<&str>, out: &Path) -> Result<Vec<PathBuf>, Str
                 sub_figure(&s.name, sub, &these).map(|f| (f, format!("{}-{sub}", s.name))),
                 per_pulse_figure(&s.name, sub, &these)
                     .map(|f| (f, format!("{}-{sub}-per-pulse", s.name))),
+                series_figure(&s.name, sub, &these)
+                    .map(|f| (f, format!("{}-{sub}-series", s.name))),
             ];
             for (fig, stem) in figs.into_iter().flatten() {
                 let (png, svg) = render(&fig, &out.join(&stem)).map_err(|e| e.to_string())?;
+                println!("    chart: {} (and .svg)", png.display());
+                files.push(png);
+                files.push(svg);
+            }
+        }
+        for (i, e) in ladders(db, &s.name)?.iter().enumerate() {
+            print_ladder(e);
+            if let Some(fig) = ladder_figure(&s.name, e) {
+                let stem = out.join(format!("{}-ladder{}-{}", s.name, i + 1, e.spec.by));
+                let (png, svg) = render(&fig, &stem).map_err(|e| e.to_string())?;
                 println!("    chart: {} (and .svg)", png.display());
                 files.push(png);
                 files.push(svg);

@@ -197,7 +197,7 @@ impl Scene {
                     | "vibration.amplitude_ratio"
             ),
             (Scene::Ch4 | Scene::Ch5 | Scene::Ch6, _) => {
-                name == "max_volume_drift"
+                matches!(name, "max_volume_drift" | "turn_rate_deg" | "tilt_rate_deg")
                     || name
                         .strip_prefix("cycle")
                         .and_then(|r| r.split_once('.'))

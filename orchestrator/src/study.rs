@@ -80,6 +80,8 @@ struct StudyToml {
     sub: Vec<Spanned<SubToml>>,
     #[serde(default)]
     profile: BTreeMap<Spanned<String>, Spanned<ProfileToml>>,
+    #[serde(default)]
+    ladder: Vec<Spanned<crate::ladder::LadderSpec>>,
 }
 
 /// A named variant of a study: the same sweeps with other base numerics and at most
@@ -600,6 +602,47 @@ pub fn parse_profile(path: &Path, text: &str, profile: Option<&str>) -> Result<S
                         ),
                     ))
                 }
+            }
+        }
+    }
+    for l in &raw.ladder {
+        let (spec, span) = (l.get_ref(), l.span());
+        let Some(mode) = sub_modes.get(&spec.sub) else {
+            return Err(cx.err(
+                span,
+                "ladder.sub",
+                format!(
+                    "names sub-study `{}`, which does not exist; the sub-studies are: {}",
+                    spec.sub,
+                    sub_names.join(", ")
+                ),
+            ));
+        };
+        if !keys.contains(&spec.by) {
+            return Err(cx.err(
+                span,
+                "ladder.by",
+                format!("unknown parameter `{}`", spec.by),
+            ));
+        }
+        if spec.finest != "max" && spec.finest != "min" {
+            return Err(cx.err(span, "ladder.finest", "must be \"max\" or \"min\""));
+        }
+        if !(spec.tolerance > 0.0 && spec.tolerance < 1.0) {
+            return Err(cx.err(span, "ladder.tolerance", "must be between 0 and 1"));
+        }
+        if spec.metrics.is_empty() {
+            return Err(cx.err(span, "ladder.metrics", "name at least one metric"));
+        }
+        for m in &spec.metrics {
+            let e = crate::ladder::MetricExpr::parse(m)
+                .map_err(|r| cx.err(span.clone(), "ladder.metrics", r))?;
+            if !scene.has_metric(mode, &e.sample_name()) {
+                return Err(cx.err(
+                    span.clone(),
+                    "ladder.metrics",
+                    format!("sub-study `{}` ({mode}) does not report `{m}`", spec.sub),
+                ));
             }
         }
     }

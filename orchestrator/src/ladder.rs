@@ -1,0 +1,451 @@
+//! Resolution ladders: a study's `[[ladder]]` names a sub-study whose jobs differ in one
+//! numerical setting (grid cells per length, a time-step fraction, a box size, …) and
+//! the metrics to judge them by. For each rung and metric this computes the error against
+//! the finest rung, a Richardson estimate where three rungs with one refinement ratio
+//! allow it (with the observed order), and the rung's cost; the cheapest rung whose
+//! errors are all under the tolerance is the one `jellybatch recommend` prints.
+//!
+//! ```toml
+//! [[ladder]]
+//! sub = "driven"                  # the rungs: this sub-study's jobs
+//! by = "cells_per_length"         # the setting that differs between them
+//! finest = "max"                  # "max" (default) or "min" (e.g. dt_fraction)
+//! metrics = ["cycle1.mean_speed", "mean(cycle2..4.mean_speed)", "max(cycle1..4.contraction)"]
+//! tolerance = 0.05                # relative error against the finest rung (default 0.05)
+//! ```
+
+use crate::db::JobRow;
+use serde::Deserialize;
+use serde_json::Value;
+
+/// One `[[ladder]]` table.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct LadderSpec {
+    /// The sub-study whose jobs are the rungs.
+    pub sub: String,
+    /// The parameter that differs between rungs.
+    pub by: String,
+    /// Which end is finest: "max" or "min".
+    #[serde(default = "default_finest")]
+    pub finest: String,
+    /// Metric expressions: a metric name, or `mean(…)`, `max(…)`, `min(…)` of a cycle
+    /// range `cycleA..B.field`.
+    pub metrics: Vec<String>,
+    /// Relative error under which a rung is good enough.
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
+}
+
+fn default_finest() -> String {
+    "max".into()
+}
+
+fn default_tolerance() -> f64 {
+    0.05
+}
+
+#[derive(Deserialize)]
+struct LaddersOnly {
+    #[serde(default)]
+    ladder: Vec<LadderSpec>,
+}
+
+/// The ladders of a study file's text (the rest of the file is ignored here).
+pub fn ladders_of(text: &str) -> Result<Vec<LadderSpec>, String> {
+    let v: toml::Value = toml::from_str(text).map_err(|e| e.message().to_string())?;
+    let Some(l) = v.get("ladder") else {
+        return Ok(Vec::new());
+    };
+    let only = toml::Value::Table(toml::map::Map::from_iter([(
+        "ladder".to_string(),
+        l.clone(),
+    )]));
+    let parsed: LaddersOnly = only
+        .try_into()
+        .map_err(|e: toml::de::Error| e.message().to_string())?;
+    Ok(parsed.ladder)
+}
+
+/// A metric expression, parsed.
+#[derive(Clone, Debug, PartialEq)]
+pub enum MetricExpr {
+    /// One metric by name.
+    Name(String),
+    /// An aggregate over cycles `from..=to` of `cycleN.field`.
+    Cycles {
+        /// "mean", "max" or "min".
+        op: String,
+        /// First cycle.
+        from: u32,
+        /// Last cycle.
+        to: u32,
+        /// The per-cycle field.
+        field: String,
+    },
+}
+
+impl MetricExpr {
+    /// Parses `name` or `op(cycleA..B.field)`.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let s = s.trim();
+        let Some((op, rest)) = s.split_once('(') else {
+            return if s.is_empty() {
+                Err("an empty metric".into())
+            } else {
+                Ok(MetricExpr::Name(s.to_string()))
+            };
+        };
+        let bad = || format!("`{s}`: expected mean|max|min(cycleA..B.field)");
+        if !matches!(op, "mean" | "max" | "min") {
+            return Err(bad());
+        }
+        let inner = rest.strip_suffix(')').ok_or_else(bad)?;
+        let range = inner.strip_prefix("cycle").ok_or_else(bad)?;
+        let (a, rest) = range.split_once("..").ok_or_else(bad)?;
+        let (b, field) = rest.split_once('.').ok_or_else(bad)?;
+        let (from, to): (u32, u32) = (a.parse().map_err(|_| bad())?, b.parse().map_err(|_| bad())?);
+        if from == 0 || to < from || field.is_empty() {
+            return Err(bad());
+        }
+        Ok(MetricExpr::Cycles {
+            op: op.to_string(),
+            from,
+            to,
+            field: field.to_string(),
+        })
+    }
+
+    /// A metric name it reads (for checking against the scene's metrics).
+    pub fn sample_name(&self) -> String {
+        match self {
+            MetricExpr::Name(n) => n.clone(),
+            MetricExpr::Cycles { from, field, .. } => format!("cycle{from}.{field}"),
+        }
+    }
+
+    /// Its value from a lookup of metrics by name (None if any part is missing).
+    pub fn eval(&self, get: impl Fn(&str) -> Option<f64>) -> Option<f64> {
+        match self {
+            MetricExpr::Name(n) => get(n),
+            MetricExpr::Cycles {
+                op,
+                from,
+                to,
+                field,
+            } => {
+                let v: Option<Vec<f64>> = (*from..=*to)
+                    .map(|c| get(&format!("cycle{c}.{field}")))
+                    .collect();
+                let v = v?;
+                Some(match op.as_str() {
+                    "mean" => v.iter().sum::<f64>() / v.len() as f64,
+                    "max" => v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                    _ => v.iter().copied().fold(f64::INFINITY, f64::min),
+                })
+            }
+        }
+    }
+}
+
+/// One rung: a job of the ladder's sub-study.
+#[derive(Clone, Debug)]
+pub struct Rung {
+    /// The job's key.
+    pub key: String,
+    /// Its value of the ladder's parameter (an array by its first component).
+    pub at: f64,
+    /// That value as the study file would write it.
+    pub setting: Value,
+    /// Wall seconds of its accepted attempt.
+    pub wall_seconds: Option<f64>,
+    /// CPU seconds.
+    pub cpu_seconds: Option<f64>,
+    /// Peak resident memory, kB.
+    pub peak_rss_kb: Option<f64>,
+    /// The metrics' values (None: missing, or the job did not succeed).
+    pub values: Vec<Option<f64>>,
+    /// Relative errors against the finest rung.
+    pub errors: Vec<Option<f64>>,
+    /// The job's state and reason, for rungs that did not succeed.
+    pub state: String,
+}
+
+/// A Richardson estimate from the three finest rungs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Richardson {
+    /// Observed order of convergence.
+    pub order: f64,
+    /// The extrapolated value.
+    pub value: f64,
+    /// The finest rung's relative error against it.
+    pub finest_error: f64,
+}
+
+/// A ladder evaluated on its jobs.
+#[derive(Clone, Debug)]
+pub struct Evaluated {
+    /// The ladder.
+    pub spec: LadderSpec,
+    /// Rungs, coarsest first.
+    pub rungs: Vec<Rung>,
+    /// Per metric, a Richardson estimate (if three rungs with one ratio allow it).
+    pub richardson: Vec<Option<Richardson>>,
+    /// Index of the cheapest rung under the tolerance for every metric (the finest rung
+    /// if no cheaper one is).
+    pub recommended: Option<usize>,
+}
+
+fn cost(j: &JobRow, name: &str) -> Option<f64> {
+    j.metrics
+        .iter()
+        .find(|(n, _, k)| n == name && k == "cost")
+        .map(|m| m.1)
+}
+
+fn physics(j: &JobRow, name: &str) -> Option<f64> {
+    j.metrics
+        .iter()
+        .find(|(n, _, k)| n == name && k == "physics")
+        .map(|m| m.1)
+}
+
+/// A rung's value of the ladder's setting; an array (a box size) counts by its first
+/// component.
+fn param(j: &JobRow, key: &str) -> Option<f64> {
+    let v = j.resolved.as_ref().unwrap_or(&j.spec).params.get(key)?;
+    v.as_f64()
+        .or_else(|| v.as_array().and_then(|a| a.first()).and_then(Value::as_f64))
+}
+
+/// Richardson extrapolation from values at spacings `h1 < h2 < h3` (v1 the finest) with
+/// one ratio `r = h2/h1 = h3/h2`; None if the differences change sign (no asymptotic
+/// range) or the ratio is not constant.
+pub fn richardson(h: [f64; 3], v: [f64; 3]) -> Option<Richardson> {
+    let r = h[1] / h[0];
+    if r.is_nan() || r <= 1.0 || ((h[2] / h[1]) / r - 1.0).abs() > 1e-6 {
+        return None;
+    }
+    let (d21, d32) = (v[1] - v[0], v[2] - v[1]);
+    if d21 == 0.0 || d32 / d21 <= 0.0 {
+        return None;
+    }
+    let order = (d32 / d21).ln() / r.ln();
+    if !order.is_finite() || order <= 0.0 {
+        return None;
+    }
+    let value = v[0] - d21 / (r.powf(order) - 1.0);
+    let finest_error = if value != 0.0 {
+        ((v[0] - value) / value).abs()
+    } else {
+        f64::INFINITY
+    };
+    Some(Richardson {
+        order,
+        value,
+        finest_error,
+    })
+}
+
+/// The finest rung (last) and two coarser ones at spacings `r h` and `r² h`, the smallest
+/// such `r`: the rungs a Richardson estimate can use.
+fn richardson_triple(h: &[f64]) -> Option<[usize; 3]> {
+    let f = h.len().checked_sub(1)?;
+    let mut best: Option<(f64, [usize; 3])> = None;
+    for a in 0..f {
+        let r = h[a] / h[f];
+        if r <= 1.0 {
+            continue;
+        }
+        for b in 0..f {
+            if ((h[b] / h[a]) / r - 1.0).abs() < 1e-6 && best.is_none_or(|(rb, _)| r < rb) {
+                best = Some((r, [f, a, b]));
+            }
+        }
+    }
+    best.map(|b| b.1)
+}
+
+/// Evaluates a ladder on the jobs of its study.
+pub fn evaluate(spec: &LadderSpec, jobs: &[JobRow]) -> Result<Evaluated, String> {
+    let exprs: Vec<MetricExpr> = spec
+        .metrics
+        .iter()
+        .map(|m| MetricExpr::parse(m))
+        .collect::<Result<_, _>>()?;
+    let finest_is_max = spec.finest != "min";
+    let mut rungs: Vec<Rung> = jobs
+        .iter()
+        .filter(|j| j.sub == spec.sub)
+        .filter_map(|j| {
+            let at = param(j, &spec.by)?;
+            let ok = j.state == "succeeded";
+            Some(Rung {
+                key: j.key.clone(),
+                at,
+                setting: j.resolved.as_ref().unwrap_or(&j.spec).params[spec.by.as_str()].clone(),
+                wall_seconds: cost(j, "wall_seconds"),
+                cpu_seconds: cost(j, "cpu_seconds"),
+                peak_rss_kb: cost(j, "peak_rss_kb"),
+                values: exprs
+                    .iter()
+                    .map(|e| if ok { e.eval(|n| physics(j, n)) } else { None })
+                    .collect(),
+                errors: Vec::new(),
+                state: match (&j.reason, ok) {
+                    (_, true) => j.state.clone(),
+                    (Some(r), false) => format!("{}: {r}", j.state),
+                    (None, false) => j.state.clone(),
+                },
+            })
+        })
+        .collect();
+    if rungs.is_empty() {
+        return Err(format!(
+            "sub-study `{}` has no jobs with `{}`",
+            spec.sub, spec.by
+        ));
+    }
+    // Coarsest first.
+    rungs.sort_by(|a, b| {
+        if finest_is_max {
+            a.at.total_cmp(&b.at)
+        } else {
+            b.at.total_cmp(&a.at)
+        }
+    });
+    let finest = rungs.last().expect("not empty").values.clone();
+    for r in &mut rungs {
+        r.errors = r
+            .values
+            .iter()
+            .zip(&finest)
+            .map(|(v, f)| match (v, f) {
+                (Some(v), Some(f)) if *f != 0.0 => Some(((v - f) / f).abs()),
+                _ => None,
+            })
+            .collect();
+    }
+    let n = rungs.len();
+    // Spacing ∝ 1/at when finer means larger (cells per length), ∝ at otherwise.
+    let h: Vec<f64> = rungs
+        .iter()
+        .map(|r| if finest_is_max { 1.0 / r.at } else { r.at })
+        .collect();
+    let triple = richardson_triple(&h);
+    let richardson = (0..exprs.len())
+        .map(|m| {
+            let [a, b, c] = triple?;
+            let v = [
+                rungs[a].values[m]?,
+                rungs[b].values[m]?,
+                rungs[c].values[m]?,
+            ];
+            richardson([h[a], h[b], h[c]], v)
+        })
+        .collect();
+    let good = |r: &Rung| {
+        r.errors
+            .iter()
+            .all(|e| e.is_some_and(|e| e <= spec.tolerance))
+    };
+    let recommended = rungs[..n - 1]
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| good(r) && r.wall_seconds.is_some())
+        .min_by(|a, b| {
+            a.1.wall_seconds
+                .unwrap()
+                .total_cmp(&b.1.wall_seconds.unwrap())
+        })
+        .map(|(i, _)| i)
+        .or_else(|| {
+            rungs[n - 1]
+                .values
+                .iter()
+                .all(Option::is_some)
+                .then_some(n - 1)
+        });
+    Ok(Evaluated {
+        spec: spec.clone(),
+        rungs,
+        richardson,
+        recommended,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn richardson_recovers_the_limit_and_order_of_a_second_order_sequence() {
+        // v(h) = 1 + 3 h²: exact limit 1, order 2.
+        let h = [0.01, 0.02, 0.04];
+        let v = h.map(|h| 1.0 + 3.0 * h * h);
+        let r = richardson(h, v).unwrap();
+        assert!(
+            (r.order - 2.0).abs() < 1e-9 && (r.value - 1.0).abs() < 1e-12,
+            "{r:?}"
+        );
+        // Oscillating differences: no estimate.
+        assert!(richardson(h, [1.0, 1.1, 1.05]).is_none());
+        // Unequal ratios: no estimate.
+        assert!(richardson([0.01, 0.02, 0.05], v).is_none());
+        // Rungs 16, 24, 32, 48, 64 cells per length: the estimate uses 64, 32 and 16.
+        let h: Vec<f64> = [16.0, 24.0, 32.0, 48.0, 64.0]
+            .iter()
+            .map(|n| 1.0 / n)
+            .collect();
+        assert_eq!(richardson_triple(&h), Some([4, 2, 0]));
+        assert_eq!(richardson_triple(&h[1..4]), None);
+    }
+
+    #[test]
+    fn metric_expressions_parse_and_aggregate_cycle_ranges() {
+        let e = MetricExpr::parse("mean(cycle2..4.mean_speed)").unwrap();
+        let get = |n: &str| match n {
+            "cycle2.mean_speed" => Some(1.0),
+            "cycle3.mean_speed" => Some(2.0),
+            "cycle4.mean_speed" => Some(6.0),
+            _ => None,
+        };
+        assert_eq!(e.eval(get), Some(3.0));
+        assert_eq!(
+            MetricExpr::parse("max(cycle2..4.mean_speed)")
+                .unwrap()
+                .eval(get),
+            Some(6.0)
+        );
+        assert_eq!(
+            MetricExpr::parse("mean(cycle2..5.mean_speed)")
+                .unwrap()
+                .eval(get),
+            None
+        );
+        assert!(MetricExpr::parse("avg(cycle2..4.x)").is_err());
+        assert!(MetricExpr::parse("mean(cycle4..2.x)").is_err());
+        assert_eq!(
+            MetricExpr::parse("window.cot").unwrap(),
+            MetricExpr::Name("window.cot".into())
+        );
+    }
+
+    #[test]
+    fn ladders_are_read_from_a_study_text() {
+        let text = r#"
+[study]
+name = "x"
+scene = "ch3"
+[[ladder]]
+sub = "driven"
+by = "cells_per_length"
+metrics = ["cycle1.mean_speed"]
+"#;
+        let l = ladders_of(text).unwrap();
+        assert_eq!(l.len(), 1);
+        assert_eq!(l[0].finest, "max");
+        assert_eq!(l[0].tolerance, 0.05);
+        assert!(ladders_of("[[ladder]]\nsub = 1").is_err());
+    }
+}

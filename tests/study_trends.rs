@@ -1,0 +1,95 @@
+//! The seed's trends, measured on the quick profiles of the shipped study files: each test
+//! expands a sub-study of `studies/chN.toml --profile quick` exactly as `jellybatch submit`
+//! would, runs its jobs (two at once, in this process) and checks the trend the chapter
+//! reports. These are the trends the quick grids are fine enough to show.
+
+use orchestrator::report::power_law_exponent;
+use orchestrator::scene::Scene;
+use orchestrator::study::{load_profile, PlannedJob};
+use std::path::PathBuf;
+
+fn study_file(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../studies")
+        .join(name)
+}
+
+/// Runs the jobs of sub-study `sub` (two at once) and returns, per job, its swept value of
+/// `key` and its metrics.
+fn run_sub(file: &str, sub: &str, key: &str) -> Vec<(f64, Vec<(String, f64)>)> {
+    let study = load_profile(&study_file(file), Some("quick")).expect("the study file parses");
+    let jobs: Vec<&PlannedJob> = study.jobs.iter().filter(|j| j.sub == sub).collect();
+    assert!(!jobs.is_empty(), "{file}: no sub-study {sub}");
+    let run = |j: &PlannedJob| {
+        let scene = Scene::by_name(&j.spec.scene).unwrap();
+        let mut r = scene
+            .start(&j.spec.params, &j.spec.mode, j.spec.cycles)
+            .unwrap();
+        while !matches!(r.advance(10_000), orchestrator::scene::Progress::Done) {}
+        let res = r.result();
+        assert_eq!(
+            res.outcome, "succeeded",
+            "{sub} {:?}: {:?}",
+            j.labels, res.reason
+        );
+        (j.spec.params[key].as_f64().unwrap(), res.metrics)
+    };
+    let mut out: Vec<(f64, Vec<(String, f64)>)> = std::thread::scope(|s| {
+        let half = jobs.len().div_ceil(2);
+        let (a, b) = jobs.split_at(half);
+        let ha = s.spawn(|| a.iter().map(|j| run(j)).collect::<Vec<_>>());
+        let hb = s.spawn(|| b.iter().map(|j| run(j)).collect::<Vec<_>>());
+        let mut v = ha.join().unwrap();
+        v.extend(hb.join().unwrap());
+        v
+    });
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    out
+}
+
+fn get(metrics: &[(String, f64)], name: &str) -> Option<f64> {
+    metrics.iter().find(|(n, _)| n == name).map(|m| m.1)
+}
+
+fn frequency_exponent(sub: &str) -> (f64, Vec<(f64, f64)>) {
+    let runs = run_sub("ch3.toml", sub, "kb_scale");
+    assert_eq!(runs.len(), 5);
+    let pts: Vec<(f64, f64)> = runs
+        .iter()
+        .map(|(kb, m)| {
+            (
+                *kb,
+                get(m, "vibration.natural_frequency").expect("a frequency"),
+            )
+        })
+        .collect();
+    (power_law_exponent(&pts).unwrap(), pts)
+}
+
+#[test]
+fn ch3_quick_natural_frequency_rises_with_beam_stiffness() {
+    // Seed Fig. 3.3 over k_b = 2^-2 … 2^2 k_b_ref. At the table's k_s the springs'
+    // compliance flattens the seed's √k_b to about k_b^0.25 (docs/model-notes.md).
+    let (e, pts) = frequency_exponent("fv");
+    assert!(pts.windows(2).all(|w| w[1].1 > w[0].1), "{pts:?}");
+    assert!((0.15..0.4).contains(&e), "exponent {e}: {pts:?}");
+}
+
+#[test]
+fn ch3_quick_natural_frequency_goes_as_the_root_of_beam_stiffness_with_stiff_springs() {
+    let (e, pts) = frequency_exponent("fv-stiff");
+    assert!((0.4..0.6).contains(&e), "exponent {e}: {pts:?}");
+}
+
+#[test]
+fn ch3_quick_natural_frequency_falls_as_viscosity_rises() {
+    // Seed Fig. 3.12, μ = 2^-1 … 2^6 μ_ref: every measured frequency is below the one at the
+    // next lower viscosity (a run too damped to swing back reports none).
+    let runs = run_sub("ch3.toml", "visc-fv", "mu_scale");
+    let f: Vec<(f64, f64)> = runs
+        .iter()
+        .filter_map(|(mu, m)| get(m, "vibration.natural_frequency").map(|f| (*mu, f)))
+        .collect();
+    assert!(f.len() >= 5, "too few frequencies: {f:?}");
+    assert!(f.windows(2).all(|w| w[1].1 < w[0].1), "{f:?}");
+}
