@@ -18,6 +18,7 @@ pub mod report;
 pub mod rundir;
 pub mod runone;
 pub mod scene;
+pub mod stability;
 pub mod status;
 pub mod study;
 pub mod supervisor;

@@ -14,12 +14,14 @@ use orchestrator::{db, export, fields, plan, report, rundir, runone, status, stu
 use std::path::{Path, PathBuf};
 
 const EXAMPLES: &str = "Examples:
-  jellybatch plan studies/quick/ch3.toml          # the jobs a file would create, and their cost
-  jellybatch submit studies/quick/ch3.toml        # add them to results/jellybatch.db
+  jellybatch plan studies/ch4.toml                # the jobs a file would create, and their cost
+  jellybatch submit --profile quick studies/ch4.toml  # the same sweeps, coarse (study ch4-quick)
   jellybatch run --jobs 2                         # run everything queued; Ctrl-C checkpoints
   jellybatch status                               # jobs by state, what runs, what failed
-  jellybatch export --csv -o results/ch3.csv      # one row per job
-  jellybatch report ch3-quick                     # table and charts in results/reports/";
+  jellybatch export --csv -o results/ch4.csv      # one row per job
+  jellybatch report ch4-quick                     # table and charts in results/reports/
+  jellybatch recommend ch3-ladder                 # the cheapest rung within the tolerance
+  jellybatch plot-field 107c02bbb8 --time 1.5     # a job's vorticity snapshot";
 
 #[derive(Parser)]
 #[command(

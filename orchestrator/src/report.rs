@@ -685,6 +685,42 @@ pub fn run(db: &Db, study: Option<&str>, out: &Path) -> Result<Vec<PathBuf>, Str
                 files.push(svg);
             }
         }
+        for (i, spec) in crate::stability::maps_of(&s.text)?.iter().enumerate() {
+            let map = crate::stability::evaluate(spec, &jobs);
+            println!(
+                "  stability map of `{}`: {} against {} ({} finished jobs)",
+                spec.sub,
+                spec.y,
+                spec.x,
+                map.points.len()
+            );
+            for b in &map.boundaries {
+                let f = |v: Option<f64>| v.map(fmt).unwrap_or_else(|| "-".into());
+                println!(
+                    "    {}={:<8} largest stable {:>6}  smallest diverged {:>6}  (x the estimate)",
+                    spec.x,
+                    fmt(b.x),
+                    f(b.stable),
+                    f(b.diverged)
+                );
+            }
+            for (x, y, kind, t) in map.points.iter().filter(|p| p.2 != "stable") {
+                let at = t.map(|t| format!(" at t = {}", fmt(t))).unwrap_or_default();
+                println!(
+                    "      {}={} {}={}: {kind}{at}",
+                    spec.x,
+                    fmt(*x),
+                    spec.y,
+                    fmt(*y)
+                );
+            }
+            let chart = map.chart(&format!("{}: stability of `{}`", s.name, spec.sub));
+            let stem = out.join(format!("{}-stability{}-{}", s.name, i + 1, spec.x));
+            let (png, svg) = crate::chart::render_map(&chart, &stem).map_err(|e| e.to_string())?;
+            println!("    chart: {} (and .svg)", png.display());
+            files.push(png);
+            files.push(svg);
+        }
         for (i, e) in ladders(db, &s.name)?.iter().enumerate() {
             print_ladder(e);
             if let Some(fig) = ladder_figure(&s.name, e) {

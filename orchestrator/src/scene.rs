@@ -410,7 +410,8 @@ fn outcome_of(diverged: Option<&Diverged>) -> (String, Option<String>, Option<f6
         None => ("succeeded".to_string(), None, None),
         Some(d) => (
             "diverged".to_string(),
-            Some(d.reason.to_string()),
+            // The time goes into the recorded reason: a stability map reads where it failed.
+            Some(format!("{} at t = {:.4}", d.reason, d.time)),
             Some(d.time),
         ),
     }

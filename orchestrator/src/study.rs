@@ -82,6 +82,8 @@ struct StudyToml {
     profile: BTreeMap<Spanned<String>, Spanned<ProfileToml>>,
     #[serde(default)]
     ladder: Vec<Spanned<crate::ladder::LadderSpec>>,
+    #[serde(default)]
+    stability: Vec<Spanned<crate::stability::StabilitySpec>>,
 }
 
 /// A named variant of a study: the same sweeps with other base numerics and at most
@@ -643,6 +645,25 @@ pub fn parse_profile(path: &Path, text: &str, profile: Option<&str>) -> Result<S
                     "ladder.metrics",
                     format!("sub-study `{}` ({mode}) does not report `{m}`", spec.sub),
                 ));
+            }
+        }
+    }
+    for m in &raw.stability {
+        let (spec, span) = (m.get_ref(), m.span());
+        if !sub_modes.contains_key(&spec.sub) {
+            return Err(cx.err(
+                span,
+                "stability.sub",
+                format!(
+                    "names sub-study `{}`, which does not exist; the sub-studies are: {}",
+                    spec.sub,
+                    sub_names.join(", ")
+                ),
+            ));
+        }
+        for (k, v) in [("stability.x", &spec.x), ("stability.y", &spec.y)] {
+            if !keys.contains(v) {
+                return Err(cx.err(span.clone(), k, format!("unknown parameter `{v}`")));
             }
         }
     }
