@@ -17,8 +17,22 @@ fn study_file(name: &str) -> PathBuf {
 /// Runs the jobs of sub-study `sub` (two at once) and returns, per job, its swept value of
 /// `key` and its metrics.
 fn run_sub(file: &str, sub: &str, key: &str) -> Vec<(f64, Vec<(String, f64)>)> {
+    run_some(file, sub, key, |_| true)
+}
+
+/// [`run_sub`] for the jobs whose value of `key` passes `keep`.
+fn run_some(
+    file: &str,
+    sub: &str,
+    key: &str,
+    keep: impl Fn(f64) -> bool,
+) -> Vec<(f64, Vec<(String, f64)>)> {
     let study = load_profile(&study_file(file), Some("quick")).expect("the study file parses");
-    let jobs: Vec<&PlannedJob> = study.jobs.iter().filter(|j| j.sub == sub).collect();
+    let jobs: Vec<&PlannedJob> = study
+        .jobs
+        .iter()
+        .filter(|j| j.sub == sub && j.spec.params[key].as_f64().is_some_and(&keep))
+        .collect();
     assert!(!jobs.is_empty(), "{file}: no sub-study {sub}");
     let run = |j: &PlannedJob| {
         let scene = Scene::by_name(&j.spec.scene).unwrap();
@@ -92,4 +106,46 @@ fn ch3_quick_natural_frequency_falls_as_viscosity_rises() {
         .collect();
     assert!(f.len() >= 5, "too few frequencies: {f:?}");
     assert!(f.windows(2).all(|w| w[1].1 < w[0].1), "{f:?}");
+}
+
+/// `(swept value, metric)` of the last cycle of each run.
+fn last_cycle(runs: &[(f64, Vec<(String, f64)>)], field: &str, cycle: u32) -> Vec<(f64, f64)> {
+    runs.iter()
+        .map(|(x, m)| {
+            let name = format!("cycle{cycle}.{field}");
+            (
+                *x,
+                get(m, &name).unwrap_or_else(|| panic!("{name} missing at {x}")),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn ch4_quick_contraction_and_speed_rise_with_applied_tension() {
+    // Seed §4.3.1 (Fig. 4.9): with η_base = 10, η_tot = 40, raising T_max from 2000 to
+    // 10000 raises both the radial displacement and the forward speed.
+    let runs = run_sub("ch4.toml", "tension", "t_max");
+    assert_eq!(runs.len(), 5);
+    let contraction = last_cycle(&runs, "contraction", 2);
+    let speed = last_cycle(&runs, "mean_speed", 2);
+    assert!(
+        contraction.windows(2).all(|w| w[1].1 > w[0].1),
+        "contraction {contraction:?}"
+    );
+    assert!(speed[4].1 > 2.0 * speed[0].1.max(0.0), "speed {speed:?}");
+}
+
+#[test]
+fn ch5_quick_speed_rises_and_cost_of_transport_falls_with_reynolds_number() {
+    // Seed §5.3 (Figs. 5.1, 5.8): from Re = 1 to 500 the bell swims faster and spends
+    // less work per distance.
+    let runs = run_some("ch5.toml", "reynolds", "re", |re| {
+        [1.0, 50.0, 500.0].contains(&re)
+    });
+    assert_eq!(runs.len(), 3);
+    let speed = last_cycle(&runs, "mean_speed", 2);
+    let cot = last_cycle(&runs, "cot", 2);
+    assert!(speed.windows(2).all(|w| w[1].1 > w[0].1), "speed {speed:?}");
+    assert!(cot.windows(2).all(|w| w[1].1 < w[0].1), "COT {cot:?}");
 }
