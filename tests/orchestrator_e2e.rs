@@ -715,3 +715,88 @@ tension_scale = [0.05, 0.1]
         .unwrap_or("")
         .contains("whole cycles"));
 }
+
+#[test]
+fn a_ladder_a_stability_map_and_field_snapshots_run_end_to_end() {
+    // Quick variants of issue 7's studies: a three-rung ladder of the free-vibration
+    // frequency (h = L/16, L/24, L/36: one ratio, so a Richardson estimate) and a 2 × 2
+    // stability map of the driven bell, in seconds.
+    let s = Scratch::new("ladder");
+    let f = s.file(
+        "ladder.toml",
+        r#"
+[study]
+name = "lad"
+scene = "ch3"
+[base]
+domain = [2.0, 2.5]
+[[sub]]
+name = "fv"
+mode = "free-vibration"
+cycles = 2
+[sub.sweep]
+cells_per_length = [16, 24, 36]
+[[sub]]
+name = "map"
+mode = "driven"
+cycles = 0.2
+set = { cells_per_length = 16 }
+[sub.sweep]
+kb_scale = [1.0, 16.0]
+dt_fraction = [1.0, 2.0]
+[[ladder]]
+sub = "fv"
+by = "cells_per_length"
+metrics = ["vibration.natural_frequency"]
+tolerance = 0.5
+[[stability]]
+sub = "map"
+x = "kb_scale"
+"#,
+    );
+    s.ok(&["submit", f.to_str().unwrap()]);
+    s.ok(&["run", "--jobs", "2"]);
+    let out = s.0.join("reports");
+    let report = s.ok(&["report", "lad", "--out", out.to_str().unwrap()]);
+    // The map: stable at the estimate, diverged (CFL, with its time) at twice it, at
+    // both stiffnesses.
+    for kb in ["1", "16"] {
+        let line = report
+            .lines()
+            .find(|l| l.contains(&format!("kb_scale={kb} ")) && l.contains("largest stable"))
+            .unwrap_or_else(|| panic!("no boundary line for k_b {kb}:\n{report}"));
+        assert!(
+            line.contains("largest stable      1") && line.contains("smallest diverged      2"),
+            "{line}"
+        );
+    }
+    assert!(
+        report.contains("diverged: CFL exceeded at t = "),
+        "{report}"
+    );
+    assert!(report.contains("Richardson: order"), "{report}");
+    for stem in ["lad-ladder1-cells_per_length", "lad-stability1-kb_scale"] {
+        assert!(out.join(format!("{stem}.png")).exists(), "{stem}.png");
+        assert!(out.join(format!("{stem}.svg")).exists(), "{stem}.svg");
+    }
+    // With a 50 % tolerance a coarser rung qualifies, and recommend names it.
+    let rec = s.ok(&["recommend", "lad"]);
+    let line = rec
+        .lines()
+        .find(|l| l.contains("recommended: cells_per_length = "))
+        .unwrap_or_else(|| panic!("{rec}"));
+    assert!(!line.contains("= 36"), "{line}");
+    // Every job saved snapshots; plot-field draws one.
+    let db = Db::open_read_only(&s.db()).unwrap();
+    let key = db.jobs_of("lad").unwrap()[0].key.clone();
+    let plot = s.ok(&[
+        "plot-field",
+        &key[..12],
+        "--time",
+        "0.5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let png = plot.split_whitespace().next().unwrap();
+    assert!(Path::new(png).exists(), "{plot}");
+}

@@ -639,6 +639,9 @@ pub struct BellProbe {
     ds: f64,
     tolerance: f64,
     opening: bool,
+    /// The diameter the free vibration starts from: the first swing is measured from it.
+    #[serde(default)]
+    start_diameter: f64,
     /// Moving-average window of the diameter for turning points (steps), its ring buffer
     /// and sum: stiff beams ring at a period of a few hundredths, the swing is ~1.
     smooth: Vec<f64>,
@@ -684,6 +687,7 @@ impl BellProbe {
             // Turning points closer than this to the last one are ripples, not swings.
             tolerance: (0.005 * (d_pref - d_start).abs()).max(1e-6 * d_pref),
             opening: d_pref >= d_start,
+            start_diameter: d_start,
             smooth: vec![0.0; (plan.0 / 100).max(1) as usize],
             smooth_sum: 0.0,
             smooth_seen: 0,
@@ -731,9 +735,17 @@ impl BellProbe {
             }
             Some(up) => {
                 let better = if up { d > c.diameter } else { d < c.diameter };
+                // A turning point needs a reversal of a fifth of the swing that led to it:
+                // on coarse grids the diameter ripples as markers cross cells, and a ripple
+                // just after the start would otherwise pass for a half period.
+                let from = self
+                    .extrema
+                    .last()
+                    .map_or(self.start_diameter, |e| e.diameter);
+                let reversal = self.tolerance.max(0.2 * (c.diameter - from).abs());
                 if better {
                     self.candidate = Some(here);
-                } else if (d - c.diameter).abs() > self.tolerance {
+                } else if (d - c.diameter).abs() > reversal {
                     self.extrema.push(Extremum { max: up, ..c });
                     self.rising = Some(!up);
                     self.candidate = Some(here);
