@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// The schema version this build writes (`PRAGMA user_version`).
-pub const SCHEMA_VERSION: i64 = 1;
+pub const SCHEMA_VERSION: i64 = 2;
 
 /// Errors of the database layer.
 #[derive(Debug)]
@@ -61,7 +61,8 @@ type ClaimedRow = (i64, String, String, Option<String>, f64, f64, f64);
 pub type AttemptSummary = (i64, Option<String>, Option<String>);
 
 /// Each migration takes the schema from version `i` to `i + 1`.
-const MIGRATIONS: &[&str] = &[r#"
+const MIGRATIONS: &[&str] = &[
+    r#"
 CREATE TABLE studies (
     id INTEGER PRIMARY KEY,
     name TEXT NOT NULL UNIQUE,
@@ -164,7 +165,24 @@ CREATE TABLE events (
     kind TEXT NOT NULL,
     detail TEXT NOT NULL
 );
-"#];
+"#,
+    // 2: a job shared by two sub-studies of one study belongs to both (the ch. 4 reference
+    // bell is in three of its sweeps): the key of study_jobs gains the sub-study.
+    r#"
+CREATE TABLE study_jobs_v2 (
+    study_id INTEGER NOT NULL REFERENCES studies(id) ON DELETE CASCADE,
+    job_id INTEGER NOT NULL REFERENCES jobs(id),
+    sub TEXT NOT NULL,
+    labels_json TEXT NOT NULL,
+    ord INTEGER NOT NULL,
+    PRIMARY KEY (study_id, job_id, sub)
+);
+INSERT INTO study_jobs_v2 (study_id, job_id, sub, labels_json, ord)
+    SELECT study_id, job_id, sub, labels_json, ord FROM study_jobs;
+DROP TABLE study_jobs;
+ALTER TABLE study_jobs_v2 RENAME TO study_jobs;
+"#,
+];
 
 /// Seconds since the Unix epoch.
 pub fn now() -> f64 {
@@ -905,7 +923,7 @@ impl Db {
             let sid = self.study_id(s)?;
             let mut stmt = self
                 .conn
-                .prepare("SELECT job_id FROM study_jobs WHERE study_id = ?1")?;
+                .prepare("SELECT DISTINCT job_id FROM study_jobs WHERE study_id = ?1")?;
             for r in stmt.query_map([sid], |r| r.get(0))? {
                 ids.push(r?);
             }

@@ -122,7 +122,7 @@ pub fn plot(run_dir: &Path, name: &str, times: &[f64], out: &Path) -> Result<Vec
             .expect("not empty");
         let s = read(path)?;
         let plot = FieldPlot {
-            title: format!("{name}: {} at t = {ts:.3}", s.label),
+            title: format!("{}, t = {ts:.2}", s.label),
             nx: s.na,
             ny: s.nb,
             extent: s.extent,

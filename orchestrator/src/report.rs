@@ -224,7 +224,15 @@ fn sub_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> {
             x_label: xkey.clone(),
             y_label: m.label.to_string(),
             log_x,
-            log_y: log_x && m.name == "vibration.natural_frequency",
+            // COT spans decades where a bell barely moves: a log axis keeps the rest readable.
+            log_y: (log_x && m.name == "vibration.natural_frequency")
+                || (m.name.ends_with("cot") && {
+                    let ys: Vec<f64> = series
+                        .iter()
+                        .flat_map(|s| s.points.iter().map(|p| p.1))
+                        .collect();
+                    !ys.is_empty() && log_axis(&ys)
+                }),
             series,
             vlines: vlines.clone(),
             note,

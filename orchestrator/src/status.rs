@@ -31,7 +31,10 @@ pub fn print(db: &Db, study: Option<&str>, as_json: bool) -> Result<(), String> 
     };
     let mut out = Vec::new();
     for s in &studies {
-        let jobs = db.jobs_of(&s.name).map_err(|e| e.to_string())?;
+        let mut jobs = db.jobs_of(&s.name).map_err(|e| e.to_string())?;
+        // A job in two sub-studies is one job.
+        let mut seen = std::collections::HashSet::new();
+        jobs.retain(|j| seen.insert(j.id));
         let count = |st: &str| jobs.iter().filter(|j| j.state == st).count();
         // Remaining work: queued and blocked jobs whole, running ones by what is left.
         let left: f64 = jobs

@@ -499,7 +499,7 @@ impl OblateBellRun {
             .collect();
         crate::vorticity::FieldSlice {
             t: self.sim.time(),
-            label: format!("vorticity ω_y, plane y = {y0:.3}"),
+            label: format!("ω_y at y = {y0:.2}"),
             na: nx,
             nb: nz,
             extent: [-0.5 * hx, lx - 0.5 * hx, -0.5 * hz, lz - 0.5 * hz],

@@ -639,9 +639,6 @@ pub struct BellProbe {
     ds: f64,
     tolerance: f64,
     opening: bool,
-    /// The diameter the free vibration starts from: the first swing is measured from it.
-    #[serde(default)]
-    start_diameter: f64,
     /// Moving-average window of the diameter for turning points (steps), its ring buffer
     /// and sum: stiff beams ring at a period of a few hundredths, the swing is ~1.
     smooth: Vec<f64>,
@@ -687,7 +684,6 @@ impl BellProbe {
             // Turning points closer than this to the last one are ripples, not swings.
             tolerance: (0.005 * (d_pref - d_start).abs()).max(1e-6 * d_pref),
             opening: d_pref >= d_start,
-            start_diameter: d_start,
             smooth: vec![0.0; (plan.0 / 100).max(1) as usize],
             smooth_sum: 0.0,
             smooth_seen: 0,
@@ -721,8 +717,9 @@ impl BellProbe {
                 // The first swing goes toward the preferred shape (a squeezed bell opens);
                 // the brief dip the other way while the compressed springs relax is not
                 // a swing, nor are the start-up ripples: the swing counts once it has
-                // covered 15 % of the initial deflection.
-                let arm = 30.0 * self.tolerance;
+                // covered half the initial deflection (ripples as markers cross cells reach 20 %
+                // of it on coarse grids).
+                let arm = 100.0 * self.tolerance;
                 let moved = if self.opening {
                     d > c.diameter + arm
                 } else {
@@ -735,17 +732,14 @@ impl BellProbe {
             }
             Some(up) => {
                 let better = if up { d > c.diameter } else { d < c.diameter };
-                // A turning point needs a reversal of a fifth of the swing that led to it:
-                // on coarse grids the diameter ripples as markers cross cells, and a ripple
-                // just after the start would otherwise pass for a half period.
-                let from = self
-                    .extrema
-                    .last()
-                    .map_or(self.start_diameter, |e| e.diameter);
-                let reversal = self.tolerance.max(0.2 * (c.diameter - from).abs());
+                // A turning point must hold for 5 % of a cycle: on coarse grids the
+                // diameter ripples as markers cross cells (reversals of 2 % of the
+                // deflection within a hundredth of a cycle), which would otherwise pass
+                // for half periods; a damped overshoot of 1 % holds and counts.
+                let held = t - c.t > 0.05 / self.frequency;
                 if better {
                     self.candidate = Some(here);
-                } else if (d - c.diameter).abs() > reversal {
+                } else if (d - c.diameter).abs() > self.tolerance && held {
                     self.extrema.push(Extremum { max: up, ..c });
                     self.rising = Some(!up);
                     self.candidate = Some(here);
@@ -1006,7 +1000,7 @@ impl BellRun {
         let w = crate::vorticity::vorticity_2d(g, self.sim.fluid().velocity());
         crate::vorticity::FieldSlice {
             t: self.sim.time(),
-            label: "vorticity ω_z".into(),
+            label: "ω_z".into(),
             na: nx,
             nb: ny,
             extent: [-0.5 * hx, lx - 0.5 * hx, -0.5 * hy, ly - 0.5 * hy],
