@@ -510,7 +510,7 @@ domain = [2, 2.5]
 [[sub]]
 name = "dt"
 mode = "free-vibration"
-cycles = 1
+cycles = 2
 [sub.sweep]
 dt_fraction = [1.0, 40.0]
 "#;
