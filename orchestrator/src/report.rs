@@ -526,6 +526,22 @@ pub fn print_ladder(e: &crate::ladder::Evaluated) {
                 fmt(r.at)
             );
         }
+        // The cheapest rung that this metric alone would accept.
+        let alone = e.rungs[..e.rungs.len() - 1]
+            .iter()
+            .filter(|r| r.errors[m].is_some_and(|x| x <= l.tolerance))
+            .filter_map(|r| Some((r.wall_seconds?, r)))
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        if let Some((w, r)) = alone {
+            let finest = e.rungs.last().and_then(|f| f.wall_seconds).unwrap_or(w);
+            println!(
+                "      alone, this metric accepts {}={} ({:.1} % at 1/{:.1} of the finest rung's cost)",
+                l.by,
+                fmt(r.at),
+                100.0 * r.errors[m].unwrap_or(0.0),
+                finest / w.max(1e-9)
+            );
+        }
         if let Some(rich) = &e.richardson[m] {
             println!(
                 "      Richardson: order {:.2}, extrapolated {}, finest rung's error {:.1} %",
