@@ -289,6 +289,29 @@ pub struct JobRow {
     pub series: Option<PathBuf>,
 }
 
+impl JobRow {
+    /// A metric of its accepted attempt by name and kind (`"physics"` or `"cost"`).
+    pub fn metric(&self, name: &str, kind: &str) -> Option<f64> {
+        self.metrics
+            .iter()
+            .find(|(n, _, k)| n == name && k == kind)
+            .map(|m| m.1)
+    }
+
+    /// A parameter as run (dependent values resolved); an array (a box size) counts by
+    /// its first component.
+    pub fn param(&self, key: &str) -> Option<f64> {
+        let v = self
+            .resolved
+            .as_ref()
+            .unwrap_or(&self.spec)
+            .params
+            .get(key)?;
+        v.as_f64()
+            .or_else(|| v.as_array().and_then(|a| a.first()).and_then(Value::as_f64))
+    }
+}
+
 /// A study row.
 #[derive(Clone, Debug)]
 pub struct StudyRow {

@@ -45,26 +45,9 @@ fn default_tolerance() -> f64 {
     0.05
 }
 
-#[derive(Deserialize)]
-struct LaddersOnly {
-    #[serde(default)]
-    ladder: Vec<LadderSpec>,
-}
-
 /// The ladders of a study file's text (the rest of the file is ignored here).
 pub fn ladders_of(text: &str) -> Result<Vec<LadderSpec>, String> {
-    let v: toml::Value = toml::from_str(text).map_err(|e| e.message().to_string())?;
-    let Some(l) = v.get("ladder") else {
-        return Ok(Vec::new());
-    };
-    let only = toml::Value::Table(toml::map::Map::from_iter([(
-        "ladder".to_string(),
-        l.clone(),
-    )]));
-    let parsed: LaddersOnly = only
-        .try_into()
-        .map_err(|e: toml::de::Error| e.message().to_string())?;
-    Ok(parsed.ladder)
+    crate::study::tables_of(text, "ladder")
 }
 
 /// A metric expression, parsed.
@@ -196,28 +179,6 @@ pub struct Evaluated {
     pub recommended: Option<usize>,
 }
 
-fn cost(j: &JobRow, name: &str) -> Option<f64> {
-    j.metrics
-        .iter()
-        .find(|(n, _, k)| n == name && k == "cost")
-        .map(|m| m.1)
-}
-
-fn physics(j: &JobRow, name: &str) -> Option<f64> {
-    j.metrics
-        .iter()
-        .find(|(n, _, k)| n == name && k == "physics")
-        .map(|m| m.1)
-}
-
-/// A rung's value of the ladder's setting; an array (a box size) counts by its first
-/// component.
-fn param(j: &JobRow, key: &str) -> Option<f64> {
-    let v = j.resolved.as_ref().unwrap_or(&j.spec).params.get(key)?;
-    v.as_f64()
-        .or_else(|| v.as_array().and_then(|a| a.first()).and_then(Value::as_f64))
-}
-
 /// Richardson extrapolation from values at spacings `h1 < h2 < h3` (v1 the finest) with
 /// one ratio `r = h2/h1 = h3/h2`; None if the differences change sign (no asymptotic
 /// range) or the ratio is not constant.
@@ -278,18 +239,24 @@ pub fn evaluate(spec: &LadderSpec, jobs: &[JobRow]) -> Result<Evaluated, String>
         .iter()
         .filter(|j| j.sub == spec.sub)
         .filter_map(|j| {
-            let at = param(j, &spec.by)?;
+            let at = j.param(&spec.by)?;
             let ok = j.state == "succeeded";
             Some(Rung {
                 key: j.key.clone(),
                 at,
                 setting: j.resolved.as_ref().unwrap_or(&j.spec).params[spec.by.as_str()].clone(),
-                wall_seconds: cost(j, "wall_seconds"),
-                cpu_seconds: cost(j, "cpu_seconds"),
-                peak_rss_kb: cost(j, "peak_rss_kb"),
+                wall_seconds: j.metric("wall_seconds", "cost"),
+                cpu_seconds: j.metric("cpu_seconds", "cost"),
+                peak_rss_kb: j.metric("peak_rss_kb", "cost"),
                 values: exprs
                     .iter()
-                    .map(|e| if ok { e.eval(|n| physics(j, n)) } else { None })
+                    .map(|e| {
+                        if ok {
+                            e.eval(|n| j.metric(n, "physics"))
+                        } else {
+                            None
+                        }
+                    })
                     .collect(),
                 errors: Vec::new(),
                 state: match (&j.reason, ok) {

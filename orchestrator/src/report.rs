@@ -85,20 +85,11 @@ fn metric_name(j: &JobRow, name: &str) -> String {
 }
 
 fn metric(j: &JobRow, name: &str) -> Option<f64> {
-    let name = metric_name(j, name);
-    j.metrics
-        .iter()
-        .find(|(n, _, k)| *n == name && k == "physics")
-        .map(|m| m.1)
+    j.metric(&metric_name(j, name), "physics")
 }
 
 fn param(j: &JobRow, key: &str) -> Option<f64> {
-    j.resolved
-        .as_ref()
-        .unwrap_or(&j.spec)
-        .params
-        .get(key)
-        .and_then(Value::as_f64)
+    j.param(key)
 }
 
 /// Whether an axis reads best on a log scale: a geometric ladder, or positive values that

@@ -14,7 +14,6 @@
 use crate::chart::{MapChart, Series, Style};
 use crate::db::JobRow;
 use serde::Deserialize;
-use serde_json::Value;
 
 /// One `[[stability]]` table.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
@@ -33,26 +32,9 @@ fn default_y() -> String {
     "dt_fraction".into()
 }
 
-#[derive(Deserialize)]
-struct Only {
-    #[serde(default)]
-    stability: Vec<StabilitySpec>,
-}
-
 /// The stability maps of a study file's text.
 pub fn maps_of(text: &str) -> Result<Vec<StabilitySpec>, String> {
-    let v: toml::Value = toml::from_str(text).map_err(|e| e.message().to_string())?;
-    let Some(l) = v.get("stability") else {
-        return Ok(Vec::new());
-    };
-    let only = toml::Value::Table(toml::map::Map::from_iter([(
-        "stability".to_string(),
-        l.clone(),
-    )]));
-    let parsed: Only = only
-        .try_into()
-        .map_err(|e: toml::de::Error| e.message().to_string())?;
-    Ok(parsed.stability)
+    crate::study::tables_of(text, "stability")
 }
 
 /// The kind of a job's outcome, from its state and recorded reason.
@@ -105,15 +87,6 @@ pub struct Map {
     pub boundaries: Vec<Boundary>,
 }
 
-fn param(j: &JobRow, key: &str) -> Option<f64> {
-    j.resolved
-        .as_ref()
-        .unwrap_or(&j.spec)
-        .params
-        .get(key)
-        .and_then(Value::as_f64)
-}
-
 /// Evaluates a map on the jobs of its study (unfinished jobs are left out).
 pub fn evaluate(spec: &StabilitySpec, jobs: &[JobRow]) -> Map {
     let points: Vec<(f64, f64, String, Option<f64>)> = jobs
@@ -121,8 +94,8 @@ pub fn evaluate(spec: &StabilitySpec, jobs: &[JobRow]) -> Map {
         .filter(|j| j.sub == spec.sub && matches!(j.state.as_str(), "succeeded" | "diverged"))
         .filter_map(|j| {
             Some((
-                param(j, &spec.x)?,
-                param(j, &spec.y)?,
+                j.param(&spec.x)?,
+                j.param(&spec.y)?,
                 outcome_kind(&j.state, j.reason.as_deref()),
                 diverged_time(j.reason.as_deref()),
             ))

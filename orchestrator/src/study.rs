@@ -258,6 +258,19 @@ fn key_at(text: &str, offset: usize) -> String {
     }
 }
 
+/// The `[[name]]` tables of a study file's text (e.g. its ladders), the rest ignored:
+/// what `report` and `recommend` read back from the text stored with a study.
+pub fn tables_of<T: serde::de::DeserializeOwned>(text: &str, name: &str) -> Result<Vec<T>, String> {
+    let v: toml::Value = toml::from_str(text).map_err(|e| e.message().to_string())?;
+    match v.get(name) {
+        None => Ok(Vec::new()),
+        Some(t) => t
+            .clone()
+            .try_into()
+            .map_err(|e: toml::de::Error| format!("[[{name}]]: {}", e.message())),
+    }
+}
+
 /// Reads and expands a study file.
 pub fn load(path: &Path) -> Result<Study, StudyError> {
     load_profile(path, None)
