@@ -952,21 +952,11 @@ impl Db {
             }
         }
         for k in keys {
-            let mut stmt = self
-                .conn
-                .prepare("SELECT id FROM jobs WHERE key LIKE ?1 || '%'")?;
-            let found: Vec<i64> = stmt
-                .query_map([k], |r| r.get(0))?
-                .collect::<std::result::Result<_, _>>()?;
-            match found.len() {
-                1 => ids.push(found[0]),
-                0 => return Err(DbError::Other(format!("no job with key {k}"))),
-                n => {
-                    return Err(DbError::Other(format!(
-                        "{n} jobs have keys starting with {k}"
-                    )))
-                }
-            }
+            let key = self.find_key(k)?;
+            ids.push(
+                self.conn
+                    .query_row("SELECT id FROM jobs WHERE key = ?1", [&key], |r| r.get(0))?,
+            );
         }
         Ok(ids)
     }

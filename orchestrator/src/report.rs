@@ -618,7 +618,8 @@ fn ladder_figure(study: &str, e: &crate::ladder::Evaluated) -> Option<Figure> {
             log_y: true,
             series,
             vlines,
-            note: Some(labels.join("; ")),
+            // One rung a line: five rungs with array settings overflow a single one.
+            note: Some(labels.join("\n")),
         }],
     })
 }

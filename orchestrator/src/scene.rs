@@ -122,6 +122,14 @@ enum Inner {
 const OBLATE_STRUCTURE_S: f64 = 0.45;
 /// Seconds per grid cell per step of the bell scenes' fluid solve.
 const OBLATE_CELL_S: f64 = 3e-7;
+/// Mean step of an adaptive bell run over its first (`dt_fraction` × the estimate of
+/// the undeformed bell at peak tension): 0.66 for the ch. 4 bell at L/24 and 0.70 for
+/// the ch. 6 bell at L/32 (docs/model-notes.md, "Adaptive step"); the deforming bell
+/// is stiffer than the reference one for most of a cycle.
+const ADAPTIVE_MEAN_STEP: f64 = 0.66;
+/// Cost of one warm re-estimate of an adaptive run, in steps: eight power iterations,
+/// each two force spreads, a projection and an interpolation, about one step's work.
+const ADAPTIVE_ESTIMATE_STEPS: f64 = 8.0;
 
 impl Scene {
     /// The scene called `name`.
@@ -258,6 +266,11 @@ impl Scene {
                 } else {
                     7.8e-3 * (16.0 / n) * p.dt_fraction
                 };
+                if p.adaptive_dt {
+                    let steps = (cycles / p.frequency / (dt * ADAPTIVE_MEAN_STEP)).ceil();
+                    let estimates = cycles * solver::scenes::oblate_bell::SEGMENTS_PER_CYCLE as f64;
+                    return per_step * (steps + ADAPTIVE_ESTIMATE_STEPS * estimates);
+                }
                 per_step * (cycles / p.frequency / dt).ceil()
             }
         }
@@ -446,6 +459,10 @@ fn oblate_result(j: &OblateJob) -> JobResult {
         }
     }
     metrics.push(("dt".into(), report.dt));
+    if let Some([lo, hi]) = report.dt_range {
+        metrics.push(("dt_min".into(), lo));
+        metrics.push(("dt_max".into(), hi));
+    }
     let steps = j.run.sim.steps() as f64;
     let cost = vec![
         ("steps".to_string(), steps),

@@ -155,13 +155,18 @@ fn oblate(args: SimulateArgs, base: OblateBell) -> ExitCode {
         Err(e) => return usage(&e),
     };
     eprintln!(
-        "{} bell: grid {:?}, {} cells, dt {:.3e} (estimate {:.3e}), {} steps per cycle",
+        "{} bell: grid {:?}, {} cells, dt {:.3e} (estimate {:.3e}), {} steps per cycle{}",
         args.scene,
         run.sim.grid().n(),
         run.sim.structure().mesh.cell_count(),
         run.sim.params().dt,
         run.estimate.limit(),
-        run.steps_per_cycle()
+        run.steps_per_cycle(),
+        if params.adaptive_dt {
+            " at the start; re-estimated every 1/20 cycle"
+        } else {
+            ""
+        }
     );
     let mut report = run.run_cycles(cycles as u64);
     if let Some(path) = &args.series {

@@ -47,10 +47,12 @@ pub fn outcome_kind(state: &str, reason: Option<&str>) -> String {
                 "CFL exceeded"
             } else if r.contains("inverted") {
                 "inverted element"
-            } else if r.contains("not finite") || r.contains("NaN") {
+            } else if r.contains("non-finite") || r.contains("NaN") {
                 "not finite"
             } else if r.contains("apart") {
                 "markers apart"
+            } else if r.contains("step collapsed") {
+                "step collapsed"
             } else {
                 "other"
             };

@@ -56,6 +56,12 @@ struct Header {
     time: f64,
     step: u64,
     have_prev: bool,
+    /// The current step and the one before it (checkpoints before adaptive steps have
+    /// neither: their step was constant, so both equal the run's configured step).
+    #[serde(default)]
+    dt: Option<f64>,
+    #[serde(default)]
+    dt_prev: Option<f64>,
     config: String,
     /// Opaque state of the caller (e.g. a scene's running measurements), as JSON.
     #[serde(default)]
@@ -88,6 +94,8 @@ pub fn save_with_extra<S: Immersed<D>, const D: usize>(
         time: sim.time(),
         step: sim.steps(),
         have_prev: state.have_prev,
+        dt: Some(sim.params().dt),
+        dt_prev: Some(state.dt_prev),
         config: config.to_string(),
         extra: extra.to_string(),
     };
@@ -234,6 +242,7 @@ pub fn load_with_extra<S: Immersed<D>, const D: usize>(
         .chunks_exact(D)
         .map(|c| std::array::from_fn(|d| c[d]))
         .collect();
+    let dt = header.dt.unwrap_or(sim.params().dt);
     sim.restore_raw(
         header.time,
         header.step,
@@ -242,7 +251,9 @@ pub fn load_with_extra<S: Immersed<D>, const D: usize>(
             u: arrays,
             conv_prev,
             have_prev: header.have_prev,
+            dt_prev: header.dt_prev.unwrap_or(dt),
         },
     );
+    sim.set_dt(dt);
     Ok(header.extra)
 }

@@ -64,6 +64,9 @@ pub struct FluidState {
     pub conv_prev: Vec<Vec<f64>>,
     /// Whether `conv_prev` holds a real previous step.
     pub have_prev: bool,
+    /// The step that produced `conv_prev` (the Adams–Bashforth weights depend on the
+    /// ratio of the current step to it).
+    pub dt_prev: f64,
 }
 
 /// Diagonal symbols of the discrete operators along one axis, per wave number index.
@@ -98,6 +101,7 @@ pub struct FluidSolver {
     force: Vec<Vec<f64>>,
     conv_prev: Vec<Vec<f64>>,
     have_prev: bool,
+    dt_prev: f64,
     rhs: Vec<Vec<f64>>,
     spec: Vec<Vec<Complex64>>,
     pressure: Option<(Vec<Complex64>, Vec<f64>)>,
@@ -122,6 +126,7 @@ impl FluidSolver {
             force: grid.zeros_vector(),
             conv_prev: grid.zeros_vector(),
             have_prev: false,
+            dt_prev: 0.0,
             rhs: grid.zeros_vector(),
             spec,
             fft,
@@ -233,6 +238,7 @@ impl FluidSolver {
             u: self.u.clone(),
             conv_prev: self.conv_prev.clone(),
             have_prev: self.have_prev,
+            dt_prev: self.dt_prev,
         }
     }
 
@@ -242,6 +248,7 @@ impl FluidSolver {
         self.u = s.u;
         self.conv_prev = s.conv_prev;
         self.have_prev = s.have_prev;
+        self.dt_prev = s.dt_prev;
         self.update_speed();
     }
 
@@ -260,6 +267,7 @@ impl FluidSolver {
             self.fft.inverse(pspec, p);
         }
         self.have_prev = self.params.convection;
+        self.dt_prev = dt;
         self.update_speed();
     }
 
@@ -292,8 +300,12 @@ impl FluidSolver {
     /// The explicit right-hand side of every component (see [`crate::momentum_rhs`]).
     fn explicit_rhs(&mut self, dt: f64) {
         let h = self.grid.h();
-        let (w_now, w_prev) = if self.have_prev {
-            (1.5, -0.5)
+        // Adams–Bashforth extrapolation of the convection term to t + dt/2 over steps of
+        // any length: N(u^n) + (dt/2)(N(u^n) − N(u^{n−1}))/dt_prev. A constant step gives
+        // the familiar 3/2, −1/2.
+        let (w_now, w_prev) = if self.have_prev && self.dt_prev > 0.0 {
+            let r = dt / self.dt_prev;
+            (1.0 + 0.5 * r, -0.5 * r)
         } else {
             (1.0, 0.0)
         };
@@ -476,6 +488,49 @@ mod tests {
         assert!(max_div < 1e-12, "divergence {max_div}");
         assert!(fluid.force()[0].iter().all(|&v| v == 0.0));
         assert!(fluid.max_speed()[0] > 1e-4);
+    }
+
+    /// Runs a Taylor–Green vortex plus a shear layer (so that convection is not a pure
+    /// gradient) to `t_end` with the given steps.
+    fn convected(grid: &Grid, steps: &[f64]) -> Vec<Vec<f64>> {
+        let mut fluid = FluidSolver::new(grid, FluidParams::new(1.0, 0.01));
+        let mut u = taylor_green(grid);
+        let shear = grid.sample(Some(0), |x| 0.5 * (2.0 * PI * x[1]).sin());
+        for (a, b) in u[0].iter_mut().zip(&shear) {
+            *a += b;
+        }
+        fluid.set_velocity(u);
+        for &dt in steps {
+            fluid.step(dt);
+        }
+        fluid.u
+    }
+
+    #[test]
+    fn variable_steps_keep_second_order_in_time() {
+        // Steps alternating 1.4 Δ and 0.6 Δ: the Adams–Bashforth weights must follow the
+        // ratio of consecutive steps, or the scheme drops to first order.
+        let grid = Grid::new_2d(32, 32, 1.0, 1.0).unwrap();
+        let t_end = 0.25;
+        let reference = convected(&grid, &vec![t_end / 2560.0; 2560]);
+        let errors: Vec<f64> = [40usize, 80, 160]
+            .iter()
+            .map(|&m| {
+                let d = t_end / m as f64;
+                let steps: Vec<f64> = (0..m)
+                    .map(|k| if k % 2 == 0 { 1.4 * d } else { 0.6 * d })
+                    .collect();
+                let u = convected(&grid, &steps);
+                u.iter()
+                    .zip(&reference)
+                    .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        for w in errors.windows(2) {
+            let order = (w[0] / w[1]).log2();
+            assert!(order > 1.8, "orders from errors {errors:?}");
+        }
     }
 
     #[test]

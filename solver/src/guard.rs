@@ -37,6 +37,14 @@ pub enum Divergence {
         /// Its Jacobian determinant.
         jacobian: f64,
     },
+    /// An adaptive run's stable step fell below the floor: the structure has stiffened
+    /// (e.g. an element collapsing) until the run would never finish.
+    StepCollapsed {
+        /// The step the estimate asked for.
+        dt: f64,
+        /// The smallest step allowed.
+        floor: f64,
+    },
 }
 
 impl std::fmt::Display for Divergence {
@@ -52,6 +60,9 @@ impl std::fmt::Display for Divergence {
             ),
             Divergence::InvertedElement { element, jacobian } => {
                 write!(f, "element {element} inverted (J = {jacobian:.3e})")
+            }
+            Divergence::StepCollapsed { dt, floor } => {
+                write!(f, "stable step collapsed to {dt:.3e} (floor {floor:.3e})")
             }
         }
     }

@@ -283,7 +283,7 @@ impl DtEstimate {
 pub const STRUCTURAL_SAFETY: f64 = 0.75;
 
 /// Power iterations of the stable-step estimate (converged to 3 digits by 40 on fibres).
-const POWER_ITERATIONS: usize = 60;
+pub const POWER_ITERATIONS: usize = 60;
 
 /// A deterministic start vector for power iterations.
 fn start_vector<const D: usize>(n: usize) -> Vec<[f64; D]> {
@@ -326,69 +326,118 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
     /// [`Simulation::estimate_dt`] with the structure's forces taken at time `t`: a
     /// time-dependent force (an active tension) stiffens the structure most at its peak.
     pub fn estimate_dt_at(&mut self, t: f64, speed: f64, cfl: f64) -> DtEstimate {
-        let grid = self.fluid.grid().clone();
+        let mut work = PowerIteration::new(self);
+        let omega_max = work.omega_max(self, t, POWER_ITERATIONS);
+        self.dt_estimate_from(omega_max, speed, cfl)
+    }
+
+    /// The estimate for a known `ω_max` and expected peak speed.
+    pub fn dt_estimate_from(&self, omega_max: f64, speed: f64, cfl: f64) -> DtEstimate {
         let advective = if speed > 0.0 {
-            cfl * grid.h_min() / speed
+            cfl * self.fluid.grid().h_min() / speed
         } else {
             f64::INFINITY
         };
-        let n = self.x.len();
-        if n == 0 {
-            return DtEstimate {
-                structural: f64::INFINITY,
-                advective,
-                omega_max: 0.0,
-            };
-        }
-        let eps = 1e-6 * grid.h_min();
-        let rho = self.fluid.params().rho;
-        let mut v = start_vector::<D>(n);
-        let mut xp = self.x.clone();
-        let mut xm = self.x.clone();
-        let mut fp = grid.zeros_vector();
-        let mut fm = grid.zeros_vector();
-        let mut av = vec![[0.0; D]; n];
-        let mut apply = |sim: &mut Self, v: &[[f64; D]], out: &mut [[f64; D]]| {
-            for q in 0..n {
-                for d in 0..D {
-                    xp[q][d] = sim.x[q][d] + eps * v[q][d];
-                    xm[q][d] = sim.x[q][d] - eps * v[q][d];
-                }
-            }
-            for c in fp.iter_mut().chain(fm.iter_mut()) {
-                c.iter_mut().for_each(|x| *x = 0.0);
-            }
-            sim.structure.spread_force(&grid, t, &xp, &mut fp);
-            sim.structure.spread_force(&grid, t, &xm, &mut fm);
-            for (a, b) in fp.iter_mut().zip(&fm) {
-                for (x, y) in a.iter_mut().zip(b) {
-                    *x = -(*x - y) / (2.0 * eps * rho);
-                }
-            }
-            sim.fluid.project(&mut fp);
-            sim.structure.interpolate_velocity(&grid, &fp, &sim.x, out);
-        };
-        let norm = |v: &[[f64; D]]| v.iter().flatten().map(|x| x * x).sum::<f64>().sqrt();
-        let mut omega2 = 0.0f64;
-        for _ in 0..POWER_ITERATIONS {
-            let nv = norm(&v);
-            if nv == 0.0 {
-                break;
-            }
-            v.iter_mut().flatten().for_each(|x| *x /= nv);
-            apply(self, &v, &mut av);
-            // With |v| = 1, |A v| converges to |λ_max|, which is what limits the step.
-            omega2 = norm(&av);
-            std::mem::swap(&mut v, &mut av);
-        }
         DtEstimate {
-            structural: if omega2 > 0.0 {
-                STRUCTURAL_SAFETY * 2.0 / omega2.sqrt()
+            structural: if omega_max > 0.0 {
+                STRUCTURAL_SAFETY * 2.0 / omega_max
             } else {
                 f64::INFINITY
             },
             advective,
-            omega_max: omega2.sqrt(),
+            omega_max,
         }
+    }
+}
+
+/// The power iteration behind [`Simulation::estimate_dt`], with its work space and its
+/// current vector kept between calls: a run that re-estimates its step as the structure
+/// deforms starts each estimate from the last eigenvector, which is already close, so a
+/// few iterations do what sixty do from a random start, and nothing is allocated.
+#[derive(Clone, Debug)]
+pub struct PowerIteration<const D: usize> {
+    v: Vec<[f64; D]>,
+    av: Vec<[f64; D]>,
+    xp: Vec<[f64; D]>,
+    xm: Vec<[f64; D]>,
+    fp: Vec<Vec<f64>>,
+    fm: Vec<Vec<f64>>,
+}
+
+impl<const D: usize> PowerIteration<D> {
+    /// Work space for `sim`, starting from a deterministic pseudo-random vector.
+    pub fn new<S: Immersed<D>>(sim: &Simulation<S, D>) -> Self {
+        let n = sim.x.len();
+        let grid = sim.fluid.grid();
+        PowerIteration {
+            v: start_vector::<D>(n),
+            av: vec![[0.0; D]; n],
+            xp: sim.x.clone(),
+            xm: sim.x.clone(),
+            fp: grid.zeros_vector(),
+            fm: grid.zeros_vector(),
+        }
+    }
+
+    /// The current vector (a checkpoint stores it so that a resumed run re-estimates
+    /// exactly as an uninterrupted one).
+    pub fn vector(&self) -> &[[f64; D]] {
+        &self.v
+    }
+
+    /// Replaces the current vector (restoring a checkpoint); it must have one entry
+    /// per node.
+    pub fn set_vector(&mut self, v: &[[f64; D]]) {
+        assert_eq!(v.len(), self.v.len(), "one entry per node");
+        self.v.copy_from_slice(v);
+    }
+
+    /// `ω_max = √λ_max(A)` after `iterations` more power iterations with the structure's
+    /// forces at time `t` (see [`Simulation::estimate_dt`]).
+    pub fn omega_max<S: Immersed<D>>(
+        &mut self,
+        sim: &mut Simulation<S, D>,
+        t: f64,
+        iterations: usize,
+    ) -> f64 {
+        let n = sim.x.len();
+        if n == 0 {
+            return 0.0;
+        }
+        let grid = sim.fluid.grid().clone();
+        let eps = 1e-6 * grid.h_min();
+        let rho = sim.fluid.params().rho;
+        let norm = |v: &[[f64; D]]| v.iter().flatten().map(|x| x * x).sum::<f64>().sqrt();
+        let mut omega2 = 0.0f64;
+        for _ in 0..iterations {
+            let nv = norm(&self.v);
+            if nv == 0.0 {
+                break;
+            }
+            self.v.iter_mut().flatten().for_each(|x| *x /= nv);
+            for q in 0..n {
+                for d in 0..D {
+                    self.xp[q][d] = sim.x[q][d] + eps * self.v[q][d];
+                    self.xm[q][d] = sim.x[q][d] - eps * self.v[q][d];
+                }
+            }
+            for c in self.fp.iter_mut().chain(self.fm.iter_mut()) {
+                c.iter_mut().for_each(|x| *x = 0.0);
+            }
+            sim.structure.spread_force(&grid, t, &self.xp, &mut self.fp);
+            sim.structure.spread_force(&grid, t, &self.xm, &mut self.fm);
+            for (a, b) in self.fp.iter_mut().zip(&self.fm) {
+                for (x, y) in a.iter_mut().zip(b) {
+                    *x = -(*x - y) / (2.0 * eps * rho);
+                }
+            }
+            sim.fluid.project(&mut self.fp);
+            sim.structure
+                .interpolate_velocity(&grid, &self.fp, &sim.x, &mut self.av);
+            // With |v| = 1, |A v| converges to |λ_max|, which is what limits the step.
+            omega2 = norm(&self.av);
+            std::mem::swap(&mut self.v, &mut self.av);
+        }
+        omega2.sqrt()
     }
 }

@@ -2,7 +2,7 @@
 //! work in buffers made at construction (IBFE: after the first steps size them).
 
 use solver::fiber::{CurveSpec, FiberModel, PairForce, Waveform};
-use solver::integrator::{Simulation, StepParams};
+use solver::integrator::{PowerIteration, Simulation, StepParams};
 use solver::scenes::oblate_bell::{OblateBell, OblateBellRun};
 use solver::verify::ellipse_markers;
 use solver::{FluidParams, FluidSolver, Grid};
@@ -93,6 +93,17 @@ fn steps_do_not_allocate() {
         bell.sim.step().unwrap();
     }
     let fe_allocs = ALLOCS.load(Ordering::Relaxed) - before;
+    // The warm re-estimate of an adaptive step runs inside the step loop too.
+    let mut power = PowerIteration::new(&bell.sim);
+    power.omega_max(&mut bell.sim, 0.3, 2);
+    let before = ALLOCS.load(Ordering::Relaxed);
+    let omega = power.omega_max(&mut bell.sim, 0.3, 8);
+    let estimate_allocs = ALLOCS.load(Ordering::Relaxed) - before;
+    assert!(omega > 0.0);
+    assert_eq!(
+        estimate_allocs, 0,
+        "the warm re-estimate allocated {estimate_allocs} times"
+    );
     assert_eq!(fe_allocs, 0, "IBFE bell steps allocated {fe_allocs} times");
     assert_eq!(ib_allocs, 0, "2D IB steps allocated {ib_allocs} times");
     assert_eq!(

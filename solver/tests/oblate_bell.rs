@@ -80,3 +80,46 @@ fn a_checkpointed_bell_job_resumes_bit_for_bit() {
     assert!(other.resume(&path).is_err());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn an_adaptive_bell_job_resumes_bit_for_bit() {
+    // The step of an adaptive job depends on its power-iteration vector and the last
+    // step, both of which the checkpoint must carry.
+    use solver::scenes::oblate_bell::OblateJob;
+    let p = OblateBell {
+        cells_per_length: 8,
+        domain: [2.0, 2.0, 2.5],
+        center: [1.0, 1.0, 1.0],
+        adaptive_dt: true,
+        dt_fraction: 0.8,
+        ..Default::default()
+    };
+    let mut whole = OblateJob::new(&p, 1).unwrap();
+    while !whole.advance(u64::MAX) {}
+    let dir = std::env::temp_dir().join(format!("jb-oblate-adapt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("checkpoint.bin");
+    let mut first = OblateJob::new(&p, 1).unwrap();
+    // Stop inside a segment, so that the resumed job must finish it with the same step.
+    assert!(!first.advance(whole.report().steps / 2 + 1));
+    first.save_checkpoint(&path).unwrap();
+    drop(first);
+    let mut second = OblateJob::new(&p, 1).unwrap();
+    second.resume(&path).unwrap();
+    while !second.advance(13) {}
+    let (mut a, mut b) = (whole.report(), second.report());
+    a.wall_seconds = 0.0;
+    b.wall_seconds = 0.0;
+    assert_eq!(a, b);
+    // The fixed-step job of the same parameters is another configuration.
+    let mut fixed = OblateJob::new(
+        &OblateBell {
+            adaptive_dt: false,
+            ..p
+        },
+        1,
+    )
+    .unwrap();
+    assert!(fixed.resume(&path).is_err());
+    std::fs::remove_dir_all(&dir).unwrap();
+}

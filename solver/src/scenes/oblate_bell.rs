@@ -15,7 +15,8 @@ use crate::fe::material::{ActiveTension, Law, NeoHookean};
 use crate::fluid::FluidParams;
 use crate::grid::Grid;
 use crate::guard::Diverged;
-use crate::integrator::{DtEstimate, Simulation, StepParams};
+use crate::guard::Divergence;
+use crate::integrator::{DtEstimate, PowerIteration, Simulation, StepParams, POWER_ITERATIONS};
 use crate::scenes::overrides::{self, OverrideError};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -70,6 +71,13 @@ pub struct OblateBell {
     pub dt: f64,
     /// Fraction of the estimated stable step.
     pub dt_fraction: f64,
+    /// Re-choose the step every 1/20 cycle as `dt_fraction` × the stable estimate of the
+    /// current shape, the strongest tension of the coming twentieth and the current flow
+    /// (false: one step for the whole run, from the undeformed bell at peak tension).
+    /// Left out of the JSON form while false, so that adding it did not change the
+    /// identity of fixed-step jobs.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub adaptive_dt: bool,
 }
 
 impl Default for OblateBell {
@@ -96,12 +104,38 @@ impl Default for OblateBell {
             point_density: 2.0,
             dt: 0.0,
             dt_fraction: 1.0,
+            adaptive_dt: false,
         }
     }
 }
 
 /// Red-refinement level of the cell average of β (8³ = 512 equal-volume points).
 const BETA_LEVEL: usize = 3;
+
+/// Peak flow speed expected of a swimming bell, in diameters per period.
+const PEAK_SPEED: f64 = 2.0;
+
+/// CFL number of the advective step limit.
+const ADVECTIVE_CFL: f64 = 0.5;
+
+/// Pieces of a cycle of an adaptive run: each has its own step, and ends at a sample.
+pub const SEGMENTS_PER_CYCLE: u64 = 20;
+
+/// Power iterations of each re-estimate, started from the last eigenvector. Eight
+/// follow the largest frequency of the deforming bell to within 1.1 % of sixty cold ones
+/// (test `adaptive_estimate_tracks_a_cold_one`), well inside the estimate's safety; four
+/// were measured within 1.3 %, but the jobs of the ladders ran with eight, and a job's
+/// numbers must not depend on when it ran. Each iteration costs about one step.
+const WARM_ITERATIONS: usize = 8;
+
+/// Largest growth of the step from one segment to the next: the variable-step
+/// Adams–Bashforth weights stay moderate, and a step the structure has not yet been
+/// tested at is approached, not jumped to.
+const MAX_STEP_GROWTH: f64 = 1.5;
+
+/// Smallest step of an adaptive run, as a fraction of its first: below it the run is
+/// stopped as collapsed rather than left to crawl.
+const STEP_FLOOR: f64 = 1.0 / 16.0;
 
 fn sigmoid(x: f64) -> f64 {
     1.0 / (1.0 + (-x).exp())
@@ -176,6 +210,15 @@ impl OblateBell {
         }
         if self.cells_per_length < 4 {
             return Err(("cells_per_length", "at least 4".into()));
+        }
+        if self.adaptive_dt && self.dt > 0.0 {
+            return Err((
+                "adaptive_dt",
+                format!(
+                    "the step comes from the estimate; set dt = 0, not {}",
+                    self.dt
+                ),
+            ));
         }
         self.shape.validate()?;
         let half = [self.shape.a_ex, self.shape.a_ex, self.shape.b_ex];
@@ -348,6 +391,10 @@ pub struct OblateBellRun {
     pub params: OblateBell,
     /// The stable-step estimate.
     pub estimate: DtEstimate,
+    /// The step the run started with.
+    pub dt0: f64,
+    /// The power iteration of the estimate, kept warm for an adaptive step.
+    power: Option<PowerIteration<3>>,
     reference_volume: f64,
     /// Margin cells (reference height above the tip below `d`), their azimuth ϑ and their
     /// weight `β · volume / margin volume`, for the margin-mean tension of eq. 5.2.2.
@@ -457,16 +504,21 @@ impl OblateBellRun {
             .map(|k| k as f64 * period / 200.0)
             .max_by(|a, b| p.alpha(*a, 0.0).total_cmp(&p.alpha(*b, 0.0)))
             .unwrap_or(0.0);
-        let estimate = sim.estimate_dt_at(peak, 2.0 * p.frequency, 0.5);
+        let mut power = PowerIteration::new(&sim);
+        let omega = power.omega_max(&mut sim, peak, POWER_ITERATIONS);
+        let estimate = sim.dt_estimate_from(omega, PEAK_SPEED * p.frequency, ADVECTIVE_CFL);
         let dt = if p.dt > 0.0 {
             p.dt
         } else {
             p.dt_fraction * estimate.limit()
         };
         let steps_per_cycle = (1.0 / (p.frequency * dt)).ceil().max(1.0);
-        sim.set_dt(1.0 / (p.frequency * steps_per_cycle));
+        let dt0 = 1.0 / (p.frequency * steps_per_cycle);
+        sim.set_dt(dt0);
         Ok(OblateBellRun {
             sim,
+            dt0,
+            power: p.adaptive_dt.then_some(power),
             nodes: BellNodes {
                 margin,
                 apex,
@@ -508,9 +560,53 @@ impl OblateBellRun {
         }
     }
 
-    /// Steps per cycle.
+    /// Steps per cycle (of the starting step, for an adaptive run).
     pub fn steps_per_cycle(&self) -> u64 {
-        (1.0 / (self.params.frequency * self.sim.params().dt)).round() as u64
+        (1.0 / (self.params.frequency * self.dt0)).round() as u64
+    }
+
+    /// The time in `[t0, t1]` when the activation is strongest anywhere on the margin
+    /// (sampled): the structure is stiffest then.
+    fn stiffest_time(&self, t0: f64, t1: f64) -> f64 {
+        let strongest = |t: f64| {
+            (0..=8)
+                .map(|k| self.params.alpha(t, PI * k as f64 / 8.0))
+                .fold(f64::MIN, f64::max)
+        };
+        (0..=8)
+            .map(|k| t0 + (t1 - t0) * k as f64 / 8.0)
+            .max_by(|a, b| strongest(*a).total_cmp(&strongest(*b)))
+            .unwrap_or(t0)
+    }
+
+    /// The step for `[now, t_end]` of an adaptive run: `dt_fraction` × the estimate at the
+    /// current shape, the strongest tension of the interval and the current peak flow
+    /// speed, at most [`MAX_STEP_GROWTH`] × the last step, shortened so that a whole
+    /// number of steps ends exactly at `t_end`. Returns the step and their number.
+    fn adaptive_step(&mut self, t_end: f64) -> Result<(f64, u64), Diverged> {
+        let now = self.sim.time();
+        let probe = self.stiffest_time(now, t_end);
+        let mut power = self
+            .power
+            .take()
+            .expect("an adaptive run keeps its power iteration");
+        let omega = power.omega_max(&mut self.sim, probe, WARM_ITERATIONS);
+        self.power = Some(power);
+        let flow = self.sim.fluid().max_speed().into_iter().fold(0.0, f64::max);
+        let speed = flow.max(PEAK_SPEED * self.params.frequency);
+        let estimate = self.sim.dt_estimate_from(omega, speed, ADVECTIVE_CFL);
+        let target = (self.params.dt_fraction * estimate.limit())
+            .min(MAX_STEP_GROWTH * self.sim.params().dt);
+        let floor = self.dt0 * STEP_FLOOR;
+        if target.is_nan() || target < floor {
+            return Err(Diverged {
+                reason: Divergence::StepCollapsed { dt: target, floor },
+                step: self.sim.steps(),
+                time: now,
+            });
+        }
+        let n = ((t_end - now) / target).ceil().max(1.0);
+        Ok(((t_end - now) / n, n as u64))
     }
 
     /// The bell axis `(x, y)`: the centroid of the nodes.
@@ -646,9 +742,15 @@ pub struct OblateReport {
     pub nodes: usize,
     /// Quadrature points at the end.
     pub quadrature_points: usize,
-    /// Time step and the estimate it came from.
+    /// Time step (the last one, for an adaptive run).
     pub dt: f64,
-    /// The stable-step estimate.
+    /// Smallest and largest step taken.
+    #[serde(default)]
+    pub dt_range: Option<[f64; 2]>,
+    /// Steps taken.
+    #[serde(default)]
+    pub steps: u64,
+    /// The stable-step estimate of the undeformed bell at peak tension.
     pub dt_estimate: DtEstimate,
     /// Steps per cycle.
     pub steps_per_cycle: u64,
@@ -687,6 +789,18 @@ struct Progress {
     last: [f64; 3],
     diverged: Option<Diverged>,
     wall_seconds: f64,
+    /// Segments completed (adaptive runs).
+    #[serde(default)]
+    segment: u64,
+    /// Steps left in the open segment (adaptive runs).
+    #[serde(default)]
+    segment_steps_left: u64,
+    /// Smallest and largest step taken so far.
+    #[serde(default)]
+    dt_range: Option<[f64; 2]>,
+    /// The power iteration's vector, in a checkpoint only (adaptive runs).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    power: Vec<[f64; 3]>,
 }
 
 impl Progress {
@@ -702,6 +816,10 @@ impl Progress {
             last: run.stroke_state(),
             diverged: None,
             wall_seconds: 0.0,
+            segment: 0,
+            segment_steps_left: 0,
+            dt_range: None,
+            power: Vec::new(),
         }
     }
 }
@@ -729,14 +847,29 @@ impl OblateJob {
         })
     }
 
-    /// Steps of the whole job.
+    /// Steps of the whole job (projected from the steps so far for an adaptive run).
     pub fn total_steps(&self) -> u64 {
-        self.cycles * self.run.steps_per_cycle()
+        let fixed = self.cycles * self.run.steps_per_cycle();
+        if !self.adaptive() || self.progress.segment == 0 {
+            return fixed;
+        }
+        let segments = self.cycles * SEGMENTS_PER_CYCLE;
+        let per_segment = self.run.sim.steps() as f64 / self.progress.segment as f64;
+        (per_segment * segments as f64).round() as u64
+    }
+
+    fn adaptive(&self) -> bool {
+        self.run.power.is_some()
     }
 
     /// Whether nothing is left to do.
     pub fn done(&self) -> bool {
-        self.progress.diverged.is_some() || self.run.sim.steps() >= self.total_steps()
+        self.progress.diverged.is_some()
+            || if self.adaptive() {
+                self.progress.segment >= self.cycles * SEGMENTS_PER_CYCLE
+            } else {
+                self.run.sim.steps() >= self.total_steps()
+            }
     }
 
     /// Advances by at most `max_steps`; returns whether the job is done.
@@ -744,20 +877,54 @@ impl OblateJob {
         let start = std::time::Instant::now();
         let spc = self.run.steps_per_cycle();
         let every = (spc / 20).max(1);
+        let adaptive = self.adaptive();
         let mut left = max_steps;
         while left > 0 && !self.done() {
+            if adaptive && self.progress.segment_steps_left == 0 {
+                let t_end = (self.progress.segment + 1) as f64
+                    / (SEGMENTS_PER_CYCLE as f64 * self.run.params.frequency);
+                match self.run.adaptive_step(t_end) {
+                    Ok((dt, n)) => {
+                        self.run.sim.set_dt(dt);
+                        self.progress.segment_steps_left = n;
+                    }
+                    Err(e) => {
+                        self.progress.diverged = Some(e);
+                        self.close_cycle();
+                        break;
+                    }
+                }
+            }
             if let Err(e) = self.run.sim.step() {
                 self.progress.diverged = Some(e);
                 self.close_cycle();
                 break;
             }
             left -= 1;
+            let dt = self.run.sim.params().dt;
             let now = self.run.stroke_state();
             let p = &mut self.progress;
             p.work += (now[1] - p.last[1]).abs() * self.run.margin_tension(now[0]);
             p.min_radius = p.min_radius.min(now[1]);
             p.max_radius = p.max_radius.max(now[1]);
             p.last = now;
+            p.dt_range = Some(match p.dt_range {
+                Some([lo, hi]) => [lo.min(dt), hi.max(dt)],
+                None => [dt, dt],
+            });
+            if adaptive {
+                // Segments end at exact times, so samples and cycles are closed by time.
+                p.segment_steps_left -= 1;
+                if p.segment_steps_left == 0 {
+                    p.segment += 1;
+                    let closes_cycle = p.segment.is_multiple_of(SEGMENTS_PER_CYCLE);
+                    self.progress.series.push(self.run.sample());
+                    if closes_cycle {
+                        self.close_cycle();
+                    }
+                }
+                continue;
+            }
             let n = self.run.sim.steps();
             if n.is_multiple_of(every) {
                 self.progress.series.push(self.run.sample());
@@ -826,6 +993,8 @@ impl OblateJob {
             nodes: run.sim.structure().mesh.node_count(),
             quadrature_points: run.sim.structure().quadrature_points(),
             dt: run.sim.params().dt,
+            dt_range: p.dt_range,
+            steps: run.sim.steps(),
             dt_estimate: run.estimate,
             steps_per_cycle: run.steps_per_cycle(),
             diverged: p.diverged.clone(),
@@ -842,7 +1011,7 @@ impl OblateJob {
     pub fn config_id(&self) -> String {
         use sha2::{Digest, Sha256};
         let spec = serde_json::json!({"scene": "oblate_bell", "params": self.run.params, "cycles": self.cycles,
-            "dt": self.run.sim.params().dt});
+            "dt": self.run.dt0});
         Sha256::digest(spec.to_string().as_bytes())
             .iter()
             .map(|b| format!("{b:02x}"))
@@ -854,7 +1023,15 @@ impl OblateJob {
         &self,
         path: &std::path::Path,
     ) -> Result<(), crate::checkpoint::CheckpointError> {
-        let extra = serde_json::to_string(&self.progress).expect("progress serialises");
+        let extra = match &self.run.power {
+            Some(power) => {
+                let mut progress = self.progress.clone();
+                progress.power = power.vector().to_vec();
+                serde_json::to_string(&progress)
+            }
+            None => serde_json::to_string(&self.progress),
+        }
+        .expect("progress serialises");
         crate::checkpoint::save_with_extra(&self.run.sim, path, &self.config_id(), &extra)
     }
 
@@ -865,9 +1042,19 @@ impl OblateJob {
     ) -> Result<(), crate::checkpoint::CheckpointError> {
         let id = self.config_id();
         let extra = crate::checkpoint::load_with_extra(&mut self.run.sim, path, &id)?;
-        self.progress = serde_json::from_str(&extra).map_err(|e| {
+        let mut progress: Progress = serde_json::from_str(&extra).map_err(|e| {
             crate::checkpoint::CheckpointError::Corrupt(format!("measurements: {e}"))
         })?;
+        if let Some(power) = self.run.power.as_mut() {
+            if progress.power.len() != self.run.nodes.reference.len() {
+                return Err(crate::checkpoint::CheckpointError::Corrupt(
+                    "adaptive run without its power-iteration vector".into(),
+                ));
+            }
+            power.set_vector(&progress.power);
+        }
+        progress.power = Vec::new();
+        self.progress = progress;
         Ok(())
     }
 }
@@ -913,5 +1100,57 @@ mod tests {
         assert!((q.alpha(t, PI) - q.alpha(t - q.wave_travel, 0.0)).abs() < 1e-12);
         assert!(p.validate().is_ok() && q.validate().is_ok());
         assert!(p.with_overrides(&[("t_max".into(), "-1".into())]).is_err());
+    }
+
+    fn coarse_adaptive() -> OblateBell {
+        OblateBell {
+            cells_per_length: 8,
+            domain: [2.0, 2.0, 2.5],
+            center: [1.0, 1.0, 1.0],
+            adaptive_dt: true,
+            dt_fraction: 0.8,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn adaptive_estimate_tracks_a_cold_one() {
+        // Through a contraction, the warm re-estimate of a segment (eight iterations from
+        // the last vector) agrees with sixty iterations from a random start.
+        let mut job = OblateJob::new(&coarse_adaptive(), 1).unwrap();
+        for _ in 0..4 {
+            let target = job.progress.segment + 3;
+            while job.progress.segment < target {
+                job.advance(1);
+            }
+            let t = job.run.sim.time();
+            let mut warm = job.run.power.clone().unwrap();
+            let w = warm.omega_max(&mut job.run.sim, t, WARM_ITERATIONS);
+            let mut cold = PowerIteration::new(&job.run.sim);
+            let c = cold.omega_max(&mut job.run.sim, t, POWER_ITERATIONS);
+            // Measured at L/8: within 1.1 % (the top frequencies lie close together, so
+            // neither iteration has fully separated them).
+            assert!((w / c - 1.0).abs() < 0.02, "t = {t}: warm {w}, cold {c}");
+        }
+    }
+
+    #[test]
+    fn adaptive_steps_end_segments_on_time_and_follow_the_estimate() {
+        let p = coarse_adaptive();
+        let mut job = OblateJob::new(&p, 1).unwrap();
+        while !job.advance(u64::MAX) {}
+        let r = job.report();
+        assert!(r.diverged.is_none(), "{:?}", r.diverged);
+        assert_eq!(r.cycles.len(), 1);
+        // One sample per twentieth of the cycle, each at its exact time.
+        assert_eq!(r.series.len(), SEGMENTS_PER_CYCLE as usize + 1);
+        for (k, s) in r.series.iter().enumerate() {
+            let t = k as f64 / (SEGMENTS_PER_CYCLE as f64 * p.frequency);
+            assert!((s.t - t).abs() < 1e-9, "sample {k} at {}", s.t);
+        }
+        // The step moved with the bell's stiffness, within the growth limit's reach.
+        let [lo, hi] = r.dt_range.unwrap();
+        assert!(hi > 1.1 * lo, "steps {lo}..{hi}");
+        assert!(hi <= MAX_STEP_GROWTH.powi(20) * r.dt_estimate.limit());
     }
 }

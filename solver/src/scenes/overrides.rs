@@ -58,12 +58,33 @@ pub fn parse_value(v: &str) -> serde_json::Value {
     serde_json::from_str(v).unwrap_or_else(|_| serde_json::Value::String(v.to_string()))
 }
 
-/// The keys of a parameter set, in declaration order.
-pub fn keys<T: Serialize>(base: &T) -> Vec<String> {
+/// The keys of a parameter set: those of its JSON form in declaration order, then any
+/// left out of it at their defaults.
+pub fn keys<T: Serialize + DeserializeOwned>(base: &T) -> Vec<String> {
     match serde_json::to_value(base) {
-        Ok(serde_json::Value::Object(m)) => m.keys().cloned().collect(),
+        Ok(serde_json::Value::Object(m)) => all_keys::<T>(&m),
         _ => Vec::new(),
     }
+}
+
+/// Every key of a parameter set whose JSON form is `map`, including those left out of
+/// it at their defaults: serde's own "unknown field" message lists them all.
+fn all_keys<T: DeserializeOwned>(map: &serde_json::Map<String, serde_json::Value>) -> Vec<String> {
+    let mut probe = map.clone();
+    probe.insert("\u{1}".into(), serde_json::Value::Null);
+    let mut keys: Vec<String> = map.keys().cloned().collect();
+    if let Err(e) = serde_json::from_value::<T>(serde_json::Value::Object(probe)) {
+        let text = e.to_string();
+        // "expected `a`", "expected `a` or `b`", "expected one of `a`, `b`, …".
+        if let Some((_, listed)) = text.split_once("expected") {
+            for name in listed.split('`').skip(1).step_by(2) {
+                if !keys.iter().any(|k| k == name) {
+                    keys.push(name.to_string());
+                }
+            }
+        }
+    }
+    keys
 }
 
 /// `base` with each `(key, value)` applied in order. Unknown keys and ill-typed values are
@@ -86,10 +107,22 @@ pub fn apply<T: Serialize + DeserializeOwned>(
         match map.get_mut(key) {
             Some(slot) => *slot = v.clone(),
             None => {
-                return Err(OverrideError::UnknownKey {
-                    key: key.clone(),
-                    known: map.keys().cloned().collect(),
-                })
+                // A parameter left out of the JSON form while at its default (so that
+                // adding it did not change the identity of existing jobs) is still a key:
+                // the set's own deserialiser, which denies unknown fields, decides.
+                let mut probe = map.clone();
+                probe.insert(key.clone(), v.clone());
+                let known = match serde_json::from_value::<T>(serde_json::Value::Object(probe)) {
+                    Err(e) => !e.to_string().starts_with("unknown field"),
+                    Ok(_) => true,
+                };
+                if !known {
+                    return Err(OverrideError::UnknownKey {
+                        key: key.clone(),
+                        known: all_keys::<T>(map),
+                    });
+                }
+                map.insert(key.clone(), v.clone());
             }
         }
         // Check each key on its own so that a type error names the key that caused it.
@@ -118,6 +151,14 @@ mod tests {
         n: usize,
         name: String,
         domain: [f64; 2],
+    }
+
+    #[derive(Serialize, serde::Deserialize, Debug, PartialEq, Default)]
+    #[serde(deny_unknown_fields, default)]
+    struct Q {
+        f: f64,
+        #[serde(skip_serializing_if = "std::ops::Not::not")]
+        adaptive: bool,
     }
 
     fn base() -> P {
@@ -157,6 +198,16 @@ mod tests {
         let e = apply(&base(), &[set("n", "-1")]).unwrap_err();
         assert!(e.to_string().starts_with("parameter `n`"), "{e}");
         assert!(parse_assignment("novalue").is_err());
+        // A key left out of the JSON form at its default is still a key, and is listed.
+        let q = apply(&Q::default(), &[set("adaptive", "true")]).unwrap();
+        assert!(q.adaptive);
+        assert!(!serde_json::to_string(&Q::default())
+            .unwrap()
+            .contains("adaptive"));
+        let e = apply(&Q::default(), &[set("g", "1")]).unwrap_err();
+        assert!(e.to_string().contains("f, adaptive"), "{e}");
+        let e = apply(&Q::default(), &[set("adaptive", "3")]).unwrap_err();
+        assert!(e.to_string().starts_with("parameter `adaptive`"), "{e}");
         assert_eq!(
             parse_assignment(" f = 2 ").unwrap(),
             ("f".to_string(), "2".to_string())
