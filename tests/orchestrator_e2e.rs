@@ -667,6 +667,12 @@ mode = "swim"
 cycles = 1
 [sub.sweep]
 tension_scale = [0.05, 0.1]
+
+[[sub]]
+name = "adaptive"
+mode = "swim"
+cycles = 1
+set = { tension_scale = 0.1, adaptive_dt = true, dt_fraction = 0.8 }
 "#;
     let f = s.file("bell.toml", text);
     s.ok(&["submit", f.to_str().unwrap()]);
@@ -693,18 +699,23 @@ tension_scale = [0.05, 0.1]
             .unwrap_or_else(|| panic!("no column {name} in {csv}"))
     };
     let rows: Vec<csv::StringRecord> = rdr.records().map(|r| r.unwrap()).collect();
-    assert_eq!(rows.len(), 2);
+    assert_eq!(rows.len(), 3);
     let contraction = |r: &csv::StringRecord| r[col("cycle1.contraction")].parse::<f64>().unwrap();
-    let weak = rows
-        .iter()
-        .find(|r| &r[col("tension_scale")] == "0.05")
-        .unwrap();
-    let strong = rows
-        .iter()
-        .find(|r| &r[col("tension_scale")] == "0.1")
-        .unwrap();
+    let of_sub = |sub: &str, ts: &str| {
+        rows.iter()
+            .find(|r| &r[col("sub")] == sub && &r[col("tension_scale")] == ts)
+            .unwrap_or_else(|| panic!("no {sub} job at {ts} in {csv}"))
+    };
+    let (weak, strong) = (of_sub("tension", "0.05"), of_sub("tension", "0.1"));
     // More tension, more contraction.
     assert!(contraction(strong) > contraction(weak), "{csv}");
+    // The adaptive step, set from a study file, moved with the bell and measured the same
+    // contraction as the fixed step.
+    let adaptive = of_sub("adaptive", "0.1");
+    let num = |r: &csv::StringRecord, c: &str| r[col(c)].parse::<f64>().unwrap();
+    assert!(num(adaptive, "dt_max") > num(adaptive, "dt_min"), "{csv}");
+    let (a, b) = (contraction(adaptive), contraction(strong));
+    assert!((a / b - 1.0).abs() < 0.1, "contraction {a} adaptive, {b} fixed");
     // Half cycles are refused when the job starts: recorded failed with the reason.
     let db = Db::open_read_only(&s.db()).unwrap();
     let failed = db.jobs_of("half").unwrap();
