@@ -715,7 +715,10 @@ set = { tension_scale = 0.1, adaptive_dt = true, dt_fraction = 0.8 }
     let num = |r: &csv::StringRecord, c: &str| r[col(c)].parse::<f64>().unwrap();
     assert!(num(adaptive, "dt_max") > num(adaptive, "dt_min"), "{csv}");
     let (a, b) = (contraction(adaptive), contraction(strong));
-    assert!((a / b - 1.0).abs() < 0.1, "contraction {a} adaptive, {b} fixed");
+    assert!(
+        (a / b - 1.0).abs() < 0.1,
+        "contraction {a} adaptive, {b} fixed"
+    );
     // Half cycles are refused when the job starts: recorded failed with the reason.
     let db = Db::open_read_only(&s.db()).unwrap();
     let failed = db.jobs_of("half").unwrap();

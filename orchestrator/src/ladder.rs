@@ -131,6 +131,17 @@ impl MetricExpr {
     }
 }
 
+impl Rung {
+    /// The rung's setting as a label: a number in its shortest form, an array as the
+    /// study file writes it (`[5.0,9.0]`), since a box is not named by its width alone.
+    pub fn label(&self) -> String {
+        match &self.setting {
+            Value::Array(_) => self.setting.to_string(),
+            _ => crate::report::fmt(self.at),
+        }
+    }
+}
+
 /// One rung: a job of the ladder's sub-study.
 #[derive(Clone, Debug)]
 pub struct Rung {
@@ -154,6 +165,32 @@ pub struct Rung {
     pub state: String,
 }
 
+/// The rung to adopt among `rungs` (coarsest first, the finest last): the cheapest whose
+/// errors, and those of every finer rung, are all within `tolerance`. A coarse rung that
+/// lands near the finest by chance while a finer one is far off is not converged, it is
+/// lucky (the ch. 3 box ladder at L/32: 3.1 % at 4L × 7L, 64 % at 5L × 9L). With no such
+/// rung, the finest (if it measured every metric).
+pub fn recommend(rungs: &[Rung], tolerance: f64) -> Option<usize> {
+    let n = rungs.len();
+    if n == 0 {
+        return None;
+    }
+    let good = |r: &Rung| r.errors.iter().all(|e| e.is_some_and(|e| e <= tolerance));
+    let converged_from = |i: usize| rungs[i..n - 1].iter().all(good);
+    (0..n - 1)
+        .filter(|&i| converged_from(i))
+        .filter_map(|i| Some((rungs[i].wall_seconds?, i)))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, i)| i)
+        .or_else(|| {
+            rungs[n - 1]
+                .values
+                .iter()
+                .all(Option::is_some)
+                .then_some(n - 1)
+        })
+}
+
 /// A Richardson estimate from the three finest rungs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Richardson {
@@ -174,8 +211,8 @@ pub struct Evaluated {
     pub rungs: Vec<Rung>,
     /// Per metric, a Richardson estimate (if three rungs with one ratio allow it).
     pub richardson: Vec<Option<Richardson>>,
-    /// Index of the cheapest rung under the tolerance for every metric (the finest rung
-    /// if no cheaper one is).
+    /// Index of the cheapest rung under the tolerance for every metric, with every finer
+    /// rung under it too (the finest rung if no cheaper one is); see [`recommend`].
     pub recommended: Option<usize>,
 }
 
@@ -293,7 +330,6 @@ pub fn evaluate(spec: &LadderSpec, jobs: &[JobRow]) -> Result<Evaluated, String>
             })
             .collect();
     }
-    let n = rungs.len();
     // Spacing ∝ 1/at when finer means larger (cells per length), ∝ at otherwise.
     let h: Vec<f64> = rungs
         .iter()
@@ -311,28 +347,7 @@ pub fn evaluate(spec: &LadderSpec, jobs: &[JobRow]) -> Result<Evaluated, String>
             richardson([h[a], h[b], h[c]], v)
         })
         .collect();
-    let good = |r: &Rung| {
-        r.errors
-            .iter()
-            .all(|e| e.is_some_and(|e| e <= spec.tolerance))
-    };
-    let recommended = rungs[..n - 1]
-        .iter()
-        .enumerate()
-        .filter(|(_, r)| good(r) && r.wall_seconds.is_some())
-        .min_by(|a, b| {
-            a.1.wall_seconds
-                .unwrap()
-                .total_cmp(&b.1.wall_seconds.unwrap())
-        })
-        .map(|(i, _)| i)
-        .or_else(|| {
-            rungs[n - 1]
-                .values
-                .iter()
-                .all(Option::is_some)
-                .then_some(n - 1)
-        });
+    let recommended = recommend(&rungs, spec.tolerance);
     Ok(Evaluated {
         spec: spec.clone(),
         rungs,
@@ -344,6 +359,38 @@ pub fn evaluate(spec: &LadderSpec, jobs: &[JobRow]) -> Result<Evaluated, String>
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_rung_is_recommended_only_if_every_finer_rung_agrees_too() {
+        let rung = |at: f64, error: f64, wall: f64| Rung {
+            key: format!("k{at}"),
+            at,
+            setting: Value::from(at),
+            wall_seconds: Some(wall),
+            cpu_seconds: None,
+            peak_rss_kb: None,
+            values: vec![Some(1.0)],
+            errors: vec![Some(error)],
+            state: "succeeded".into(),
+        };
+        // The box ladder's pattern: the cheap rung is within 3 %, the next finer 64 % off.
+        let lucky = vec![
+            rung(2.0, 0.55, 36.0),
+            rung(4.0, 0.03, 176.0),
+            rung(5.0, 0.64, 145.0),
+            rung(6.0, 0.0, 217.0),
+        ];
+        assert_eq!(recommend(&lucky, 0.05), Some(3));
+        // Converging: the cheapest rung whose finer rungs all agree.
+        let steady = vec![
+            rung(2.0, 0.2, 10.0),
+            rung(3.0, 0.04, 20.0),
+            rung(4.0, 0.01, 40.0),
+            rung(6.0, 0.0, 80.0),
+        ];
+        assert_eq!(recommend(&steady, 0.05), Some(1));
+        assert_eq!(recommend(&steady, 0.5), Some(0));
+    }
 
     #[test]
     fn richardson_recovers_the_limit_and_order_of_a_second_order_sequence() {

@@ -148,7 +148,7 @@ fn axes(jobs: &[&JobRow]) -> Vec<(String, Vec<f64>)> {
     v
 }
 
-fn fmt(x: f64) -> String {
+pub(crate) fn fmt(x: f64) -> String {
     if x == 0.0 || (1e-3..1e4).contains(&x.abs()) {
         let s = format!("{x:.4}");
         s.trim_end_matches('0').trim_end_matches('.').to_string()
@@ -514,21 +514,28 @@ pub fn print_ladder(e: &crate::ladder::Evaluated) {
             println!(
                 "      {}={:<8} value {v:>12}  error vs finest {err:>8}  wall {wall:>8}{mark}{state}",
                 l.by,
-                fmt(r.at)
+                r.label()
             );
         }
         // The cheapest rung that this metric alone would accept.
-        let alone = e.rungs[..e.rungs.len() - 1]
+        let one: Vec<crate::ladder::Rung> = e
+            .rungs
             .iter()
-            .filter(|r| r.errors[m].is_some_and(|x| x <= l.tolerance))
-            .filter_map(|r| Some((r.wall_seconds?, r)))
-            .min_by(|a, b| a.0.total_cmp(&b.0));
+            .map(|r| crate::ladder::Rung {
+                errors: vec![r.errors[m]],
+                values: vec![r.values[m]],
+                ..r.clone()
+            })
+            .collect();
+        let alone = crate::ladder::recommend(&one, l.tolerance)
+            .filter(|&i| i + 1 < e.rungs.len())
+            .and_then(|i| Some((e.rungs[i].wall_seconds?, &e.rungs[i])));
         if let Some((w, r)) = alone {
             let finest = e.rungs.last().and_then(|f| f.wall_seconds).unwrap_or(w);
             println!(
                 "      alone, this metric accepts {}={} ({:.1} % at 1/{:.1} of the finest rung's cost)",
                 l.by,
-                fmt(r.at),
+                r.label(),
                 100.0 * r.errors[m].unwrap_or(0.0),
                 finest / w.max(1e-9)
             );
@@ -588,7 +595,7 @@ fn ladder_figure(study: &str, e: &crate::ladder::Evaluated) -> Option<Figure> {
             let r = &e.rungs[i];
             Some((
                 r.wall_seconds?,
-                format!("recommended {}={}", l.by, fmt(r.at)),
+                format!("recommended {}={}", l.by, r.label()),
             ))
         })
         .into_iter()
@@ -600,7 +607,7 @@ fn ladder_figure(study: &str, e: &crate::ladder::Evaluated) -> Option<Figure> {
             format!(
                 "{}={}: {}",
                 l.by,
-                fmt(r.at),
+                r.label(),
                 r.wall_seconds
                     .map(|w| format!("{w:.0} s"))
                     .unwrap_or_default()
