@@ -49,8 +49,13 @@ const SWIM: [Plotted; 5] = [
         false,
     ),
 ];
-const TURN: [Plotted; 4] = [
+const TURN: [Plotted; 5] = [
     pl("turn_rate_deg", "turn per cycle (offset, deg)", false),
+    pl(
+        "turn_rate_mean_deg",
+        "turn per cycle (cycle-mean offset, deg)",
+        false,
+    ),
     pl("tilt_rate_deg", "axis tilt per cycle (deg)", false),
     pl(
         "cycle{last}.offset_end_deg",

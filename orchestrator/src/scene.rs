@@ -205,11 +205,13 @@ impl Scene {
                     | "vibration.amplitude_ratio"
             ),
             (Scene::Ch4 | Scene::Ch5 | Scene::Ch6, _) => {
-                matches!(name, "max_volume_drift" | "turn_rate_deg" | "tilt_rate_deg")
-                    || name
-                        .strip_prefix("cycle")
-                        .and_then(|r| r.split_once('.'))
-                        .is_some_and(|(n, _)| n.parse::<u32>().is_ok())
+                matches!(
+                    name,
+                    "max_volume_drift" | "turn_rate_deg" | "tilt_rate_deg" | "turn_rate_mean_deg"
+                ) || name
+                    .strip_prefix("cycle")
+                    .and_then(|r| r.split_once('.'))
+                    .is_some_and(|(n, _)| n.parse::<u32>().is_ok())
             }
             (Scene::Ch3, "driven") => {
                 name.starts_with("window.")
@@ -453,6 +455,7 @@ fn oblate_result(j: &OblateJob) -> JobResult {
     for (k, v) in [
         ("turn_rate_deg", report.turn_rate_deg),
         ("tilt_rate_deg", report.tilt_rate_deg),
+        ("turn_rate_mean_deg", report.turn_rate_mean_deg),
     ] {
         if let Some(v) = v {
             metrics.push((k.into(), v));

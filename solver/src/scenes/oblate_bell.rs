@@ -766,10 +766,35 @@ pub struct OblateReport {
     pub turn_rate_deg: Option<f64>,
     /// The same for the axis tilt.
     pub tilt_rate_deg: Option<f64>,
+    /// Mean change per cycle of the cycle-averaged offset angle, from cycle 1 to the last:
+    /// the offset swings by ±15° within a cycle, so its mean over the cycle's samples is
+    /// a steadier measure of the turn than its value at one instant; absent before two
+    /// cycles.
+    #[serde(default)]
+    pub turn_rate_mean_deg: Option<f64>,
     /// The samples (20 per cycle).
     pub series: Vec<BellSample>,
     /// Wall seconds of the stepping.
     pub wall_seconds: f64,
+}
+
+/// Mean change per cycle of the offset angle averaged over each cycle's samples (those
+/// with `t` in `((c−1)/f, c/f]`), from cycle 1 to cycle `cycles`.
+fn mean_offset_rate(series: &[BellSample], cycles: usize, f: f64) -> Option<f64> {
+    if cycles < 2 {
+        return None;
+    }
+    let mean = |c: usize| {
+        let (t0, t1) = ((c - 1) as f64 / f, c as f64 / f);
+        let tol = 1e-9 / f;
+        let v: Vec<f64> = series
+            .iter()
+            .filter(|s| s.t > t0 + tol && s.t <= t1 + tol)
+            .map(|s| s.offset_deg)
+            .collect();
+        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+    };
+    Some((mean(cycles)? - mean(1)?) / (cycles - 1) as f64)
 }
 
 /// Progress of a bell job between steps: everything its report needs, so that a
@@ -1002,6 +1027,7 @@ impl OblateJob {
             max_volume_drift,
             turn_rate_deg: rate(|c| c.offset_end_deg),
             tilt_rate_deg: rate(|c| c.tilt_end_deg),
+            turn_rate_mean_deg: mean_offset_rate(&p.series, p.done.len(), run.params.frequency),
             series: p.series.clone(),
             wall_seconds: p.wall_seconds,
         }
@@ -1100,6 +1126,30 @@ mod tests {
         assert!((q.alpha(t, PI) - q.alpha(t - q.wave_travel, 0.0)).abs() < 1e-12);
         assert!(p.validate().is_ok() && q.validate().is_ok());
         assert!(p.with_overrides(&[("t_max".into(), "-1".into())]).is_err());
+    }
+
+    #[test]
+    fn the_cycle_mean_offset_rate_ignores_the_swing_within_a_cycle() {
+        // A turn of 2° per cycle under a ±15° swing at the pulse frequency: the
+        // end-of-cycle samples see the swing's phase, the cycle means do not.
+        let f = 1.0 / 3.0;
+        let series: Vec<BellSample> = (0..=100)
+            .map(|k| {
+                let t = k as f64 / (20.0 * f);
+                BellSample {
+                    t,
+                    margin_radius: 0.5,
+                    apex_z: 0.0,
+                    volume_ratio: 1.0,
+                    margin_tension: 0.0,
+                    tilt_deg: 0.0,
+                    offset_deg: 2.0 * f * t + 15.0 * (2.0 * PI * f * t + 0.3).sin(),
+                }
+            })
+            .collect();
+        let rate = mean_offset_rate(&series, 5, f).unwrap();
+        assert!((rate - 2.0).abs() < 1e-9, "{rate}");
+        assert_eq!(mean_offset_rate(&series, 1, f), None);
     }
 
     fn coarse_adaptive() -> OblateBell {
