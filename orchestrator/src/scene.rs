@@ -119,17 +119,18 @@ enum Inner {
 }
 
 /// Seconds per step of the bell's Lagrangian work at L/32 (see `Scene::estimate_seconds`).
-const OBLATE_STRUCTURE_S: f64 = 0.45;
+const OBLATE_STRUCTURE_S: f64 = 0.38;
 /// Seconds per grid cell per step of the bell scenes' fluid solve.
 const OBLATE_CELL_S: f64 = 3e-7;
-/// Mean step of an adaptive bell run over its first (`dt_fraction` × the estimate of
-/// the undeformed bell at peak tension): 0.66 for the ch. 4 bell at L/24 and 0.70 for
-/// the ch. 6 bell at L/32 (docs/model-notes.md, "Adaptive step"); the deforming bell
-/// is stiffer than the reference one for most of a cycle.
-const ADAPTIVE_MEAN_STEP: f64 = 0.66;
-/// Cost of one warm re-estimate of an adaptive run, in steps: eight power iterations,
-/// each two force spreads, a projection and an interpolation, about one step's work.
-const ADAPTIVE_ESTIMATE_STEPS: f64 = 8.0;
+/// Mean step of an adaptive bell run over `dt_fraction` × the step model below:
+/// measured 0.82 for the ch. 4 bell at L/32, 0.75 at L/24 and 0.70 for the ch. 6 bell
+/// at L/32 (docs/model-notes.md, "Adaptive step"); the deforming bell is stiffer than the
+/// reference one for most of a cycle.
+const ADAPTIVE_MEAN_STEP: f64 = 0.75;
+/// Cost of one warm re-estimate of an adaptive run, in steps: eight power iterations of
+/// two force spreads, a projection and an interpolation each (no fluid solve, no point
+/// placement), about half a step's work apiece.
+const ADAPTIVE_ESTIMATE_STEPS: f64 = 4.0;
 
 impl Scene {
     /// The scene called `name`.
@@ -260,8 +261,11 @@ impl Scene {
                 let cells_grid: f64 = p.domain.iter().map(|l| l * n).product();
                 // Measured with two jobs at once (each slows the other through memory
                 // bandwidth): the Lagrangian work (placement, spreading, interpolation)
-                // grows as n³ and was 0.45 s/step at L/32; the fluid ~3e-7 s per cell.
-                let per_step = OBLATE_STRUCTURE_S * (n / 32.0).powi(3) + OBLATE_CELL_S * cells_grid;
+                // grows as n², not n³, because the shell keeps its element layers through
+                // the thickness while its surface is refined (209, 387 and 697 ms/step at
+                // L/18, 24, 32 in ch4-ladder); 0.38 s/step at L/32, the fluid ~3e-7 s per
+                // cell.
+                let per_step = OBLATE_STRUCTURE_S * (n / 32.0).powi(2) + OBLATE_CELL_S * cells_grid;
                 // The stable step scales as h: 7.8e-3 at L/16 for every bell we ran.
                 let dt = if p.dt > 0.0 {
                     p.dt
