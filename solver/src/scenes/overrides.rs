@@ -108,18 +108,12 @@ pub fn apply<T: Serialize + DeserializeOwned>(
             Some(slot) => *slot = v.clone(),
             None => {
                 // A parameter left out of the JSON form while at its default (so that
-                // adding it did not change the identity of existing jobs) is still a key:
-                // the set's own deserialiser, which denies unknown fields, decides.
-                let mut probe = map.clone();
-                probe.insert(key.clone(), v.clone());
-                let known = match serde_json::from_value::<T>(serde_json::Value::Object(probe)) {
-                    Err(e) => !e.to_string().starts_with("unknown field"),
-                    Ok(_) => true,
-                };
-                if !known {
+                // adding it did not change the identity of existing jobs) is still a key.
+                let known = all_keys::<T>(map);
+                if !known.contains(key) {
                     return Err(OverrideError::UnknownKey {
                         key: key.clone(),
-                        known: all_keys::<T>(map),
+                        known,
                     });
                 }
                 map.insert(key.clone(), v.clone());
