@@ -287,6 +287,33 @@ fn ctrl_c_checkpoints_and_records_interrupted_then_resume_completes() {
         assert_eq!((state.as_str(), n), ("succeeded", 1));
     }
     assert_eq!(physics_csv(&s), reference);
+    // The CPU an interrupted attempt spent reaching its checkpoint is carried into the
+    // job's total; a job that ran in one attempt has total = its attempt's CPU.
+    let text = s.ok(&["export", "--csv"]);
+    let mut rdr = csv::Reader::from_reader(text.as_bytes());
+    let header: Vec<String> = rdr.headers().unwrap().iter().map(String::from).collect();
+    let col = |name: &str| header.iter().position(|h| h == name).expect(name);
+    let (attempt_cpu, total_cpu, attempts) = (
+        col("cost.cpu_seconds"),
+        col("cost.cpu_seconds_total"),
+        col("attempts"),
+    );
+    let mut carried = 0;
+    for r in rdr.records() {
+        let r = r.unwrap();
+        let (a, t): (f64, f64) = (
+            r[attempt_cpu].parse().unwrap(),
+            r[total_cpu].parse().unwrap(),
+        );
+        if r[attempts].parse::<usize>().unwrap() > 1 {
+            // (A job stopped before its first checkpoint has nothing to carry.)
+            assert!(t >= a, "{t} vs {a}");
+            carried += usize::from(t > a);
+        } else {
+            assert_eq!(t, a);
+        }
+    }
+    assert!(carried >= 1, "at least the interrupted job was resumed");
 }
 
 #[test]

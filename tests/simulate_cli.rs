@@ -131,6 +131,9 @@ fn ch4_to_ch6_run_one_3d_bell_job_each_and_reject_unknown_keys() {
     let out = jellybatch(&["simulate", "ch6", "--list-params"]);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["wave_travel"], 1.0);
+    // `adaptive_dt` is left out of the JSON while false, but is listed all the same.
+    assert!(v.get("adaptive_dt").is_none());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("adaptive_dt"));
     let out = jellybatch(&["simulate", "ch5", "--set", "reynolds=5"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("reynolds"));

@@ -600,6 +600,18 @@ fn text_width(text: &str, size: f64) -> u32 {
     }
 }
 
+/// The largest font size up to `size` at which `text` fits in `width` pixels with a
+/// small margin each side (not below 9 px: a title that long should be shortened).
+fn fitted_size(text: &str, size: f64, width: u32) -> f64 {
+    let room = 0.94 * width as f64;
+    let natural = text_width(text, size) as f64;
+    if natural <= room || natural == 0.0 {
+        size
+    } else {
+        (size * room / natural).max(9.0)
+    }
+}
+
 /// Draws `text` anchored at `pos` (coordinates of `area`).
 fn put_text<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
@@ -1322,7 +1334,7 @@ fn caption<DB: DrawingBackend>(
     }
     let (top, body) = area.split_vertically(height);
     let (w, h) = top.dim_in_pixel();
-    let t = Txt::new(size, HPos::Center, VPos::Center);
+    let t = Txt::new(fitted_size(text, size, w), HPos::Center, VPos::Center);
     put_text(&top, target, text, (w as i32 / 2, h as i32 / 2 + 2), t)?;
     Ok(body)
 }
@@ -2164,6 +2176,20 @@ fn inject_raster(svg: String, e: &Embed) -> Result<String, ChartError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_title_too_wide_for_the_figure_is_set_smaller_to_fit() {
+        let short = "Resonance sweep";
+        assert_eq!(fitted_size(short, 23.0, PANEL_W), 23.0);
+        let long = "ch4-ladder: error vs cost over cells_per_length (sub-study adaptive)";
+        assert!(
+            text_width(long, 23.0) > PANEL_W,
+            "the case must overflow at 23 px"
+        );
+        let fitted = fitted_size(long, 23.0, PANEL_W);
+        assert!(fitted < 23.0);
+        assert!(text_width(long, fitted) <= PANEL_W, "{fitted}");
+    }
 
     /// A fresh directory under the system temp dir, removed again when the test passes.
     struct TestDir(PathBuf);

@@ -151,8 +151,8 @@ pub struct Rung {
     pub at: f64,
     /// That value as the study file would write it.
     pub setting: Value,
-    /// Wall seconds of its accepted attempt.
-    pub wall_seconds: Option<f64>,
+    /// What the rung cost, in seconds of one core (see [`cost_seconds`]).
+    pub cost_seconds: Option<f64>,
     /// CPU seconds.
     pub cpu_seconds: Option<f64>,
     /// Peak resident memory, kB.
@@ -163,6 +163,21 @@ pub struct Rung {
     pub errors: Vec<Option<f64>>,
     /// The job's state and reason, for rungs that did not succeed.
     pub state: String,
+}
+
+/// What a job cost, in seconds of one core: its CPU time summed over the attempts that
+/// led to the result (`cpu_seconds_total`); for jobs run before that was recorded, the
+/// CPU time of a job that ran in one attempt; else the solver's stepping wall time, which
+/// is summed over resumes too but inflated when other work shared the cores (a ch. 3 job
+/// at L/48: 677 s wall for 319 s of CPU).
+pub fn cost_seconds(j: &JobRow) -> Option<f64> {
+    j.metric("cpu_seconds_total", "cost")
+        .or_else(|| {
+            (j.attempts == 1)
+                .then(|| j.metric("cpu_seconds", "cost"))
+                .flatten()
+        })
+        .or_else(|| j.metric("wall_seconds", "cost"))
 }
 
 /// The rung to adopt among `rungs` (coarsest first, the finest last): the cheapest whose
@@ -179,7 +194,7 @@ pub fn recommend(rungs: &[Rung], tolerance: f64) -> Option<usize> {
     let converged_from = |i: usize| rungs[i..n - 1].iter().all(good);
     (0..n - 1)
         .filter(|&i| converged_from(i))
-        .filter_map(|i| Some((rungs[i].wall_seconds?, i)))
+        .filter_map(|i| Some((rungs[i].cost_seconds?, i)))
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .map(|(_, i)| i)
         .or_else(|| {
@@ -282,7 +297,7 @@ pub fn evaluate(spec: &LadderSpec, jobs: &[JobRow]) -> Result<Evaluated, String>
                 key: j.key.clone(),
                 at,
                 setting: j.resolved.as_ref().unwrap_or(&j.spec).params[spec.by.as_str()].clone(),
-                wall_seconds: j.metric("wall_seconds", "cost"),
+                cost_seconds: cost_seconds(j),
                 cpu_seconds: j.metric("cpu_seconds", "cost"),
                 peak_rss_kb: j.metric("peak_rss_kb", "cost"),
                 values: exprs
@@ -366,7 +381,7 @@ mod tests {
             key: format!("k{at}"),
             at,
             setting: Value::from(at),
-            wall_seconds: Some(wall),
+            cost_seconds: Some(wall),
             cpu_seconds: None,
             peak_rss_kb: None,
             values: vec![Some(1.0)],

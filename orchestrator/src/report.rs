@@ -508,7 +508,7 @@ pub fn print_ladder(e: &crate::ladder::Evaluated) {
                 .map(|x| format!("{:.1} %", 100.0 * x))
                 .unwrap_or_else(|| "-".into());
             let wall = r
-                .wall_seconds
+                .cost_seconds
                 .map(|w| format!("{w:.0} s"))
                 .unwrap_or_else(|| "-".into());
             let state = if r.state == "succeeded" {
@@ -517,7 +517,7 @@ pub fn print_ladder(e: &crate::ladder::Evaluated) {
                 format!("  ({})", r.state)
             };
             println!(
-                "      {}={:<8} value {v:>12}  error vs finest {err:>8}  wall {wall:>8}{mark}{state}",
+                "      {}={:<8} value {v:>12}  error vs finest {err:>8}  cost {wall:>8}{mark}{state}",
                 l.by,
                 r.label()
             );
@@ -534,9 +534,9 @@ pub fn print_ladder(e: &crate::ladder::Evaluated) {
             .collect();
         let alone = crate::ladder::recommend(&one, l.tolerance)
             .filter(|&i| i + 1 < e.rungs.len())
-            .and_then(|i| Some((e.rungs[i].wall_seconds?, &e.rungs[i])));
+            .and_then(|i| Some((e.rungs[i].cost_seconds?, &e.rungs[i])));
         if let Some((w, r)) = alone {
-            let finest = e.rungs.last().and_then(|f| f.wall_seconds).unwrap_or(w);
+            let finest = e.rungs.last().and_then(|f| f.cost_seconds).unwrap_or(w);
             println!(
                 "      alone, this metric accepts {}={} ({:.1} % at 1/{:.1} of the finest rung's cost)",
                 l.by,
@@ -557,7 +557,7 @@ pub fn print_ladder(e: &crate::ladder::Evaluated) {
 }
 
 /// The error-vs-cost chart of a ladder: one curve per metric (relative error against the
-/// finest rung, log–log over wall seconds), the tolerance as a line, the recommended
+/// finest rung, log–log over the cost in seconds of one core), the tolerance as a line, the recommended
 /// rung's cost as a dashed marker.
 fn ladder_figure(study: &str, e: &crate::ladder::Evaluated) -> Option<Figure> {
     let l = &e.spec;
@@ -567,13 +567,13 @@ fn ladder_figure(study: &str, e: &crate::ladder::Evaluated) -> Option<Figure> {
         let pts: Vec<(f64, f64)> = e
             .rungs
             .iter()
-            .filter_map(|r| Some((r.wall_seconds?, r.errors[m]?)))
+            .filter_map(|r| Some((r.cost_seconds?, r.errors[m]?)))
             .filter(|(w, err)| *w > 0.0 && *err > 0.0)
             .collect();
         xs.extend(pts.iter().map(|p| p.0));
         series.push(Series::new(name.clone(), pts, Style::LinePoints));
         if let (Some(rich), Some(last)) = (&e.richardson[m], e.rungs.last()) {
-            if let Some(w) = last.wall_seconds {
+            if let Some(w) = last.cost_seconds {
                 if rich.finest_error > 0.0 {
                     series.push(Series::new(
                         format!("{name}: finest vs Richardson"),
@@ -599,7 +599,7 @@ fn ladder_figure(study: &str, e: &crate::ladder::Evaluated) -> Option<Figure> {
         .and_then(|i| {
             let r = &e.rungs[i];
             Some((
-                r.wall_seconds?,
+                r.cost_seconds?,
                 format!("recommended {}={}", l.by, r.label()),
             ))
         })
@@ -613,7 +613,7 @@ fn ladder_figure(study: &str, e: &crate::ladder::Evaluated) -> Option<Figure> {
                 "{}={}: {}",
                 l.by,
                 r.label(),
-                r.wall_seconds
+                r.cost_seconds
                     .map(|w| format!("{w:.0} s"))
                     .unwrap_or_default()
             )
@@ -624,7 +624,7 @@ fn ladder_figure(study: &str, e: &crate::ladder::Evaluated) -> Option<Figure> {
         cols: 1,
         charts: vec![Chart {
             title: "relative error against the finest rung".into(),
-            x_label: "wall seconds (one core)".into(),
+            x_label: "cost, seconds of one core".into(),
             y_label: "relative error".into(),
             log_x: true,
             log_y: true,
@@ -649,7 +649,7 @@ pub fn recommendation(e: &crate::ladder::Evaluated) -> String {
     let r = &e.rungs[i];
     let finest = e.rungs.last().expect("a rung");
     let worst = r.errors.iter().flatten().copied().fold(0.0, f64::max);
-    let cost = match (r.wall_seconds, finest.wall_seconds) {
+    let cost = match (r.cost_seconds, finest.cost_seconds) {
         (Some(a), Some(b)) if i + 1 < e.rungs.len() && a > 0.0 => {
             format!(
                 " at 1/{:.1} of the finest rung's cost ({a:.0} s vs {b:.0} s)",

@@ -110,9 +110,16 @@ fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, Strin
         "attempt {} of job {}: {} {} for {} cycles, {total} steps",
         spec.attempt, spec.key, job.scene, job.mode, job.cycles
     ));
+    let mut carried = 0.0;
     if rd.checkpoint().exists() {
         match run.resume(&rd.checkpoint()) {
-            Ok(()) => log.line(&format!("resumed at step {}", run.steps().0)),
+            Ok(()) => {
+                carried = rd.read_cpu_carry();
+                log.line(&format!(
+                    "resumed at step {} ({carried:.0} CPU s carried)",
+                    run.steps().0
+                ))
+            }
             Err(e) => {
                 // A checkpoint of other numerics (a retry at a smaller dt) cannot be used.
                 log.line(&format!(
@@ -122,9 +129,17 @@ fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, Strin
                     .start(&job.params, &job.mode, job.cycles)
                     .map_err(|e| e.to_string())?;
                 let _ = std::fs::remove_file(rd.checkpoint());
+                let _ = std::fs::remove_file(rd.cpu_carry());
             }
         }
     }
+    // The checkpoint first, then the CPU it took: a crash between the two undercounts by
+    // one checkpoint interval at most, never counts work that was lost.
+    let save = |run: &crate::scene::SceneRun| -> Result<(), String> {
+        run.save(&rd.checkpoint())?;
+        let total = carried + own_usage().0;
+        write_atomic(&rd.cpu_carry(), format!("{total}").as_bytes()).map_err(|e| e.to_string())
+    };
     let checkpoint_every = Duration::from_secs_f64(spec.checkpoint_seconds.max(0.01));
     let mut last_checkpoint = Instant::now();
     let mut last_progress = Instant::now() - Duration::from_secs(10);
@@ -140,7 +155,7 @@ fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, Strin
     snapshot(&run)?;
     loop {
         if STOP.load(Ordering::SeqCst) {
-            run.save(&rd.checkpoint())?;
+            save(&run)?;
             log.line(&format!(
                 "stopped by a signal; checkpoint at step {}",
                 run.steps().0
@@ -161,7 +176,7 @@ fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, Strin
             Progress::Done => break,
             Progress::Running(_) => {
                 if last_checkpoint.elapsed() >= checkpoint_every {
-                    run.save(&rd.checkpoint())?;
+                    save(&run)?;
                     log.line(&format!("checkpoint at step {}", run.steps().0));
                     last_checkpoint = Instant::now();
                 }
@@ -171,11 +186,15 @@ fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, Strin
     let mut result = run.result();
     let (cpu, rss) = own_usage();
     result.cost.push(("cpu_seconds".into(), cpu));
+    result
+        .cost
+        .push(("cpu_seconds_total".into(), carried + cpu));
     result.cost.push(("peak_rss_kb".into(), rss));
     write_atomic(&rd.series(), run.series_csv().as_bytes()).map_err(|e| e.to_string())?;
     let text = serde_json::to_vec_pretty(&result).map_err(|e| e.to_string())?;
     write_atomic(&rd.result(), &text).map_err(|e| e.to_string())?;
     let _ = std::fs::remove_file(rd.checkpoint());
+    let _ = std::fs::remove_file(rd.cpu_carry());
     log.line(&format!(
         "{}{}",
         result.outcome,

@@ -352,11 +352,13 @@ impl SceneRun {
         }
     }
 
-    /// A good piece size: about a tenth of a cycle.
+    /// Steps between looks at the stop flag: a tenth of a cycle in 2D (well under a
+    /// second), a hundredth in 3D, where a step costs 0.2–0.7 s and a tenth of a cycle
+    /// (about 100 steps) kept a Ctrl-C waiting for up to a minute under load.
     pub fn chunk(&self) -> u64 {
         match &self.inner {
             Inner::Ch3(r) => (r.derived().steps_per_cycle / 10).max(1),
-            Inner::Oblate(j) => (j.run.steps_per_cycle() / 10).max(1),
+            Inner::Oblate(j) => (j.run.steps_per_cycle() / 100).max(1),
         }
     }
 

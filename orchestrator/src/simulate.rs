@@ -113,7 +113,7 @@ fn write_series(path: &std::path::Path, rows: &[[f64; 9]]) -> std::io::Result<()
 
 /// The scene's parameters with `--set` applied; `--list-params` (printing the defaults)
 /// and bad input end the command with the returned code.
-fn parameters<T: serde::Serialize>(
+fn parameters<T: serde::Serialize + serde::de::DeserializeOwned>(
     args: &SimulateArgs,
     base: &T,
     apply: impl Fn(&T, &[(String, String)]) -> Result<T, OverrideError>,
@@ -124,6 +124,18 @@ fn parameters<T: serde::Serialize>(
             "{}",
             serde_json::to_string_pretty(&value).expect("JSON prints")
         );
+        // Keys left out of the JSON at their defaults (so that old job keys stay
+        // unchanged) can still be set; stderr keeps stdout valid JSON.
+        let omitted: Vec<String> = solver::scenes::overrides::keys(base)
+            .into_iter()
+            .filter(|k| value.get(k).is_none())
+            .collect();
+        if !omitted.is_empty() {
+            eprintln!(
+                "also settable, left out above at their defaults: {}",
+                omitted.join(", ")
+            );
+        }
         return Err(ExitCode::SUCCESS);
     }
     let mut sets = Vec::new();

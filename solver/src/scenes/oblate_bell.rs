@@ -78,6 +78,14 @@ pub struct OblateBell {
     /// identity of fixed-step jobs.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub adaptive_dt: bool,
+    /// Each point of the margin runs its own periodic activation, delayed by its travel
+    /// time (true, ch. 6's default), instead of every point's phase restarting together
+    /// at each cycle's start (false, eq. 6.2.2 read literally). They differ only where a
+    /// delayed contraction outlasts the cycle: for v = 2 the far side is at α = 0.995 when
+    /// the literal reading cuts it to zero (model notes, "Turning wave"). Left out of the
+    /// JSON form while false, so that adding it did not change the identity of old jobs.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub wave_periodic: bool,
 }
 
 impl Default for OblateBell {
@@ -105,6 +113,7 @@ impl Default for OblateBell {
             dt: 0.0,
             dt_fraction: 1.0,
             adaptive_dt: false,
+            wave_periodic: false,
         }
     }
 }
@@ -156,6 +165,7 @@ impl OblateBell {
             frequency: 1.0 / 3.0,
             re: 3333.3,
             wave_travel: 1.0,
+            wave_periodic: true,
             // Its stronger tension moves the margin faster than the estimate assumes: at
             // the estimated step the first run stopped with CFL 1.008 (model notes, ch. 6).
             dt_fraction: 0.5,
@@ -256,7 +266,17 @@ impl OblateBell {
     pub fn alpha(&self, t: f64, vartheta: f64) -> f64 {
         let wt = self.frequency * t;
         let delay = self.frequency * self.wave_travel * vartheta / PI;
-        let tau = wt - wt.floor() + self.t0 - delay;
+        let tau = if self.wave_periodic {
+            // The point's own phase; before the first pulse reaches it, none.
+            let p = wt - delay;
+            if p < 0.0 {
+                p + self.t0
+            } else {
+                p - p.floor() + self.t0
+            }
+        } else {
+            wt - wt.floor() + self.t0 - delay
+        };
         sigmoid(self.theta_a * tau) - sigmoid(self.theta_r * (tau - self.tau_len))
     }
 
@@ -1126,6 +1146,47 @@ mod tests {
         assert!((q.alpha(t, PI) - q.alpha(t - q.wave_travel, 0.0)).abs() < 1e-12);
         assert!(p.validate().is_ok() && q.validate().is_ok());
         assert!(p.with_overrides(&[("t_max".into(), "-1".into())]).is_err());
+    }
+
+    #[test]
+    fn a_slow_turning_wave_completes_its_contraction_across_the_cycle_boundary() {
+        let periodic = OblateBell {
+            wave_travel: 2.0,
+            ..OblateBell::turning()
+        };
+        let literal = OblateBell {
+            wave_periodic: false,
+            ..periodic.clone()
+        };
+        let period = 1.0 / periodic.frequency;
+        let (before, after) = (period - 1e-9, period + 1e-9);
+        // The far side contracts from 2/3 to 1.07 of a cycle: the literal reading cuts it.
+        assert!(literal.alpha(before, PI) > 0.99 && literal.alpha(after, PI) < 1e-3);
+        // Its own periodic phase carries it through, continuously.
+        let jump = (periodic.alpha(after, PI) - periodic.alpha(before, PI)).abs();
+        assert!(periodic.alpha(after, PI) > 0.99 && jump < 1e-6, "{jump}");
+        // Every point's activation is periodic, and the far side is the near side late
+        // (times away from a phase wrap, where eq. 4.2.16's offset t0 = −0.1 makes α
+        // step from 1e-7 to 0.04 in both readings, as it does at ϑ = 0 every cycle).
+        for t in [0.4, 2.1, 3.7, 4.4] {
+            let t = t + 2.0 * period;
+            assert!((periodic.alpha(t, PI) - periodic.alpha(t + period, PI)).abs() < 1e-12);
+            assert!((periodic.alpha(t, PI) - periodic.alpha(t - 2.0, 0.0)).abs() < 1e-12);
+        }
+        // Before the first pulse reaches the far side there is no phantom earlier one.
+        assert!(periodic.alpha(0.5, PI) < 1e-3);
+        // Where no contraction outlasts the cycle the readings agree: the near side, and
+        // the uniform activation of ch. 4.
+        for k in 0..60 {
+            let t = k as f64 * 0.1;
+            assert_eq!(periodic.alpha(t, 0.0), literal.alpha(t, 0.0));
+            let ch4 = OblateBell::default();
+            let ch4p = OblateBell {
+                wave_periodic: true,
+                ..ch4.clone()
+            };
+            assert_eq!(ch4.alpha(t, 1.0), ch4p.alpha(t, 1.0));
+        }
     }
 
     #[test]
