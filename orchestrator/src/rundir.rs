@@ -64,13 +64,12 @@ impl RunDir {
     pub fn cpu_carry(&self) -> PathBuf {
         self.0.join("cpu_carry.json")
     }
-    /// The carried CPU seconds (0 when there is no carry file or it is unreadable).
-    pub fn read_cpu_carry(&self) -> f64 {
+    /// The carried CPU seconds (None when there is no carry file or it is unreadable).
+    pub fn read_cpu_carry(&self) -> Option<f64> {
         std::fs::read_to_string(self.cpu_carry())
             .ok()
             .and_then(|t| t.trim().parse::<f64>().ok())
             .filter(|c| c.is_finite() && *c >= 0.0)
-            .unwrap_or(0.0)
     }
 
     /// Reads `result.json` if the job finished.

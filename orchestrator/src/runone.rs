@@ -110,14 +110,17 @@ fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, Strin
         "attempt {} of job {}: {} {} for {} cycles, {total} steps",
         spec.attempt, spec.key, job.scene, job.mode, job.cycles
     ));
-    let mut carried = 0.0;
+    // CPU of earlier attempts up to the checkpoint; None when a checkpoint came without
+    // a carry file (written by a version that did not keep one): the total is unknown.
+    let mut carried = Some(0.0);
     if rd.checkpoint().exists() {
         match run.resume(&rd.checkpoint()) {
             Ok(()) => {
                 carried = rd.read_cpu_carry();
                 log.line(&format!(
-                    "resumed at step {} ({carried:.0} CPU s carried)",
-                    run.steps().0
+                    "resumed at step {} ({} CPU s carried)",
+                    run.steps().0,
+                    carried.map_or("unknown".into(), |c| format!("{c:.0}"))
                 ))
             }
             Err(e) => {
@@ -137,8 +140,11 @@ fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, Strin
     // one checkpoint interval at most, never counts work that was lost.
     let save = |run: &crate::scene::SceneRun| -> Result<(), String> {
         run.save(&rd.checkpoint())?;
-        let total = carried + own_usage().0;
-        write_atomic(&rd.cpu_carry(), format!("{total}").as_bytes()).map_err(|e| e.to_string())
+        match carried {
+            Some(c) => write_atomic(&rd.cpu_carry(), format!("{}", c + own_usage().0).as_bytes())
+                .map_err(|e| e.to_string()),
+            None => Ok(()),
+        }
     };
     let checkpoint_every = Duration::from_secs_f64(spec.checkpoint_seconds.max(0.01));
     let mut last_checkpoint = Instant::now();
@@ -186,9 +192,9 @@ fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, Strin
     let mut result = run.result();
     let (cpu, rss) = own_usage();
     result.cost.push(("cpu_seconds".into(), cpu));
-    result
-        .cost
-        .push(("cpu_seconds_total".into(), carried + cpu));
+    if let Some(c) = carried {
+        result.cost.push(("cpu_seconds_total".into(), c + cpu));
+    }
     result.cost.push(("peak_rss_kb".into(), rss));
     write_atomic(&rd.series(), run.series_csv().as_bytes()).map_err(|e| e.to_string())?;
     let text = serde_json::to_vec_pretty(&result).map_err(|e| e.to_string())?;

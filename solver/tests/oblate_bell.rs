@@ -92,6 +92,8 @@ fn an_adaptive_bell_job_resumes_bit_for_bit() {
         center: [1.0, 1.0, 1.0],
         adaptive_dt: true,
         dt_fraction: 0.8,
+        // Re-estimates inside segments too, whose state the checkpoint must carry.
+        reestimate_radius: 0.25,
         ..Default::default()
     };
     let mut whole = OblateJob::new(&p, 1).unwrap();

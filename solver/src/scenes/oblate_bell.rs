@@ -86,6 +86,17 @@ pub struct OblateBell {
     /// JSON form while false, so that adding it did not change the identity of old jobs.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub wave_periodic: bool,
+    /// Adaptive runs: re-estimate within a segment once the margin radius has moved this
+    /// many grid cells since the last estimate, and shorten the step if the estimate
+    /// falls (0: only at segment starts). A fast contraction stiffens the margin within a
+    /// twentieth of a cycle: ch. 6 at L/32 diverged with the radius falling 3 h within
+    /// one segment (model notes, "Adaptive step"). Left out of the JSON form while 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub reestimate_radius: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Default for OblateBell {
@@ -114,6 +125,7 @@ impl Default for OblateBell {
             dt_fraction: 1.0,
             adaptive_dt: false,
             wave_periodic: false,
+            reestimate_radius: 0.0,
         }
     }
 }
@@ -136,6 +148,9 @@ pub const SEGMENTS_PER_CYCLE: u64 = 20;
 /// were measured within 1.3 %, but the jobs of the ladders ran with eight, and a job's
 /// numbers must not depend on when it ran. Each iteration costs about one step.
 const WARM_ITERATIONS: usize = 8;
+
+/// A re-estimate inside a segment shortens the step only below this fraction of it.
+const MID_SEGMENT_SHRINK: f64 = 0.99;
 
 /// Largest growth of the step from one segment to the next: the variable-step
 /// Adams–Bashforth weights stay moderate, and a step the structure has not yet been
@@ -213,6 +228,7 @@ impl OblateBell {
             ("tension_scale", self.tension_scale),
             ("wave_travel", self.wave_travel),
             ("dt", self.dt),
+            ("reestimate_radius", self.reestimate_radius),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err((k, format!("must be non-negative and finite, got {v}")));
@@ -770,6 +786,9 @@ pub struct OblateReport {
     /// Steps taken.
     #[serde(default)]
     pub steps: u64,
+    /// Step estimates of an adaptive run: one per segment, plus those inside segments.
+    #[serde(default)]
+    pub estimates: u64,
     /// The stable-step estimate of the undeformed bell at peak tension.
     pub dt_estimate: DtEstimate,
     /// Steps per cycle.
@@ -846,6 +865,12 @@ struct Progress {
     /// The power iteration's vector, in a checkpoint only (adaptive runs).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     power: Vec<[f64; 3]>,
+    /// Margin radius at the last estimate (adaptive runs).
+    #[serde(default)]
+    estimate_radius: f64,
+    /// Estimates made so far (adaptive runs).
+    #[serde(default)]
+    estimates: u64,
 }
 
 impl Progress {
@@ -865,6 +890,8 @@ impl Progress {
             segment_steps_left: 0,
             dt_range: None,
             power: Vec::new(),
+            estimate_radius: first.margin_radius,
+            estimates: 0,
         }
     }
 }
@@ -923,6 +950,8 @@ impl OblateJob {
         let spc = self.run.steps_per_cycle();
         let every = (spc / 20).max(1);
         let adaptive = self.adaptive();
+        let reestimate =
+            self.run.params.reestimate_radius / self.run.params.cells_per_length as f64;
         let mut left = max_steps;
         while left > 0 && !self.done() {
             if adaptive && self.progress.segment_steps_left == 0 {
@@ -932,6 +961,8 @@ impl OblateJob {
                     Ok((dt, n)) => {
                         self.run.sim.set_dt(dt);
                         self.progress.segment_steps_left = n;
+                        self.progress.estimate_radius = self.progress.last[1];
+                        self.progress.estimates += 1;
                     }
                     Err(e) => {
                         self.progress.diverged = Some(e);
@@ -960,6 +991,15 @@ impl OblateJob {
             if adaptive {
                 // Segments end at exact times, so samples and cycles are closed by time.
                 p.segment_steps_left -= 1;
+                let moved = (now[1] - p.estimate_radius).abs();
+                if reestimate > 0.0 && p.segment_steps_left > 0 && moved > reestimate {
+                    if let Err(e) = self.reestimate_within_segment(now[1]) {
+                        self.progress.diverged = Some(e);
+                        self.close_cycle();
+                        break;
+                    }
+                }
+                let p = &mut self.progress;
                 if p.segment_steps_left == 0 {
                     p.segment += 1;
                     let closes_cycle = p.segment.is_multiple_of(SEGMENTS_PER_CYCLE);
@@ -980,6 +1020,24 @@ impl OblateJob {
         }
         self.progress.wall_seconds += start.elapsed().as_secs_f64();
         self.done()
+    }
+
+    /// A new estimate for the rest of the open segment, at margin radius `radius`: the
+    /// step only shrinks here (it grows at segment starts), and the segment still ends on
+    /// time.
+    fn reestimate_within_segment(&mut self, radius: f64) -> Result<(), Diverged> {
+        let t_end = (self.progress.segment + 1) as f64
+            / (SEGMENTS_PER_CYCLE as f64 * self.run.params.frequency);
+        let (dt, n) = self.run.adaptive_step(t_end)?;
+        // Re-splitting the rest of the segment for a change in the last bits (or 1 %) is
+        // not worth a different trajectory.
+        if dt < MID_SEGMENT_SHRINK * self.run.sim.params().dt {
+            self.run.sim.set_dt(dt);
+            self.progress.segment_steps_left = n;
+        }
+        self.progress.estimate_radius = radius;
+        self.progress.estimates += 1;
+        Ok(())
     }
 
     fn close_cycle(&mut self) {
@@ -1040,6 +1098,7 @@ impl OblateJob {
             dt: run.sim.params().dt,
             dt_range: p.dt_range,
             steps: run.sim.steps(),
+            estimates: p.estimates,
             dt_estimate: run.estimate,
             steps_per_cycle: run.steps_per_cycle(),
             diverged: p.diverged.clone(),
@@ -1263,5 +1322,36 @@ mod tests {
         let [lo, hi] = r.dt_range.unwrap();
         assert!(hi > 1.1 * lo, "steps {lo}..{hi}");
         assert!(hi <= MAX_STEP_GROWTH.powi(20) * r.dt_estimate.limit());
+    }
+
+    #[test]
+    fn re_estimates_within_segments_only_ever_shorten_the_step() {
+        let run = |reestimate_radius: f64| {
+            let p = OblateBell {
+                reestimate_radius,
+                ..coarse_adaptive()
+            };
+            let mut job = OblateJob::new(&p, 1).unwrap();
+            while !job.advance(u64::MAX) {}
+            job.report()
+        };
+        let plain = run(0.0);
+        assert_eq!(plain.estimates, SEGMENTS_PER_CYCLE);
+        // A hundredth of a cell: the contraction re-estimates within most segments.
+        let r = run(0.01);
+        assert!(r.diverged.is_none(), "{:?}", r.diverged);
+        assert!(
+            r.estimates > 3 * SEGMENTS_PER_CYCLE,
+            "{} estimates",
+            r.estimates
+        );
+        // At L/8 the ch. 4 bell's estimate never falls below the segment's step, so the
+        // extra estimates change nothing: same steps, samples at the same exact times,
+        // the same motion bit for bit. (Where it falls, at L/32 in ch. 6, the step
+        // shortens; studies/ch6-grid.toml.)
+        assert_eq!(r.steps, plain.steps);
+        assert_eq!(r.dt_range, plain.dt_range);
+        assert_eq!(r.series, plain.series);
+        assert_eq!(r.cycles, plain.cycles);
     }
 }
