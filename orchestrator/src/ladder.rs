@@ -153,8 +153,6 @@ pub struct Rung {
     pub setting: Value,
     /// What the rung cost, in seconds of one core (see [`cost_seconds`]).
     pub cost_seconds: Option<f64>,
-    /// CPU seconds.
-    pub cpu_seconds: Option<f64>,
     /// Peak resident memory, kB.
     pub peak_rss_kb: Option<f64>,
     /// The metrics' values (None: missing, or the job did not succeed).
@@ -298,7 +296,6 @@ pub fn evaluate(spec: &LadderSpec, jobs: &[JobRow]) -> Result<Evaluated, String>
                 at,
                 setting: j.resolved.as_ref().unwrap_or(&j.spec).params[spec.by.as_str()].clone(),
                 cost_seconds: cost_seconds(j),
-                cpu_seconds: j.metric("cpu_seconds", "cost"),
                 peak_rss_kb: j.metric("peak_rss_kb", "cost"),
                 values: exprs
                     .iter()
@@ -382,7 +379,6 @@ mod tests {
             at,
             setting: Value::from(at),
             cost_seconds: Some(wall),
-            cpu_seconds: None,
             peak_rss_kb: None,
             values: vec![Some(1.0)],
             errors: vec![Some(error)],

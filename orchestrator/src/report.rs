@@ -507,7 +507,7 @@ pub fn print_ladder(e: &crate::ladder::Evaluated) {
             let err = r.errors[m]
                 .map(|x| format!("{:.1} %", 100.0 * x))
                 .unwrap_or_else(|| "-".into());
-            let wall = r
+            let cost = r
                 .cost_seconds
                 .map(|w| format!("{w:.0} s"))
                 .unwrap_or_else(|| "-".into());
@@ -517,7 +517,7 @@ pub fn print_ladder(e: &crate::ladder::Evaluated) {
                 format!("  ({})", r.state)
             };
             println!(
-                "      {}={:<8} value {v:>12}  error vs finest {err:>8}  cost {wall:>8}{mark}{state}",
+                "      {}={:<8} value {v:>12}  error vs finest {err:>8}  cost {cost:>8}{mark}{state}",
                 l.by,
                 r.label()
             );
@@ -557,8 +557,8 @@ pub fn print_ladder(e: &crate::ladder::Evaluated) {
 }
 
 /// The error-vs-cost chart of a ladder: one curve per metric (relative error against the
-/// finest rung, log–log over the cost in seconds of one core), the tolerance as a line, the recommended
-/// rung's cost as a dashed marker.
+/// finest rung, log–log over the cost in seconds of one core), the tolerance as a line,
+/// the recommended rung's cost as a dashed marker.
 fn ladder_figure(study: &str, e: &crate::ladder::Evaluated) -> Option<Figure> {
     let l = &e.spec;
     let mut series = Vec::new();

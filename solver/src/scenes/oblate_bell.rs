@@ -955,20 +955,10 @@ impl OblateJob {
         let mut left = max_steps;
         while left > 0 && !self.done() {
             if adaptive && self.progress.segment_steps_left == 0 {
-                let t_end = (self.progress.segment + 1) as f64
-                    / (SEGMENTS_PER_CYCLE as f64 * self.run.params.frequency);
-                match self.run.adaptive_step(t_end) {
-                    Ok((dt, n)) => {
-                        self.run.sim.set_dt(dt);
-                        self.progress.segment_steps_left = n;
-                        self.progress.estimate_radius = self.progress.last[1];
-                        self.progress.estimates += 1;
-                    }
-                    Err(e) => {
-                        self.progress.diverged = Some(e);
-                        self.close_cycle();
-                        break;
-                    }
+                if let Err(e) = self.estimate_step(false) {
+                    self.progress.diverged = Some(e);
+                    self.close_cycle();
+                    break;
                 }
             }
             if let Err(e) = self.run.sim.step() {
@@ -993,7 +983,7 @@ impl OblateJob {
                 p.segment_steps_left -= 1;
                 let moved = (now[1] - p.estimate_radius).abs();
                 if reestimate > 0.0 && p.segment_steps_left > 0 && moved > reestimate {
-                    if let Err(e) = self.reestimate_within_segment(now[1]) {
+                    if let Err(e) = self.estimate_step(true) {
                         self.progress.diverged = Some(e);
                         self.close_cycle();
                         break;
@@ -1022,20 +1012,20 @@ impl OblateJob {
         self.done()
     }
 
-    /// A new estimate for the rest of the open segment, at margin radius `radius`: the
-    /// step only shrinks here (it grows at segment starts), and the segment still ends on
-    /// time.
-    fn reestimate_within_segment(&mut self, radius: f64) -> Result<(), Diverged> {
+    /// A new step for the rest of the open segment, which still ends on time. At a
+    /// segment's start it is taken as estimated; `within` a segment it is taken only if
+    /// it shrinks the step (it grows at segment starts).
+    fn estimate_step(&mut self, within: bool) -> Result<(), Diverged> {
         let t_end = (self.progress.segment + 1) as f64
             / (SEGMENTS_PER_CYCLE as f64 * self.run.params.frequency);
         let (dt, n) = self.run.adaptive_step(t_end)?;
-        // Re-splitting the rest of the segment for a change in the last bits (or 1 %) is
+        // Re-splitting the rest of a segment for a change in the last bits (or 1 %) is
         // not worth a different trajectory.
-        if dt < MID_SEGMENT_SHRINK * self.run.sim.params().dt {
+        if !within || dt < MID_SEGMENT_SHRINK * self.run.sim.params().dt {
             self.run.sim.set_dt(dt);
             self.progress.segment_steps_left = n;
         }
-        self.progress.estimate_radius = radius;
+        self.progress.estimate_radius = self.progress.last[1];
         self.progress.estimates += 1;
         Ok(())
     }
@@ -1236,14 +1226,14 @@ mod tests {
         assert!(periodic.alpha(0.5, PI) < 1e-3);
         // Where no contraction outlasts the cycle the readings agree: the near side, and
         // the uniform activation of ch. 4.
+        let ch4 = OblateBell::default();
+        let ch4p = OblateBell {
+            wave_periodic: true,
+            ..ch4.clone()
+        };
         for k in 0..60 {
             let t = k as f64 * 0.1;
             assert_eq!(periodic.alpha(t, 0.0), literal.alpha(t, 0.0));
-            let ch4 = OblateBell::default();
-            let ch4p = OblateBell {
-                wave_periodic: true,
-                ..ch4.clone()
-            };
             assert_eq!(ch4.alpha(t, 1.0), ch4p.alpha(t, 1.0));
         }
     }
