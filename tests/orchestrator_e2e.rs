@@ -234,14 +234,33 @@ fn kill_9_of_everything_mid_job_then_resume_gives_the_same_numbers() {
     for (state, n) in succeeded_attempts(&s) {
         assert_eq!((state.as_str(), n), ("succeeded", 1));
     }
-    // At least one job resumed from a checkpoint rather than starting over.
-    let logs: String = std::fs::read_dir(s.0.join("results/runs"))
+    // At least one job resumed from a checkpoint rather than starting over, and its
+    // progress file says where the last attempt started (the ETA correction uses it).
+    let dirs: Vec<std::path::PathBuf> = std::fs::read_dir(s.0.join("results/runs"))
         .unwrap()
         .flatten()
         .flat_map(|d| std::fs::read_dir(d.path()).unwrap().flatten())
-        .map(|d| std::fs::read_to_string(d.path().join("log.txt")).unwrap_or_default())
+        .map(|d| d.path())
         .collect();
-    assert!(logs.contains("resumed at step"), "{logs}");
+    let log_of = |d: &std::path::PathBuf| std::fs::read_to_string(d.join("log.txt")).unwrap();
+    let resumed: Vec<&std::path::PathBuf> = dirs
+        .iter()
+        .filter(|d| log_of(d).contains("resumed at step"))
+        .collect();
+    assert!(
+        !resumed.is_empty(),
+        "{:?}",
+        dirs.iter().map(log_of).collect::<Vec<_>>()
+    );
+    for d in resumed {
+        let p: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(d.join("progress.json")).unwrap()).unwrap();
+        let (start, fraction) = (
+            p["start"].as_f64().unwrap(),
+            p["fraction"].as_f64().unwrap(),
+        );
+        assert!(start > 0.0 && start < 1.0 && fraction == 1.0, "{p}");
+    }
     assert_eq!(physics_csv(&s), reference);
 }
 
@@ -564,6 +583,19 @@ dt_fraction = [1.0, 40.0]
         reason.contains("CFL") || reason.contains("non-finite"),
         "{reason}"
     );
+    // Two retries, each at half the step: the job's cost is that of its last attempt's
+    // step count, four times the submitted estimate.
+    let conn = rusqlite::Connection::open(s.db()).unwrap();
+    let (submitted, dt_factor, attempts): (f64, f64, i64) = conn
+        .query_row(
+            "SELECT cost_estimate, dt_factor, (SELECT COUNT(*) FROM attempts WHERE job_id = ?1)
+             FROM jobs WHERE id = ?1",
+            [bad.id],
+            |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
+        )
+        .unwrap();
+    assert_eq!((dt_factor, attempts), (0.25, 3));
+    assert!(submitted > 0.0 && (bad.cost_estimate - 4.0 * submitted).abs() < 1e-9 * submitted);
     let status = s.ok(&["status"]);
     assert!(
         status.contains("diverged") && status.contains(&reason),

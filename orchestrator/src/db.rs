@@ -275,7 +275,8 @@ pub struct JobRow {
     pub spec: JobSpec,
     /// Spec as run.
     pub resolved: Option<JobSpec>,
-    /// Estimated cost.
+    /// Estimated wall seconds of the job at the step it runs (or will run) with: a
+    /// diverged retry at dt × dt_factor costs 1/dt_factor times the submitted estimate.
     pub cost_estimate: f64,
     /// Accepted attempt's metrics (physics and cost).
     pub metrics: Vec<(String, f64, String)>,
@@ -705,7 +706,8 @@ impl Db {
             key,
             spec,
             checkpoint_seconds,
-            cost_estimate: cost,
+            // A diverged retry at dt × dt_factor takes 1/dt_factor as many steps.
+            cost_estimate: cost / dt_factor,
             run_dir,
         }))
     }
@@ -1052,7 +1054,7 @@ impl Db {
                 resolved,
                 cost,
                 accepted,
-                _dtf,
+                dt_factor,
                 attempts,
                 progress,
                 hb,
@@ -1089,7 +1091,7 @@ impl Db {
                 reason,
                 spec,
                 resolved,
-                cost_estimate: cost,
+                cost_estimate: cost / dt_factor,
                 metrics,
                 attempts,
                 progress,
@@ -1122,7 +1124,7 @@ impl Db {
     /// jobs whole, running ones by the fraction their attempt has left.
     pub fn remaining_work(&self) -> Result<(i64, f64)> {
         Ok(self.conn.query_row(
-            "SELECT COUNT(*), COALESCE(SUM(j.cost_estimate * (1 - COALESCE(
+            "SELECT COUNT(*), COALESCE(SUM(j.cost_estimate / j.dt_factor * (1 - COALESCE(
                  (SELECT progress FROM attempts a WHERE a.job_id = j.id AND a.outcome IS NULL), 0))), 0)
              FROM jobs j WHERE j.state IN ('queued','blocked','running')",
             [],

@@ -86,12 +86,21 @@ impl Display {
         self.line(&msg);
     }
 
-    /// An attempt ended.
-    pub fn finished(&mut self, claim: &Claim, label: &str, finish: &Finish, took: Duration) {
+    /// An attempt ended; `start` is the fraction of the job its checkpoint had done when the attempt began:
+    /// a resumed attempt is compared with the estimate of the part it ran, not the whole.
+    pub fn finished(
+        &mut self,
+        claim: &Claim,
+        label: &str,
+        finish: &Finish,
+        took: Duration,
+        start: f64,
+    ) {
         self.done += 1;
-        if matches!(finish, Finish::Result(_)) && claim.cost_estimate > 0.0 {
+        let share = (1.0 - start).clamp(0.0, 1.0);
+        if matches!(finish, Finish::Result(_)) && claim.cost_estimate > 0.0 && share > 0.0 {
             self.actual += took.as_secs_f64();
-            self.estimated += claim.cost_estimate;
+            self.estimated += claim.cost_estimate * share;
         }
         if let Some(bar) = self.jobs.remove(&claim.attempt_id) {
             bar.finish_and_clear();

@@ -80,10 +80,20 @@ impl RunDir {
 
     /// The fraction done reported by the child (0 if none yet).
     pub fn read_progress(&self) -> f64 {
+        self.progress_field("fraction")
+    }
+
+    /// The fraction the current attempt started from (its checkpoint's; 0 if it started
+    /// from scratch or has not reported yet).
+    pub fn read_progress_start(&self) -> f64 {
+        self.progress_field("start")
+    }
+
+    fn progress_field(&self, name: &str) -> f64 {
         std::fs::read(self.progress())
             .ok()
             .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
-            .and_then(|v| v.get("fraction").and_then(|f| f.as_f64()))
+            .and_then(|v| v.get(name).and_then(|f| f.as_f64()))
             .unwrap_or(0.0)
     }
 

@@ -146,6 +146,20 @@ fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, Strin
             None => Ok(()),
         }
     };
+    // The fraction this attempt starts from, so the supervisor can tell the work an
+    // attempt did from the work its checkpoint carried (its ETA correction needs it).
+    let fraction = |run: &crate::scene::SceneRun| {
+        let (done, total) = run.steps();
+        (done, total, done as f64 / total.max(1) as f64)
+    };
+    let start = fraction(&run).2;
+    let report = |run: &crate::scene::SceneRun| -> Result<(), String> {
+        let (done, total, f) = fraction(run);
+        let text =
+            serde_json::json!({"fraction": f, "steps": done, "total": total, "start": start});
+        write_atomic(&rd.progress(), text.to_string().as_bytes()).map_err(|e| e.to_string())
+    };
+    report(&run)?;
     let checkpoint_every = Duration::from_secs_f64(spec.checkpoint_seconds.max(0.01));
     let mut last_checkpoint = Instant::now();
     let mut last_progress = Instant::now() - Duration::from_secs(10);
@@ -172,10 +186,7 @@ fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, Strin
         let state = run.advance(chunk.min(to_snapshot));
         snapshot(&run)?;
         if last_progress.elapsed() >= Duration::from_secs(1) || matches!(state, Progress::Done) {
-            let (done, total) = run.steps();
-            let fraction = done as f64 / total.max(1) as f64;
-            let text = serde_json::json!({"fraction": fraction, "steps": done, "total": total});
-            write_atomic(&rd.progress(), text.to_string().as_bytes()).map_err(|e| e.to_string())?;
+            report(&run)?;
             last_progress = Instant::now();
         }
         match state {

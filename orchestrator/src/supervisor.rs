@@ -136,10 +136,12 @@ async fn supervise(opts: RunOptions) -> Result<RunSummary, String> {
                     // A retry at a smaller dt starts from scratch.
                     let _ = std::fs::remove_file(rd.result());
                     let _ = std::fs::remove_file(rd.checkpoint());
+                    let _ = std::fs::remove_file(rd.progress());
                 }
                 let label = outcome_label(&finish);
                 *outcomes.entry(label.clone()).or_default() += 1;
-                display.finished(&r.claim, &label, &finish, r.started.elapsed());
+                let start = rd.read_progress_start();
+                display.finished(&r.claim, &label, &finish, r.started.elapsed(), start);
             }
             _ = sigint.recv() => {
                 summary.interrupted = true;
