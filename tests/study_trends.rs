@@ -164,3 +164,40 @@ fn ch5_quick_speed_rises_and_cost_of_transport_falls_with_reynolds_number() {
     assert!(speed.windows(2).all(|w| w[1].1 > w[0].1), "speed {speed:?}");
     assert!(cot.windows(2).all(|w| w[1].1 < w[0].1), "COT {cot:?}");
 }
+
+#[test]
+fn every_shipped_study_file_expands_into_jobs() {
+    // What `jellybatch submit` checks first: each file in `studies/` (and its quick
+    // profile, where it has one) parses and expands, every sub-study into at least one
+    // job, and no job twice within a sub-study.
+    let dir = study_file("");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 6, "{files:?}");
+    for f in &files {
+        let text = std::fs::read_to_string(f).unwrap();
+        let profiles: &[Option<&str>] = if text.contains("[profile.quick]") {
+            &[None, Some("quick")]
+        } else {
+            &[None]
+        };
+        for &p in profiles {
+            let study = load_profile(f, p).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+            assert!(!study.jobs.is_empty(), "{}", f.display());
+            let mut seen = std::collections::HashSet::new();
+            for j in &study.jobs {
+                assert!(
+                    seen.insert((j.sub.clone(), j.spec.key())),
+                    "{} ({p:?}): a job twice in sub-study {}",
+                    f.display(),
+                    j.sub
+                );
+            }
+        }
+    }
+}

@@ -49,7 +49,7 @@ const SWIM: [Plotted; 5] = [
         false,
     ),
 ];
-const TURN: [Plotted; 5] = [
+const TURN: [Plotted; 6] = [
     pl("turn_rate_deg", "turn per cycle (offset, deg)", false),
     pl(
         "turn_rate_mean_deg",
@@ -57,6 +57,11 @@ const TURN: [Plotted; 5] = [
         false,
     ),
     pl("tilt_rate_deg", "axis tilt per cycle (deg)", false),
+    pl(
+        "tilt_rate_mean_deg",
+        "axis tilt per cycle (cycle-mean, deg)",
+        false,
+    ),
     pl(
         "cycle{last}.offset_end_deg",
         "offset angle at the end (deg)",
@@ -89,8 +94,36 @@ fn metric_name(j: &JobRow, name: &str) -> String {
     name.replace("{last}", &format!("{}", j.spec.cycles.round() as u64))
 }
 
+/// A physics metric of the job's accepted attempt. The cycle-mean turning rates of jobs
+/// that ran before the solver reported them come from the stored series, through the
+/// solver's own function.
 fn metric(j: &JobRow, name: &str) -> Option<f64> {
-    j.metric(&metric_name(j, name), "physics")
+    let name = metric_name(j, name);
+    j.metric(&name, "physics")
+        .or_else(|| series_metric(j, &name))
+}
+
+fn series_metric(j: &JobRow, name: &str) -> Option<f64> {
+    let column = match name {
+        "turn_rate_mean_deg" => "offset_deg",
+        "tilt_rate_mean_deg" => "tilt_deg",
+        _ => return None,
+    };
+    if j.state != "succeeded" {
+        return None;
+    }
+    let cols = read_series(j.series.as_deref()?)?;
+    let samples: Vec<(f64, f64)> = cols
+        .get("t")?
+        .iter()
+        .copied()
+        .zip(cols.get(column)?.iter().copied())
+        .collect();
+    solver::scenes::oblate_bell::cycle_mean_rate(
+        &samples,
+        j.spec.cycles.round() as usize,
+        param(j, "frequency")?,
+    )
 }
 
 fn param(j: &JobRow, key: &str) -> Option<f64> {
@@ -347,8 +380,8 @@ fn curve_label(j: &JobRow) -> String {
 
 /// Time series of the 3D bell, one curve per job: apex displacement, mean margin radius
 /// and forward speed against time, and distance per cycle (seed Figs. 4.9, 4.13, 4.17,
-/// 4.20, 5.1); for turning, the offset angle and axis tilt too, and the offset angle at
-/// the end of each cycle (Fig. 6.3).
+/// 4.20, 5.1); for turning, the offset angle and axis tilt too, and both at the end of
+/// each cycle (Fig. 6.3 plots the offset angle; the tilt is the rotation of the axis).
 fn series_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> {
     let mode = jobs.first()?.spec.mode.clone();
     if mode != "swim" && mode != "turn" {
@@ -369,6 +402,7 @@ fn series_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> {
         panels.push(("offset angle (Fig. 6.3)", "t", "deg", Vec::new()));
         panels.push(("axis tilt", "t", "deg", Vec::new()));
         panels.push(("offset angle at cycle ends", "cycle", "deg", Vec::new()));
+        panels.push(("axis tilt at cycle ends", "cycle", "deg", Vec::new()));
     }
     let mut any = false;
     for j in jobs.iter().filter(|j| j.state == "succeeded") {
@@ -413,11 +447,13 @@ fn series_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> {
                         .push(line(t.iter().zip(y).map(|(&a, &b)| (a, b)).collect()));
                 }
             }
-            panels[6].3.push(Series::new(
-                label.clone(),
-                per_cycle("offset_end_deg", 1.0),
-                Style::LinePoints,
-            ));
+            for (i, what) in [(6, "offset_end_deg"), (7, "tilt_end_deg")] {
+                panels[i].3.push(Series::new(
+                    label.clone(),
+                    per_cycle(what, 1.0),
+                    Style::LinePoints,
+                ));
+            }
         }
     }
     if !any {

@@ -208,7 +208,11 @@ impl Scene {
             (Scene::Ch4 | Scene::Ch5 | Scene::Ch6, _) => {
                 matches!(
                     name,
-                    "max_volume_drift" | "turn_rate_deg" | "tilt_rate_deg" | "turn_rate_mean_deg"
+                    "max_volume_drift"
+                        | "turn_rate_deg"
+                        | "tilt_rate_deg"
+                        | "turn_rate_mean_deg"
+                        | "tilt_rate_mean_deg"
                 ) || name
                     .strip_prefix("cycle")
                     .and_then(|r| r.split_once('.'))
@@ -462,6 +466,7 @@ fn oblate_result(j: &OblateJob) -> JobResult {
         ("turn_rate_deg", report.turn_rate_deg),
         ("tilt_rate_deg", report.tilt_rate_deg),
         ("turn_rate_mean_deg", report.turn_rate_mean_deg),
+        ("tilt_rate_mean_deg", report.tilt_rate_mean_deg),
     ] {
         if let Some(v) = v {
             metrics.push((k.into(), v));

@@ -811,25 +811,31 @@ pub struct OblateReport {
     /// cycles.
     #[serde(default)]
     pub turn_rate_mean_deg: Option<f64>,
+    /// The same for the axis tilt (it swings by about ±5° within a cycle).
+    #[serde(default)]
+    pub tilt_rate_mean_deg: Option<f64>,
     /// The samples (20 per cycle).
     pub series: Vec<BellSample>,
     /// Wall seconds of the stepping.
     pub wall_seconds: f64,
 }
 
-/// Mean change per cycle of the offset angle averaged over each cycle's samples (those
-/// with `t` in `((c−1)/f, c/f]`), from cycle 1 to cycle `cycles`.
-fn mean_offset_rate(series: &[BellSample], cycles: usize, f: f64) -> Option<f64> {
+/// Mean change per cycle of a sampled quantity averaged over each cycle's samples
+/// (`(t, value)` with `t` in `((c−1)/f, c/f]`), from cycle 1 to cycle `cycles`; None
+/// before two cycles. The turning angles swing by ±5…15° within a cycle, so the cycle
+/// means measure the turn more steadily than the value at one instant. Public so that a
+/// report can compute it from a stored series for jobs that predate a metric.
+pub fn cycle_mean_rate(samples: &[(f64, f64)], cycles: usize, f: f64) -> Option<f64> {
     if cycles < 2 {
         return None;
     }
     let mean = |c: usize| {
         let (t0, t1) = ((c - 1) as f64 / f, c as f64 / f);
         let tol = 1e-9 / f;
-        let v: Vec<f64> = series
+        let v: Vec<f64> = samples
             .iter()
-            .filter(|s| s.t > t0 + tol && s.t <= t1 + tol)
-            .map(|s| s.offset_deg)
+            .filter(|s| s.0 > t0 + tol && s.0 <= t1 + tol)
+            .map(|s| s.1)
             .collect();
         (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
     };
@@ -1079,6 +1085,10 @@ impl OblateJob {
             let (first, last) = (p.done.first()?, p.done.last()?);
             (p.done.len() >= 2).then(|| (f(last) - f(first)) / (p.done.len() - 1) as f64)
         };
+        let mean_rate = |value: fn(&BellSample) -> f64| {
+            let samples: Vec<(f64, f64)> = p.series.iter().map(|s| (s.t, value(s))).collect();
+            cycle_mean_rate(&samples, p.done.len(), run.params.frequency)
+        };
         OblateReport {
             params: run.params.clone(),
             grid: [g[0], g[1], g[2]],
@@ -1096,7 +1106,8 @@ impl OblateJob {
             max_volume_drift,
             turn_rate_deg: rate(|c| c.offset_end_deg),
             tilt_rate_deg: rate(|c| c.tilt_end_deg),
-            turn_rate_mean_deg: mean_offset_rate(&p.series, p.done.len(), run.params.frequency),
+            turn_rate_mean_deg: mean_rate(|s| s.offset_deg),
+            tilt_rate_mean_deg: mean_rate(|s| s.tilt_deg),
             series: p.series.clone(),
             wall_seconds: p.wall_seconds,
         }
@@ -1239,27 +1250,19 @@ mod tests {
     }
 
     #[test]
-    fn the_cycle_mean_offset_rate_ignores_the_swing_within_a_cycle() {
+    fn the_cycle_mean_rate_ignores_the_swing_within_a_cycle() {
         // A turn of 2° per cycle under a ±15° swing at the pulse frequency: the
         // end-of-cycle samples see the swing's phase, the cycle means do not.
         let f = 1.0 / 3.0;
-        let series: Vec<BellSample> = (0..=100)
+        let series: Vec<(f64, f64)> = (0..=100)
             .map(|k| {
                 let t = k as f64 / (20.0 * f);
-                BellSample {
-                    t,
-                    margin_radius: 0.5,
-                    apex_z: 0.0,
-                    volume_ratio: 1.0,
-                    margin_tension: 0.0,
-                    tilt_deg: 0.0,
-                    offset_deg: 2.0 * f * t + 15.0 * (2.0 * PI * f * t + 0.3).sin(),
-                }
+                (t, 2.0 * f * t + 15.0 * (2.0 * PI * f * t + 0.3).sin())
             })
             .collect();
-        let rate = mean_offset_rate(&series, 5, f).unwrap();
+        let rate = cycle_mean_rate(&series, 5, f).unwrap();
         assert!((rate - 2.0).abs() < 1e-9, "{rate}");
-        assert_eq!(mean_offset_rate(&series, 1, f), None);
+        assert_eq!(cycle_mean_rate(&series, 1, f), None);
     }
 
     fn coarse_adaptive() -> OblateBell {
