@@ -504,7 +504,9 @@ fn print_table(sub: &str, jobs: &[&JobRow]) {
     for j in jobs {
         let mut row: Vec<String> = vec![j.key[..10].to_string()];
         for k in &keys {
-            row.push(param(j, k).map(fmt).unwrap_or_default());
+            // A parameter at its default is left out of the job's JSON (so that adding
+            // an option kept old jobs' keys): say so rather than leave the cell blank.
+            row.push(param(j, k).map(fmt).unwrap_or_else(|| "default".into()));
         }
         row.push(j.state.clone());
         for m in metrics {
