@@ -91,32 +91,42 @@ pub fn print(db: &Db, study: Option<&str>, as_json: bool) -> Result<(), String> 
             s["jobs"],
             parts.join(", ")
         );
-        for r in s["running"].as_array().into_iter().flatten() {
-            println!(
-                "  running {} {} {}: {:.0}% (heartbeat {:.0} s ago)",
+        // Key, sub-study and labels (a sub-study without sweeps has none).
+        let who = |r: &serde_json::Value| {
+            [
                 &r["key"].as_str().unwrap_or("")[..12],
                 r["sub"].as_str().unwrap_or(""),
                 r["labels"].as_str().unwrap_or(""),
+            ]
+            .into_iter()
+            .filter(|x| !x.is_empty())
+            .collect::<Vec<_>>()
+            .join(" ")
+        };
+        for r in s["running"].as_array().into_iter().flatten() {
+            println!(
+                "  running {}: {:.0}% (heartbeat {:.0} s ago)",
+                who(r),
                 r["progress"].as_f64().unwrap_or(0.0) * 100.0,
                 r["heartbeat_age_s"].as_f64().unwrap_or(0.0)
             );
         }
         for p in s["problems"].as_array().into_iter().flatten() {
             println!(
-                "  {} {} {} {}: {}",
+                "  {} {}: {}",
                 p["state"].as_str().unwrap_or(""),
-                &p["key"].as_str().unwrap_or("")[..12],
-                p["sub"].as_str().unwrap_or(""),
-                p["labels"].as_str().unwrap_or(""),
+                who(p),
                 p["reason"].as_str().unwrap_or("")
             );
         }
         let left = s["estimated_seconds_left_one_core"].as_f64().unwrap_or(0.0);
         if left > 0.0 {
+            // As `run` would by default: one job per core.
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
             println!(
-                "  about {} of work left on one core ({} with 2 jobs at once)",
+                "  about {} of work left on one core ({} with {cores} jobs at once)",
                 human(left),
-                human(left / 2.0)
+                human(left / cores as f64)
             );
         }
     }
