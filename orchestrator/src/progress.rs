@@ -86,18 +86,18 @@ impl Display {
         self.line(&msg);
     }
 
-    /// An attempt ended; `start` is the fraction of the job its checkpoint had done when the attempt began:
-    /// a resumed attempt is compared with the estimate of the part it ran, not the whole.
+    /// An attempt ended, having run the fraction `ran` of its job: a resumed or diverged
+    /// attempt is compared with the estimate of the part it ran, not of the whole job.
     pub fn finished(
         &mut self,
         claim: &Claim,
         label: &str,
         finish: &Finish,
         took: Duration,
-        start: f64,
+        ran: f64,
     ) {
         self.done += 1;
-        let share = (1.0 - start).clamp(0.0, 1.0);
+        let share = ran.clamp(0.0, 1.0);
         if matches!(finish, Finish::Result(_)) && claim.cost_estimate > 0.0 && share > 0.0 {
             self.actual += took.as_secs_f64();
             self.estimated += claim.cost_estimate * share;

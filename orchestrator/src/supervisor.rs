@@ -132,6 +132,8 @@ async fn supervise(opts: RunOptions) -> Result<RunSummary, String> {
                 let (finish, usage) = conclude(&r, status, stopping);
                 let state = db.finish(attempt, &finish, usage).map_err(|e| e.to_string())?;
                 let rd = RunDir(r.claim.run_dir.clone());
+                // The part of the job this attempt ran (read before a retry clears it).
+                let ran = rd.read_progress() - rd.read_progress_start();
                 if state == "queued" && matches!(&finish, Finish::Result(x) if x.outcome == "diverged") {
                     // A retry at a smaller dt starts from scratch.
                     let _ = std::fs::remove_file(rd.result());
@@ -140,8 +142,7 @@ async fn supervise(opts: RunOptions) -> Result<RunSummary, String> {
                 }
                 let label = outcome_label(&finish);
                 *outcomes.entry(label.clone()).or_default() += 1;
-                let start = rd.read_progress_start();
-                display.finished(&r.claim, &label, &finish, r.started.elapsed(), start);
+                display.finished(&r.claim, &label, &finish, r.started.elapsed(), ran);
             }
             _ = sigint.recv() => {
                 summary.interrupted = true;
