@@ -4,7 +4,8 @@
 //! A snapshot file is one JSON header line (time, label, lattice size, extent, structure
 //! outline) followed by the values as little-endian `f32`: a 192 × 320 ch. 3 vorticity field
 //! is 245 kB, a 3D xz-slice a fraction of that. Each is written atomically when the run
-//! reaches its time; a resumed run rewrites the later ones with the same numbers.
+//! reaches its time; a resumed run rewrites the later ones with the same numbers, and a
+//! retry from scratch removes them all first (its steps are numbered for another dt).
 
 use crate::chart::{render_field, FieldPlot};
 use crate::rundir::write_atomic;

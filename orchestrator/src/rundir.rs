@@ -6,11 +6,14 @@
 //! | `log.txt` | child | appended through the run |
 //! | `checkpoint.bin` | child | every `checkpoint_seconds` of wall time and on SIGINT/SIGTERM |
 //! | `progress.json` | child | about once a second: fraction done |
+//! | `fields/stepN.bin` | child | every `snapshot_interval` steps: a field slice |
 //! | `series.csv` | child | at the end |
 //! | `result.json` | child | last: its presence means the job is done |
 //!
 //! Every file but the log is written to a temporary file, fsynced and renamed, and the
 //! directory fsynced, so a reader sees the old file or the new one, never a torn one.
+//! A retry from scratch (a diverged job at a smaller step) clears all but the spec and
+//! the log first (`RunDir::clear_for_fresh_start`).
 
 use crate::jobspec::JobSpec;
 use crate::scene::JobResult;
@@ -97,6 +100,24 @@ impl RunDir {
             .unwrap_or(0.0)
     }
 
+    /// Removes everything an attempt leaves for the next one to resume from or read:
+    /// result, checkpoint, carried CPU, progress, series and field snapshots. A retry with
+    /// other numerics (a smaller step) numbers its steps differently, so a snapshot left
+    /// behind would sit among the new ones under a step it does not belong to. The spec
+    /// and the log stay: the log is the job's history across attempts.
+    pub fn clear_for_fresh_start(&self) {
+        for f in [
+            self.result(),
+            self.checkpoint(),
+            self.cpu_carry(),
+            self.progress(),
+            self.series(),
+        ] {
+            let _ = std::fs::remove_file(f);
+        }
+        let _ = std::fs::remove_dir_all(crate::fields::dir_of(&self.0));
+    }
+
     /// The last `n` lines of the log.
     pub fn log_tail(&self, n: usize) -> String {
         let text = std::fs::read_to_string(self.log()).unwrap_or_default();
@@ -125,4 +146,41 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         let _ = d.sync_all();
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_fresh_start_clears_what_an_attempt_leaves_and_keeps_spec_and_log() {
+        let dir = std::env::temp_dir().join(format!("jb-rundir-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let rd = RunDir(dir.clone());
+        for f in [
+            rd.spec(),
+            rd.log(),
+            rd.result(),
+            rd.checkpoint(),
+            rd.cpu_carry(),
+            rd.progress(),
+            rd.series(),
+            crate::fields::dir_of(&dir).join("step0000000119.bin"),
+        ] {
+            write_atomic(&f, b"x").unwrap();
+        }
+        rd.clear_for_fresh_start();
+        assert!(rd.spec().exists() && rd.log().exists());
+        for gone in [
+            rd.result(),
+            rd.checkpoint(),
+            rd.cpu_carry(),
+            rd.progress(),
+            rd.series(),
+            crate::fields::dir_of(&dir),
+        ] {
+            assert!(!gone.exists(), "{} left behind", gone.display());
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -131,8 +131,7 @@ fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, Strin
                 run = scene
                     .start(&job.params, &job.mode, job.cycles)
                     .map_err(|e| e.to_string())?;
-                let _ = std::fs::remove_file(rd.checkpoint());
-                let _ = std::fs::remove_file(rd.cpu_carry());
+                rd.clear_for_fresh_start();
             }
         }
     }

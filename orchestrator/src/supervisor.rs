@@ -136,9 +136,7 @@ async fn supervise(opts: RunOptions) -> Result<RunSummary, String> {
                 let ran = rd.read_progress() - rd.read_progress_start();
                 if state == "queued" && matches!(&finish, Finish::Result(x) if x.outcome == "diverged") {
                     // A retry at a smaller dt starts from scratch.
-                    let _ = std::fs::remove_file(rd.result());
-                    let _ = std::fs::remove_file(rd.checkpoint());
-                    let _ = std::fs::remove_file(rd.progress());
+                    rd.clear_for_fresh_start();
                 }
                 let label = outcome_label(&finish);
                 *outcomes.entry(label.clone()).or_default() += 1;
