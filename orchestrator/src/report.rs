@@ -186,6 +186,32 @@ fn axes(jobs: &[&JobRow]) -> Vec<(String, Vec<f64>)> {
     v
 }
 
+/// The swept keys that name a sub-study's curves: all but x and the keys swept together
+/// with it (`combine = "zip"`), which take one value per x and so would split one curve
+/// into points of their own.
+fn curve_keys(jobs: &[&JobRow], xkey: &str, rest: &[(String, Vec<f64>)]) -> Vec<String> {
+    rest.iter()
+        .map(|a| a.0.clone())
+        .filter(|k| !follows(jobs, xkey, k))
+        .collect()
+}
+
+/// Whether `key` takes a single value (absent, at its default, counting as one) for each
+/// value of `x` among the jobs.
+fn follows(jobs: &[&JobRow], x: &str, key: &str) -> bool {
+    let mut seen: Vec<(f64, Option<f64>)> = Vec::new();
+    for j in jobs {
+        let Some(xv) = param(j, x) else { continue };
+        let kv = param(j, key);
+        match seen.iter().find(|(a, _)| *a == xv) {
+            Some((_, b)) if *b != kv => return false,
+            Some(_) => {}
+            None => seen.push((xv, kv)),
+        }
+    }
+    true
+}
+
 pub(crate) fn fmt(x: f64) -> String {
     if x == 0.0 || (1e-3..1e4).contains(&x.abs()) {
         let s = format!("{x:.4}");
@@ -201,7 +227,7 @@ fn sub_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> {
     let axes = axes(jobs);
     let (xkey, xs) = axes.first().filter(|a| a.1.len() >= 2)?.clone();
     let log_x = log_axis(&xs);
-    let others: Vec<String> = axes[1..].iter().map(|a| a.0.clone()).collect();
+    let others = curve_keys(jobs, &xkey, &axes[1..]);
     // A dependent value on the x axis (e.g. the measured natural frequency) gets a marker.
     let mut vlines = Vec::new();
     for j in jobs {
@@ -283,7 +309,7 @@ fn per_pulse_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> 
     }
     let axes = axes(jobs);
     let (xkey, xs) = axes.first().filter(|a| a.1.len() >= 2)?.clone();
-    let others: Vec<String> = axes[1..].iter().map(|a| a.0.clone()).collect();
+    let others = curve_keys(jobs, &xkey, &axes[1..]);
     let max_cycle = jobs.iter().map(|j| j.spec.cycles).fold(0.0, f64::max) as u32;
     let pulses: Vec<u32> = [5, 10, 15, 20, 25]
         .into_iter()
@@ -518,7 +544,10 @@ fn print_table(sub: &str, jobs: &[&JobRow]) {
         }
         println!("    {}", line(&row));
         if let (false, Some(r)) = (j.state == "succeeded", &j.reason) {
-            println!("{:>18}{r}", "");
+            // A queued or running job's reason is that of the attempt it is retrying.
+            let earlier = matches!(j.state.as_str(), "queued" | "running");
+            let what = if earlier { "earlier attempt: " } else { "" };
+            println!("{:>18}{what}{r}", "");
         }
     }
 }
@@ -804,6 +833,7 @@ pub fn run(db: &Db, study: Option<&str>, out: &Path) -> Result<Vec<PathBuf>, Str
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::jobspec::JobSpec;
 
     #[test]
     fn power_law_exponent_of_a_square_root_is_a_half() {
@@ -813,5 +843,55 @@ mod tests {
         assert!((power_law_exponent(&pts).unwrap() - 0.5).abs() < 1e-12);
         assert!(geometric(&pts.iter().map(|p| p.0).collect::<Vec<_>>()));
         assert!(!geometric(&[0.25, 0.5, 0.75]));
+    }
+
+    fn job(params: serde_json::Value) -> JobRow {
+        let labels = params.as_object().unwrap().clone();
+        let spec = JobSpec {
+            scene: "ch6".into(),
+            mode: "turn".into(),
+            cycles: 1.0,
+            params,
+            deps: Vec::new(),
+        };
+        JobRow {
+            id: 0,
+            key: spec.key(),
+            sub: "s".into(),
+            labels,
+            state: "succeeded".into(),
+            reason: None,
+            spec,
+            resolved: None,
+            cost_estimate: 0.0,
+            metrics: Vec::new(),
+            attempts: 1,
+            progress: None,
+            heartbeat_age: None,
+            series: None,
+        }
+    }
+
+    #[test]
+    fn a_key_zipped_with_x_names_no_curve_and_a_crossed_one_does() {
+        use serde_json::json;
+        // Zipped: the re-estimate setting follows the travel time (left out at default).
+        let zipped = [
+            job(json!({"wave_travel": 0.2, "reestimate_radius": 0.5})),
+            job(json!({"wave_travel": 1.0})),
+            job(json!({"wave_travel": 2.0})),
+        ];
+        let crossed = [
+            job(json!({"wave_travel": 0.2, "re": 500.0})),
+            job(json!({"wave_travel": 0.2, "re": 3333.3})),
+            job(json!({"wave_travel": 1.0, "re": 500.0})),
+            job(json!({"wave_travel": 1.0, "re": 3333.3})),
+        ];
+        for (jobs, want) in [(&zipped[..], 0), (&crossed[..], 1)] {
+            let refs: Vec<&JobRow> = jobs.iter().collect();
+            let axes = axes(&refs);
+            assert_eq!(axes.len(), 2);
+            assert_eq!(curve_keys(&refs, &axes[0].0, &axes[1..]).len(), want);
+        }
     }
 }
