@@ -40,11 +40,11 @@ pub struct OblateBell {
     pub tension_scale: f64,
     /// Spatial transition of the musculature `θ_s`.
     pub theta_s: f64,
-    /// Activation rate `θ_a`.
+    /// Activation rate `θ_a`, per cycle (the sigmoid's argument is `θ_a τ`, τ in cycles).
     pub theta_a: f64,
-    /// Release rate `θ_r`.
+    /// Release rate `θ_r`, per cycle.
     pub theta_r: f64,
-    /// Contraction length `τ_len` (fraction of a cycle).
+    /// Contraction length `τ_len`, as a fraction of a cycle.
     pub tau_len: f64,
     /// Phase offset `t_0` of eq. 4.2.16 (the seed gives none; −0.1 starts each cycle at
     /// α ≈ 0.14 and ends it at α ≈ 0.08).
@@ -174,9 +174,14 @@ impl OblateBell {
             t_max: 15000.0,
             // 0.1 × 15000 / 45 = 33, the ratio to η_base of ch. 4's 0.15 × 6000 / 30 = 30.
             tension_scale: 0.1,
-            theta_a: 32.0,
-            theta_r: 32.0,
-            tau_len: 0.4,
+            // Table 6.1's pulse in seconds (T = 1 s, the unit in which ω = 1/(3T) gives
+            // ch. 6's 3-s cycle): each point pulls for τ_len = 0.4 s and its sigmoids are
+            // 1/32 s wide, i.e. 0.4/3 of a cycle and θ = 96 per cycle. Read in cycles
+            // instead (`turning_cycle_pulse`), the slow wave turns the bell as much as
+            // v = 1 does (model notes, "Table 6.1's pulse in seconds").
+            theta_a: 32.0 * 3.0,
+            theta_r: 32.0 * 3.0,
+            tau_len: 0.4 / 3.0,
             frequency: 1.0 / 3.0,
             re: 3333.3,
             wave_travel: 1.0,
@@ -189,6 +194,18 @@ impl OblateBell {
             domain: [3.0, 3.0, 5.0],
             center: [1.5, 1.5, 1.2],
             ..Default::default()
+        }
+    }
+
+    /// Table 6.1's pulse read in cycles (`τ_len` = 0.4 of a cycle, θ = 32 per cycle): the
+    /// reading of the ch. 6 jobs run before the pulse was read in seconds
+    /// (`studies/ch6-grid.toml` pins it).
+    pub fn turning_cycle_pulse() -> Self {
+        OblateBell {
+            theta_a: 32.0,
+            theta_r: 32.0,
+            tau_len: 0.4,
+            ..Self::turning()
         }
     }
 
@@ -1212,7 +1229,7 @@ mod tests {
     fn a_slow_turning_wave_completes_its_contraction_across_the_cycle_boundary() {
         let periodic = OblateBell {
             wave_travel: 2.0,
-            ..OblateBell::turning()
+            ..OblateBell::turning_cycle_pulse()
         };
         let literal = OblateBell {
             wave_periodic: false,
@@ -1246,6 +1263,38 @@ mod tests {
             let t = k as f64 * 0.1;
             assert_eq!(periodic.alpha(t, 0.0), literal.alpha(t, 0.0));
             assert_eq!(ch4.alpha(t, 1.0), ch4p.alpha(t, 1.0));
+        }
+    }
+
+    #[test]
+    fn table_6_1_pulse_lasts_0_4_time_units_and_ends_within_the_cycle() {
+        let p = OblateBell::turning();
+        let period = 1.0 / p.frequency;
+        for v in [0.2, 1.0, 2.0] {
+            let q = OblateBell {
+                wave_travel: v,
+                ..p.clone()
+            };
+            let literal = OblateBell {
+                wave_periodic: false,
+                ..q.clone()
+            };
+            for vartheta in [0.0, 1.0, PI] {
+                // Time above half activation, sampled at 1e-4: τ_len = 0.4 s, not 0.4 cycles.
+                let above = (0..30_000)
+                    .filter(|&k| q.alpha(k as f64 * 1e-4, vartheta) > 0.5)
+                    .count() as f64
+                    * 1e-4;
+                assert!((above - 0.4).abs() < 2e-3, "v {v}, ϑ {vartheta}: {above}");
+                // Every point, the far side of the slow wave too, has let go before the
+                // next pulse: the two readings of eq. 6.2.2 agree (to the sigmoid's tail).
+                assert!(q.alpha(period - 1e-9, vartheta) < 1e-3);
+                for k in 0..90 {
+                    let t = period + k as f64 * 0.1;
+                    let d = (q.alpha(t, vartheta) - literal.alpha(t, vartheta)).abs();
+                    assert!(d < 1e-3, "v {v}, ϑ {vartheta}, t {t}: {d}");
+                }
+            }
         }
     }
 
