@@ -46,8 +46,8 @@ pub struct OblateBell {
     pub theta_r: f64,
     /// Contraction length `τ_len`, as a fraction of a cycle.
     pub tau_len: f64,
-    /// Phase offset `t_0` of eq. 4.2.16 (the seed gives none; −0.1 starts each cycle at
-    /// α ≈ 0.14 and ends it at α ≈ 0.08).
+    /// Phase offset `t_0` of eq. 4.2.16, in cycles (the seed gives none; −0.1 starts each
+    /// ch. 4 cycle at α ≈ 0.14 and ends it at α ≈ 0.08, and each ch. 6 cycle at α ≈ 0).
     pub t0: f64,
     /// Pulse frequency `f` (period `1/f`).
     pub frequency: f64,
@@ -161,6 +161,12 @@ const MAX_STEP_GROWTH: f64 = 1.5;
 /// stopped as collapsed rather than left to crawl.
 const STEP_FLOOR: f64 = 1.0 / 16.0;
 
+/// Table 6.1's activation and release rates `θ_a = θ_r`, as printed.
+const TABLE_6_1_THETA: f64 = 32.0;
+
+/// Table 6.1's contraction length `τ_len = .4T`, as printed.
+const TABLE_6_1_TAU_LEN: f64 = 0.4;
+
 fn sigmoid(x: f64) -> f64 {
     1.0 / (1.0 + (-x).exp())
 }
@@ -168,6 +174,7 @@ fn sigmoid(x: f64) -> f64 {
 impl OblateBell {
     /// Table 6.1's turning bell (v = 1).
     pub fn turning() -> Self {
+        let f = 1.0 / 3.0;
         OblateBell {
             eta_base: 45.0,
             eta_top: 180.0,
@@ -177,12 +184,12 @@ impl OblateBell {
             // Table 6.1's pulse in seconds (T = 1 s, the unit in which ω = 1/(3T) gives
             // ch. 6's 3-s cycle): each point pulls for τ_len = 0.4 s and its sigmoids are
             // 1/32 s wide, i.e. 0.4/3 of a cycle and θ = 96 per cycle. Read in cycles
-            // instead (`turning_cycle_pulse`), the slow wave turns the bell as much as
-            // v = 1 does (model notes, "Table 6.1's pulse in seconds").
-            theta_a: 32.0 * 3.0,
-            theta_r: 32.0 * 3.0,
-            tau_len: 0.4 / 3.0,
-            frequency: 1.0 / 3.0,
+            // instead (`turning_cycle_pulse`), the slow wave turned the bell almost as
+            // much as v = 1 at L/32 (model notes, "Table 6.1's pulse in seconds").
+            theta_a: TABLE_6_1_THETA / f,
+            theta_r: TABLE_6_1_THETA / f,
+            tau_len: TABLE_6_1_TAU_LEN * f,
+            frequency: f,
             re: 3333.3,
             wave_travel: 1.0,
             wave_periodic: true,
@@ -202,9 +209,9 @@ impl OblateBell {
     /// (`studies/ch6-grid.toml` pins it).
     pub fn turning_cycle_pulse() -> Self {
         OblateBell {
-            theta_a: 32.0,
-            theta_r: 32.0,
-            tau_len: 0.4,
+            theta_a: TABLE_6_1_THETA,
+            theta_r: TABLE_6_1_THETA,
+            tau_len: TABLE_6_1_TAU_LEN,
             ..Self::turning()
         }
     }
