@@ -1287,8 +1287,9 @@ mod tests {
                 ..q.clone()
             };
             for vartheta in [0.0, 1.0, PI] {
-                // Time above half activation, sampled at 1e-4: τ_len = 0.4 s, not 0.4 cycles.
-                let above = (0..30_000)
+                // Time above half activation over one cycle, sampled at 1e-4: τ_len = 0.4 s,
+                // not 0.4 cycles.
+                let above = (0..(period / 1e-4).round() as usize)
                     .filter(|&k| q.alpha(k as f64 * 1e-4, vartheta) > 0.5)
                     .count() as f64
                     * 1e-4;
