@@ -22,7 +22,7 @@
 use crate::coupling::{interpolate, spread};
 use crate::grid::Grid;
 use crate::guard::{Divergence, GuardLimits};
-use crate::structure::Immersed;
+use crate::structure::{Immersed, ImplicitForces};
 
 /// A 2D point or vector.
 pub type Vec2 = [f64; 2];
@@ -385,6 +385,10 @@ impl Immersed<2> for FiberModel {
         e
     }
 
+    fn implicit_forces(&mut self) -> Option<&mut dyn ImplicitForces<2>> {
+        Some(self)
+    }
+
     fn check(&self, grid: &Grid, x: &[Vec2], limits: &GuardLimits) -> Result<(), Divergence> {
         let h = grid.h_min();
         let mut worst = 0.0f64;
@@ -399,6 +403,61 @@ impl Immersed<2> for FiberModel {
             });
         }
         Ok(())
+    }
+}
+
+impl ImplicitForces<2> for FiberModel {
+    fn elastic_forces(&self, x: &[Vec2], f: &mut [Vec2]) {
+        FiberModel::elastic_forces(self, x, f);
+    }
+
+    fn add_external_forces(&self, t: f64, x: &[Vec2], f: &mut [Vec2]) {
+        for e in &self.external {
+            e.add(t, x, f);
+        }
+    }
+
+    fn visit_stiffness(&self, x: &[Vec2], visit: &mut dyn FnMut(usize, usize, [[f64; 2]; 2])) {
+        for s in &self.springs {
+            let (a, b) = (s.a as usize, s.b as usize);
+            let d = [x[b][0] - x[a][0], x[b][1] - x[a][1]];
+            let len = (d[0] * d[0] + d[1] * d[1]).sqrt();
+            // ∂²/∂d² of ½k(|d| − R)²: k[(1 − R/|d|) I + (R/|d|) n nᵀ]; it loses
+            // positivity under compression, which the Krylov solve does not need.
+            let h = if s.rest == 0.0 || len == 0.0 {
+                [[s.stiffness, 0.0], [0.0, s.stiffness]]
+            } else {
+                let r = s.rest / len;
+                let n = [d[0] / len, d[1] / len];
+                std::array::from_fn(|i| {
+                    std::array::from_fn(|j| {
+                        s.stiffness * ((1.0 - r) * f64::from(u8::from(i == j)) + r * n[i] * n[j])
+                    })
+                })
+            };
+            let neg = h.map(|row| row.map(|v| -v));
+            visit(a, a, h);
+            visit(b, b, h);
+            visit(a, b, neg);
+            visit(b, a, neg);
+        }
+        const C: [f64; 3] = [1.0, -2.0, 1.0];
+        for beam in &self.beams {
+            for (i, &ni) in beam.nodes.iter().enumerate() {
+                for (j, &nj) in beam.nodes.iter().enumerate() {
+                    let k = beam.stiffness * C[i] * C[j];
+                    visit(ni as usize, nj as usize, [[k, 0.0], [0.0, k]]);
+                }
+            }
+        }
+        for t in &self.targets {
+            let n = t.node as usize;
+            visit(n, n, [[t.stiffness, 0.0], [0.0, t.stiffness]]);
+        }
+    }
+
+    fn record_forces(&mut self, f: &[Vec2]) {
+        self.forces.copy_from_slice(f);
     }
 }
 
@@ -465,6 +524,57 @@ mod tests {
             }
         }
         assert!(worst < 1e-6, "force vs energy gradient mismatch {worst}");
+    }
+
+    #[test]
+    fn stiffness_is_the_derivative_of_minus_the_force() {
+        let x0 = wobbly_curve(40);
+        let m = model(&x0);
+        // Off the rest state, with springs both stretched and compressed.
+        let x: Vec<Vec2> = x0
+            .iter()
+            .enumerate()
+            .map(|(q, p)| {
+                [
+                    p[0] + 0.006 * (1.7 * q as f64).sin(),
+                    p[1] + 0.004 * (0.9 * q as f64).cos(),
+                ]
+            })
+            .collect();
+        let n = x.len();
+        let mut k = vec![0.0; 4 * n * n];
+        m.visit_stiffness(&x, &mut |i, j, b| {
+            for (r, row) in b.iter().enumerate() {
+                for (c, v) in row.iter().enumerate() {
+                    k[(2 * i + r) * 2 * n + 2 * j + c] += v;
+                }
+            }
+        });
+        let eps = 1e-6;
+        let mut fp = vec![[0.0; 2]; n];
+        let mut fm = vec![[0.0; 2]; n];
+        let mut worst = 0.0f64;
+        let scale = k.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for j in 0..n {
+            for c in 0..2 {
+                let mut xp = x.clone();
+                let mut xm = x.clone();
+                xp[j][c] += eps;
+                xm[j][c] -= eps;
+                m.elastic_forces(&xp, &mut fp);
+                m.elastic_forces(&xm, &mut fm);
+                for i in 0..n {
+                    for r in 0..2 {
+                        let fd = -(fp[i][r] - fm[i][r]) / (2.0 * eps);
+                        worst = worst.max((fd - k[(2 * i + r) * 2 * n + 2 * j + c]).abs());
+                    }
+                }
+            }
+        }
+        assert!(
+            worst < 1e-6 * scale,
+            "stiffness vs force derivative {worst} (scale {scale})"
+        );
     }
 
     #[test]

@@ -105,6 +105,8 @@ pub struct FluidSolver {
     rhs: Vec<Vec<f64>>,
     spec: Vec<Vec<Complex64>>,
     pressure: Option<(Vec<Complex64>, Vec<f64>)>,
+    /// Work space for the pressure of [`FluidSolver::add_force_response`].
+    pressure_increment: Option<(Vec<Complex64>, Vec<f64>)>,
     max_speed: [f64; 3],
     finite: bool,
 }
@@ -131,6 +133,7 @@ impl FluidSolver {
             spec,
             fft,
             pressure: None,
+            pressure_increment: None,
             max_speed: [0.0; 3],
             finite: true,
         }
@@ -175,6 +178,7 @@ impl FluidSolver {
     pub fn enable_pressure(&mut self) {
         if self.pressure.is_none() {
             self.pressure = Some((self.fft.zeros_spectrum(), self.grid.zeros()));
+            self.pressure_increment = Some((self.fft.zeros_spectrum(), self.grid.zeros()));
         }
     }
 
@@ -344,6 +348,69 @@ impl FluidSolver {
         for (d, c) in field.iter_mut().enumerate() {
             self.fft.inverse(&mut self.spec[d], c);
         }
+    }
+
+    /// Replaces the force `field` (a density, one array per component) by the velocity
+    /// change it causes in one step of `dt`: `(Δt/ρ) (I − νΔt/2 L)⁻¹ P field`. The step is
+    /// linear in its force, so this is what [`FluidSolver::step`] adds for it; the
+    /// implicit coupling applies it to the part of the force it solves for.
+    pub fn force_response(&mut self, field: &mut [Vec<f64>], dt: f64) {
+        let scale = dt / self.params.rho;
+        for (d, c) in field.iter_mut().enumerate() {
+            for (r, v) in self.rhs[d].iter_mut().zip(c.iter()) {
+                *r = scale * v;
+            }
+            self.fft.forward(&mut self.rhs[d], &mut self.spec[d]);
+        }
+        let saved = self.pressure.take();
+        self.solve_in_fourier_space(dt);
+        self.pressure = saved;
+        for (d, c) in field.iter_mut().enumerate() {
+            self.fft.inverse(&mut self.spec[d], c);
+        }
+    }
+
+    /// Adds the response to the force in [`FluidSolver::force_mut`] (see
+    /// [`FluidSolver::force_response`]) to the velocity of the last step, and zeroes the
+    /// force: a correction of that step by a force found after it. With the pressure
+    /// enabled, the pressure that force carries is added too.
+    pub fn add_force_response(&mut self, dt: f64) {
+        let scale = dt / self.params.rho;
+        for d in 0..self.grid.dim() {
+            for (r, f) in self.rhs[d].iter_mut().zip(self.force[d].iter_mut()) {
+                *r = scale * *f;
+                *f = 0.0;
+            }
+            self.fft.forward(&mut self.rhs[d], &mut self.spec[d]);
+        }
+        // The pressure spectrum of the correction goes to a buffer of its own.
+        let main = self.pressure.take();
+        let with_pressure = main.is_some();
+        if with_pressure {
+            self.pressure = self.pressure_increment.take();
+        }
+        self.solve_in_fourier_space(dt);
+        for d in 0..self.grid.dim() {
+            self.fft.inverse(&mut self.spec[d], &mut self.rhs[d]);
+            for (u, r) in self.u[d].iter_mut().zip(&self.rhs[d]) {
+                *u += r;
+            }
+        }
+        if with_pressure {
+            if let Some((ispec, inc)) = self.pressure.as_mut() {
+                self.fft.inverse(ispec, inc);
+            }
+            self.pressure_increment = self.pressure.take();
+        }
+        self.pressure = main;
+        if let (Some((_, p)), Some((_, inc))) =
+            (self.pressure.as_mut(), self.pressure_increment.as_ref())
+        {
+            for (a, b) in p.iter_mut().zip(inc) {
+                *a += b;
+            }
+        }
+        self.update_speed();
     }
 
     /// Crank–Nicolson solve and exact projection, mode by mode, one spectrum row at a time.

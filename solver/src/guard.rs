@@ -45,6 +45,14 @@ pub enum Divergence {
         /// The smallest step allowed.
         floor: f64,
     },
+    /// The implicit coupling's Newton–Krylov solve did not reach its tolerance within
+    /// its iteration limits (or met a non-finite value).
+    ImplicitSolveFailed {
+        /// Iterations spent (Newton, or Krylov when the Krylov limit was hit).
+        iterations: usize,
+        /// The residual left, in grid spacings.
+        residual: f64,
+    },
 }
 
 impl std::fmt::Display for Divergence {
@@ -64,6 +72,13 @@ impl std::fmt::Display for Divergence {
             Divergence::StepCollapsed { dt, floor } => {
                 write!(f, "stable step collapsed to {dt:.3e} (floor {floor:.3e})")
             }
+            Divergence::ImplicitSolveFailed {
+                iterations,
+                residual,
+            } => write!(
+                f,
+                "implicit solve failed after {iterations} iterations (residual {residual:.3e} h)"
+            ),
         }
     }
 }

@@ -32,12 +32,15 @@ pub mod fluid;
 pub mod grid;
 pub mod guard;
 pub mod integrator;
+pub mod krylov;
+pub mod mobility;
 mod momentum_rhs;
 pub mod observe;
 pub mod scenes;
 pub mod structure;
 pub mod verify;
 pub mod verify_fe;
+pub mod verify_implicit;
 pub mod vorticity;
 
 pub use fluid::{FluidParams, FluidSolver};

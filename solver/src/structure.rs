@@ -36,4 +36,33 @@ pub trait Immersed<const D: usize> {
         x: &[[f64; D]],
         limits: &crate::guard::GuardLimits,
     ) -> Result<(), Divergence>;
+
+    /// The structure's forces split for an implicit coupling, if it offers them.
+    fn implicit_forces(&mut self) -> Option<&mut dyn ImplicitForces<D>> {
+        None
+    }
+}
+
+/// What an implicit coupling needs from a structure besides [`Immersed`]: its elastic
+/// forces, their derivative, and its prescribed forces, separately.
+///
+/// The structure must spread nodal forces at its nodes and interpolate at its nodes with
+/// the plain kernel ([`crate::coupling::spread`], [`crate::coupling::interpolate`]), as
+/// fibres do: the coupling builds the Lagrangian mobility from the node positions.
+pub trait ImplicitForces<const D: usize> {
+    /// Elastic nodal forces `F = −∂E/∂x` at `x`, written into `f`.
+    fn elastic_forces(&self, x: &[[f64; D]], f: &mut [[f64; D]]);
+
+    /// Prescribed (non-elastic) forces at time `t` and configuration `x`, added to `f`.
+    fn add_external_forces(&self, t: f64, x: &[[f64; D]], f: &mut [[f64; D]]);
+
+    /// Visits the stiffness `K = ∂²E/∂x²` element by element as `(i, j, block)`: the
+    /// block couples the components of node `i` (rows) with those of node `j` (columns).
+    /// The sequence of `(i, j)` must not depend on `x` (the caller fixes its pattern on the
+    /// first visit).
+    fn visit_stiffness(&self, x: &[[f64; D]], visit: &mut dyn FnMut(usize, usize, [[f64; D]; D]));
+
+    /// Records the total nodal force the coupling spread this step (what
+    /// [`crate::fiber::FiberModel::last_forces`] reports).
+    fn record_forces(&mut self, f: &[[f64; D]]);
 }

@@ -9,7 +9,7 @@ use crate::fiber::{CurveSpec, FiberModel, Vec2};
 use crate::fluid::{FluidParams, FluidSolver};
 use crate::grid::Grid;
 use crate::guard::Diverged;
-use crate::integrator::{Simulation, StepParams};
+use crate::integrator::{Coupling, ImplicitSettings, Observer, Simulation, StepParams};
 use crate::observe::{enclosed_area, Recorder};
 use serde::Serialize;
 use std::f64::consts::PI;
@@ -144,6 +144,14 @@ pub const CASES: &[(&str, &str)] = &[
         "IBFE ex1: thick ring stretched by 0.15 relaxes in fluid: enclosed area conserved, period converges (N = 32..128)",
     ),
     (
+        "implicit-ellipse",
+        "implicit fibre coupling: the ellipse (K = 1, mu = 0.01, N = 128) at 1x, 2x and 3x the explicit stable step (3x reaches the advective CFL) keeps period and decay in band, energy never rises",
+    ),
+    (
+        "implicit-order",
+        "implicit fibre coupling: observed order in time against a fine-step reference, >= 1.8 (theta = 1/2) and >= 0.9 (backward Euler), energy never rises",
+    ),
+    (
         "fe-forces",
         "IBFE: nodal forces = -dE/dx (FD) for each law in 2D and 3D, rigid motions, analytic stresses, power balance",
     ),
@@ -164,6 +172,13 @@ pub fn run(name: &str) -> Result<CaseReport, String> {
         "fe-forces" => crate::verify_fe::fe_forces(),
         "thick-shell" => crate::verify_fe::thick_shell(&[32, 64, 128], 100),
         "shell-relax" => crate::verify_fe::shell_relax(&[32, 64, 128], 1.5).0,
+        "implicit-ellipse" => crate::verify_implicit::implicit_ellipse(128, 1.5, &[1.0, 2.0, 3.0]),
+        "implicit-order" => crate::verify_implicit::implicit_order(
+            64,
+            0.2,
+            [&[32, 64, 128], &[128, 256, 512]],
+            1024,
+        ),
         _ => {
             return Err(format!(
                 "unknown verification case '{name}'; known: {}",
@@ -424,10 +439,20 @@ pub struct EllipseResult {
     pub area_change: Vec<f64>,
 }
 
-struct EllipseRun {
-    times: Vec<f64>,
-    elongation: Vec<f64>,
-    area_change: f64,
+pub(crate) struct EllipseRun {
+    pub(crate) times: Vec<f64>,
+    pub(crate) elongation: Vec<f64>,
+    pub(crate) area_change: f64,
+    /// Largest rise of kinetic plus elastic energy from one step to the next, relative
+    /// to the initial energy (≤ 0 when the energy never rises).
+    pub(crate) max_energy_rise: f64,
+    /// The step used and the explicit rule's stable-step estimate.
+    pub(crate) dt: f64,
+    pub(crate) dt_explicit: f64,
+    /// Final marker positions.
+    pub(crate) positions: Vec<Vec2>,
+    /// Implicit solver work, if any.
+    pub(crate) implicit: Option<crate::integrator::ImplicitStats>,
 }
 
 fn ellipse_model(x: &[Vec2], k: f64, dq: f64, rest: impl Fn(f64) -> f64, k_b: f64) -> FiberModel {
@@ -441,6 +466,25 @@ fn ellipse_model(x: &[Vec2], k: f64, dq: f64, rest: impl Fn(f64) -> f64, k_b: f6
 }
 
 fn run_ellipse(n: usize, t_end: f64, safety: f64) -> Result<EllipseRun, Diverged> {
+    run_ellipse_with(n, t_end, EllipseStep::Fraction(safety), Coupling::Explicit)
+}
+
+/// How the ellipse run picks its step.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum EllipseStep {
+    /// This multiple of the explicit rule's stable-step estimate (rounded to end on `t_end`).
+    Fraction(f64),
+    /// This many steps to `t_end`.
+    Steps(u64),
+}
+
+/// IBAMR's ellipse (K = 1, μ = 0.01) on an `n × n` grid to `t_end`.
+pub(crate) fn run_ellipse_with(
+    n: usize,
+    t_end: f64,
+    step: EllipseStep,
+    coupling: Coupling,
+) -> Result<EllipseRun, Diverged> {
     let (a, b) = (0.35, 5.0 / 28.0);
     let grid = Grid::new_2d(n, n, 1.0, 1.0).unwrap();
     let (x0, dq) = ellipse_markers(markers_for(n, a, b), a, b);
@@ -448,9 +492,14 @@ fn run_ellipse(n: usize, t_end: f64, safety: f64) -> Result<EllipseRun, Diverged
     let fluid = FluidParams::new(1.0, 0.01);
     let area0 = enclosed_area(&x0);
     let mut sim = Simulation::new(&grid, fluid, model, x0, StepParams::new(0.0));
-    let dt0 = safety * sim.estimate_dt(2.0, 0.5).limit();
-    let steps = (t_end / dt0).ceil() as u64;
+    let dt_explicit = sim.estimate_dt(2.0, 0.5).limit();
+    let steps = match step {
+        EllipseStep::Fraction(f) => (t_end / (f * dt_explicit)).ceil() as u64,
+        EllipseStep::Steps(s) => s,
+    };
     sim.set_dt(t_end / steps as f64);
+    sim.set_coupling(coupling, ImplicitSettings::default())
+        .expect("fibres offer their stiffness");
     let every = (steps / 600).max(1);
     let mut rec = Recorder::new(every).column("elongation", |s: &Simulation<FiberModel, 2>| {
         let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
@@ -462,12 +511,68 @@ fn run_ellipse(n: usize, t_end: f64, safety: f64) -> Result<EllipseRun, Diverged
         }
         (hi[0] - lo[0]) - (hi[1] - lo[1])
     });
-    sim.run(steps, &mut [&mut rec])?;
+    let mut energy = EnergyWatch::default();
+    sim.run(steps, &mut [&mut rec, &mut energy])?;
     Ok(EllipseRun {
         times: rec.series("t").unwrap(),
         elongation: rec.series("elongation").unwrap(),
         area_change: (enclosed_area(sim.positions()) - area0).abs() / area0,
+        max_energy_rise: energy.max_rise / energy.first.max(f64::MIN_POSITIVE),
+        dt: sim.params().dt,
+        dt_explicit,
+        positions: sim.positions().to_vec(),
+        implicit: sim.implicit_stats(),
     })
+}
+
+/// Watches kinetic plus elastic energy every step for its largest rise.
+#[derive(Default)]
+struct EnergyWatch {
+    first: f64,
+    last: Option<f64>,
+    max_rise: f64,
+}
+
+impl Observer<FiberModel, 2> for EnergyWatch {
+    fn observe(&mut self, sim: &Simulation<FiberModel, 2>) {
+        let e = sim.total_energy();
+        match self.last {
+            None => {
+                self.first = e;
+                self.max_rise = f64::NEG_INFINITY;
+            }
+            Some(l) => self.max_rise = self.max_rise.max(e - l),
+        }
+        self.last = Some(e);
+    }
+
+    fn interval(&self) -> u64 {
+        1
+    }
+}
+
+/// Period of the n = 2 mode (from zero crossings of the elongation) and the decay rate of
+/// its amplitude (least squares on the log of the peaks).
+pub(crate) fn period_and_decay(times: &[f64], elongation: &[f64]) -> (f64, f64) {
+    let (zeros, peaks) = crossings_and_peaks(times, elongation);
+    let period = if zeros.len() >= 2 {
+        2.0 * (zeros[zeros.len() - 1] - zeros[0]) / (zeros.len() - 1) as f64
+    } else {
+        f64::NAN
+    };
+    let decay = if peaks.len() >= 2 {
+        let m = peaks.len() as f64;
+        let (st, sl) = peaks
+            .iter()
+            .fold((0.0, 0.0), |(a, b), p| (a + p.0, b + p.1.ln()));
+        let (tm, lm) = (st / m, sl / m);
+        let num: f64 = peaks.iter().map(|p| (p.0 - tm) * (p.1.ln() - lm)).sum();
+        let den: f64 = peaks.iter().map(|p| (p.0 - tm).powi(2)).sum();
+        -num / den
+    } else {
+        f64::NAN
+    };
+    (period, decay)
 }
 
 /// Zero crossings (linearly interpolated) and extrema of a sampled signal.
@@ -510,25 +615,7 @@ pub fn ellipse(case: &EllipseCase) -> EllipseResult {
             };
         }
     };
-    let (zeros, peaks) = crossings_and_peaks(&coarse.times, &coarse.elongation);
-    let period = if zeros.len() >= 2 {
-        2.0 * (zeros[zeros.len() - 1] - zeros[0]) / (zeros.len() - 1) as f64
-    } else {
-        f64::NAN
-    };
-    // Least-squares slope of ln(peak amplitude) against time.
-    let decay = if peaks.len() >= 2 {
-        let m = peaks.len() as f64;
-        let (st, sl) = peaks
-            .iter()
-            .fold((0.0, 0.0), |(a, b), p| (a + p.0, b + p.1.ln()));
-        let (tm, lm) = (st / m, sl / m);
-        let num: f64 = peaks.iter().map(|p| (p.0 - tm) * (p.1.ln() - lm)).sum();
-        let den: f64 = peaks.iter().map(|p| (p.0 - tm).powi(2)).sum();
-        -num / den
-    } else {
-        f64::NAN
-    };
+    let (period, decay) = period_and_decay(&coarse.times, &coarse.elongation);
     checks.push(
         Check::within(&format!("N = {}: n = 2 period", case.n), period, 0.50, 0.54)
             .reference(0.502),

@@ -19,7 +19,9 @@
 use crate::checkpoint::{self, CheckpointError};
 use crate::fiber::{CurveSpec, FiberModel, PairForce, Vec2, Waveform};
 use crate::guard::Diverged;
-use crate::integrator::{DtEstimate, Observer, Simulation, StepParams};
+use crate::integrator::{
+    Coupling, DtEstimate, ImplicitSettings, ImplicitStats, Observer, Simulation, StepParams,
+};
 use crate::scenes::overrides::{self, OverrideError};
 use crate::{FluidParams, Grid};
 use serde::{Deserialize, Serialize};
@@ -96,9 +98,15 @@ pub struct ProlateBell {
     pub center: [f64; 2],
     /// Marker spacing in grid cells (seed: ds = h/2).
     pub ds_per_h: f64,
-    /// Time step; 0 means `dt_fraction` × the solver's stable-step estimate.
+    /// How the fibres' force is coupled to the fluid: `explicit` (the midpoint rule, the
+    /// reference), `implicit` (θ = ½, second order) or `implicit_euler` (θ = 1). Left out
+    /// of the parameters' JSON when explicit, so that explicit jobs keep their keys.
+    #[serde(skip_serializing_if = "Coupling::is_explicit")]
+    pub coupling: Coupling,
+    /// Time step; 0 means `dt_fraction` × the estimate: the stable step of the explicit
+    /// rule, or the advective limit of an implicit coupling.
     pub dt: f64,
-    /// Fraction of the stable-step estimate used when `dt` = 0.
+    /// Fraction of the estimate used when `dt` = 0.
     pub dt_fraction: f64,
     /// Time-series rows per cycle.
     pub samples_per_cycle: usize,
@@ -128,6 +136,7 @@ impl Default for ProlateBell {
             domain: [3.0, 5.0],
             center: [0.5, 0.4],
             ds_per_h: 0.5,
+            coupling: Coupling::Explicit,
             dt: 0.0,
             dt_fraction: 1.0,
             samples_per_cycle: 100,
@@ -186,6 +195,9 @@ pub struct Derived {
     pub ds: f64,
     /// Markers per half driven.
     pub driven_markers: usize,
+    /// The coupling of the fibres' force to the fluid.
+    #[serde(default)]
+    pub coupling: Coupling,
     /// Time step used.
     pub dt: f64,
     /// The solver's stable-step estimate at the start.
@@ -896,6 +908,9 @@ pub struct BellReport {
     pub wall_seconds: f64,
     /// Milliseconds per step.
     pub ms_per_step: f64,
+    /// Newton and Krylov iterations of an implicit coupling.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub implicit: Option<ImplicitStats>,
 }
 
 /// A ch. 3 job that can be advanced in pieces (for checkpoints) and reported at the end.
@@ -936,12 +951,16 @@ impl BellRun {
             Mode::FreeVibration => params.f_ref,
         };
         let period = 1.0 / frequency;
-        // Peak speeds stay well below a few diameters per period; the structure binds.
+        // Peak speeds stay well below a few diameters per period; the structure binds
+        // the explicit rule, the advective limit an implicit coupling.
         let estimate = sim.estimate_dt(2.0 * frequency, 0.5);
+        sim.set_coupling(params.coupling, ImplicitSettings::default())?;
         let dt_target = if params.dt > 0.0 {
             params.dt
-        } else {
+        } else if params.coupling.is_explicit() {
             params.dt_fraction * estimate.limit()
+        } else {
+            params.dt_fraction * estimate.advective
         };
         if !(dt_target.is_finite() && dt_target > 0.0) {
             return Err(format!("no usable time step (estimate {dt_target})"));
@@ -969,6 +988,7 @@ impl BellRun {
             markers: geom.preferred.len(),
             ds: geom.ds,
             driven_markers: if mode == Mode::Driven { geom.driven } else { 0 },
+            coupling: params.coupling,
             dt,
             dt_estimate: estimate,
             period,
@@ -1101,6 +1121,7 @@ impl BellRun {
             },
             wall_seconds: self.wall_seconds,
             ms_per_step: 1e3 * self.wall_seconds / taken.max(1) as f64,
+            implicit: self.sim.implicit_stats(),
         }
     }
 }

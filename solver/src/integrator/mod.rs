@@ -15,6 +15,9 @@ use crate::grid::Grid;
 use crate::guard::{Diverged, Divergence, GuardLimits};
 use crate::structure::Immersed;
 
+mod implicit;
+pub use implicit::{Coupling, ImplicitCoupling, ImplicitSettings, ImplicitStats};
+
 /// Numerical parameters of a run.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StepParams {
@@ -56,6 +59,8 @@ pub struct Simulation<S: Immersed<D>, const D: usize> {
     u_mean: Vec<Vec<f64>>,
     time: f64,
     step: u64,
+    /// The implicit coupling's solver, when the coupling is not the explicit rule.
+    implicit: Option<Box<ImplicitCoupling<D>>>,
 }
 
 impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
@@ -85,6 +90,7 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
             u_mean: grid.zeros_vector(),
             time: 0.0,
             step: 0,
+            implicit: None,
         };
         sim.refresh_node_velocity();
         sim
@@ -160,6 +166,7 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
         self.x = x;
         self.fluid.restore(fluid);
         self.refresh_node_velocity();
+        self.invalidate_implicit();
     }
 
     fn refresh_node_velocity(&mut self) {
@@ -168,8 +175,14 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
             .interpolate_velocity(&grid, self.fluid.velocity(), &self.x, &mut self.vel);
     }
 
-    /// One step of the midpoint rule; `Err` if the state afterwards is not fit to go on.
+    /// One step of the coupling in use (the explicit midpoint rule unless
+    /// [`Simulation::set_coupling`] chose an implicit one); `Err` if the state afterwards
+    /// is not fit to go on.
     pub fn step(&mut self) -> Result<(), Diverged> {
+        if self.implicit.is_some() {
+            let solved = self.step_implicit();
+            return self.finish_step(solved);
+        }
         let dt = self.params.dt;
         for ((xh, x), v) in self.x_half.iter_mut().zip(&self.x).zip(&self.vel) {
             for d in 0..D {
@@ -200,14 +213,25 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
                 x[d] += dt * v[d];
             }
         }
+        self.finish_step(Ok(()))
+    }
+
+    /// Node velocities, clock and guard after a step's positions and fluid are done.
+    fn finish_step(&mut self, solved: Result<(), Divergence>) -> Result<(), Diverged> {
+        let dt = self.params.dt;
+        let at = |reason, sim: &Self| Diverged {
+            reason,
+            step: sim.step,
+            time: sim.time,
+        };
+        if let Err(reason) = solved {
+            // The step did not complete: the clock stays where it was.
+            return Err(at(reason, self));
+        }
         self.refresh_node_velocity();
         self.time += dt;
         self.step += 1;
-        self.check().map_err(|reason| Diverged {
-            reason,
-            step: self.step,
-            time: self.time,
-        })
+        self.check().map_err(|reason| at(reason, self))
     }
 
     fn check(&self) -> Result<(), Divergence> {

@@ -1,0 +1,650 @@
+//! Implicit coupling of a stiff structure to the fluid: the step is set by accuracy and
+//! the advective CFL, not by the structure's stiffness.
+//!
+//! A θ-scheme for the structure's elastic force with the Lagrangian operators frozen at
+//! the midpoint predictor (Newren, Fogelson, Guy & Kirby 2007; the energy-stable
+//! "CN-like" scheme for θ = ½, backward Euler for θ = 1). From `t^n`:
+//!
+//! 1. `X* = X^n + Δt/2 U^n` (the explicit rule's predictor); `S = S[X*]`, `J = J[X*]`;
+//! 2. the fluid steps from `u^n` with the known part of the force,
+//!    `S[(1 − θ) F(X^n) + F_ext(X*, t^{n+1/2})]`, to `u_a`;
+//! 3. `X^{n+1}` solves
+//!    `X^{n+1} = X^n + Δt J[(1 − θ) u^n + θ u^{n+1}]`, `u^{n+1} = u_a + R S θ F(X^{n+1})`,
+//!    i.e. `X − b − θ²Δt M F(X) = 0` with `b = X^n + Δt J[(1 − θ) u^n + θ u_a]` and
+//!    `M = J R S` the Lagrangian mobility of the step ([`crate::mobility`]), by Newton's
+//!    method, each linear system `(I + θ²Δt M K) δ = −r` (`K = ∂²E/∂X²`) by FGMRES
+//!    preconditioned with overlapping blocks of nodes (below);
+//! 4. the fluid's velocity gets the response to `S θ F(X^{n+1})`.
+//!
+//! For θ = ½ and forces linear in `X`, `⟨S F̄, ū⟩ = ⟨F̄, J ū⟩ = −(E^{n+1} − E^n)/Δt`, so
+//! kinetic plus elastic energy changes only by viscous dissipation and the explicit
+//! convection term, at any Δt. The scheme is second order (midpoint operators, trapezoidal
+//! force); θ = 1 is first order and damps the stiff modes instead of keeping them.
+//!
+//! The preconditioner is restricted additive Schwarz on index blocks of nodes: the
+//! stiffness couples neighbours along a fibre and the mobility is largest between nearby
+//! nodes, so the stiff part of `I + θ²Δt M K` lives in blocks of consecutive nodes.
+//! Each block is factorised with partial pivoting in work space of its own, made at
+//! construction.
+
+use super::Simulation;
+use crate::coupling::{interpolate, spread};
+use crate::guard::Divergence;
+use crate::krylov::Gmres;
+use crate::mobility::{LatticeMobility, NodeStencil};
+use crate::structure::Immersed;
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+/// How the structure's force is coupled to the fluid.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Coupling {
+    /// IBAMR's explicit midpoint rule (the reference): the step must resolve the
+    /// structure's fastest coupled mode.
+    #[default]
+    Explicit,
+    /// The θ = ½ implicit scheme: second order, energy-stable at any step.
+    Implicit,
+    /// The θ = 1 (backward-Euler) implicit scheme: first order, damps stiff modes.
+    ImplicitEuler,
+}
+
+impl Coupling {
+    /// Whether this is the explicit rule.
+    pub fn is_explicit(&self) -> bool {
+        *self == Coupling::Explicit
+    }
+
+    /// The θ of an implicit scheme.
+    pub fn theta(&self) -> Option<f64> {
+        match self {
+            Coupling::Explicit => None,
+            Coupling::Implicit => Some(0.5),
+            Coupling::ImplicitEuler => Some(1.0),
+        }
+    }
+}
+
+impl std::fmt::Display for Coupling {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Coupling::Explicit => "explicit",
+            Coupling::Implicit => "implicit",
+            Coupling::ImplicitEuler => "implicit_euler",
+        })
+    }
+}
+
+/// Solver settings of the implicit coupling.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ImplicitSettings {
+    /// Newton stops when every component of the position residual is below this
+    /// fraction of the grid spacing.
+    pub tolerance: f64,
+    /// Newton iterations before the step fails.
+    pub max_newton: usize,
+    /// FGMRES iterations per Newton iteration before the step fails.
+    pub max_krylov: usize,
+    /// FGMRES restart length.
+    pub restart: usize,
+    /// Nodes per preconditioner block (its core).
+    pub block_nodes: usize,
+    /// Nodes each block extends past its core on either side.
+    pub block_overlap: usize,
+}
+
+impl Default for ImplicitSettings {
+    fn default() -> Self {
+        ImplicitSettings {
+            tolerance: 1e-10,
+            max_newton: 12,
+            max_krylov: 300,
+            restart: 60,
+            block_nodes: 48,
+            block_overlap: 12,
+        }
+    }
+}
+
+/// Work of the implicit solve, per step and accumulated.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ImplicitStats {
+    /// Steps taken with the implicit coupling.
+    pub steps: u64,
+    /// Newton iterations, summed.
+    pub newton: u64,
+    /// FGMRES iterations, summed.
+    pub krylov: u64,
+    /// Newton iterations of the last step.
+    pub last_newton: usize,
+    /// FGMRES iterations of the last step.
+    pub last_krylov: usize,
+    /// Final residual of the last step, in grid spacings.
+    pub last_residual: f64,
+}
+
+/// An LU factorisation with partial pivoting in place, in storage made once.
+#[derive(Clone, Debug)]
+struct DenseLu {
+    n: usize,
+    a: Vec<f64>,
+    piv: Vec<usize>,
+}
+
+impl DenseLu {
+    fn new(n: usize) -> Self {
+        DenseLu {
+            n,
+            a: vec![0.0; n * n],
+            piv: vec![0; n],
+        }
+    }
+
+    /// Factorises the matrix now in `a` (row-major). A zero pivot is left as is: the
+    /// solve then yields non-finite values and the Krylov iteration reports failure.
+    fn factor(&mut self) {
+        let n = self.n;
+        let a = &mut self.a;
+        for k in 0..n {
+            let mut p = k;
+            let mut best = a[k * n + k].abs();
+            for i in k + 1..n {
+                let v = a[i * n + k].abs();
+                if v > best {
+                    best = v;
+                    p = i;
+                }
+            }
+            self.piv[k] = p;
+            if p != k {
+                for j in 0..n {
+                    a.swap(k * n + j, p * n + j);
+                }
+            }
+            let pivot = a[k * n + k];
+            let (top, bottom) = a.split_at_mut((k + 1) * n);
+            let row_k = &top[k * n..];
+            for i in 0..n - k - 1 {
+                let row = &mut bottom[i * n..(i + 1) * n];
+                let l = row[k] / pivot;
+                row[k] = l;
+                if l != 0.0 {
+                    for j in k + 1..n {
+                        row[j] -= l * row_k[j];
+                    }
+                }
+            }
+        }
+    }
+
+    /// Solves in place.
+    fn solve(&self, b: &mut [f64]) {
+        let n = self.n;
+        let a = &self.a;
+        for k in 0..n {
+            b.swap(k, self.piv[k]);
+        }
+        for i in 0..n {
+            let mut s = b[i];
+            for j in 0..i {
+                s -= a[i * n + j] * b[j];
+            }
+            b[i] = s;
+        }
+        for i in (0..n).rev() {
+            let mut s = b[i];
+            for j in i + 1..n {
+                s -= a[i * n + j] * b[j];
+            }
+            b[i] = s / a[i * n + i];
+        }
+    }
+}
+
+/// One block of the preconditioner: nodes `start..end`, of which `core` it owns.
+#[derive(Clone, Debug)]
+struct Block {
+    start: usize,
+    end: usize,
+    core: (usize, usize),
+    lu: DenseLu,
+    work: Vec<f64>,
+}
+
+/// What [`crate::structure::ImplicitForces::visit_stiffness`] calls per element block.
+type BlockVisitor<'a, const D: usize> = dyn FnMut(usize, usize, [[f64; D]; D]) + 'a;
+
+/// The stiffness in a fixed block pattern: the `c`-th contribution a structure visits
+/// goes to `slot[c]`; `blocks` are sorted by column node, then row node.
+#[derive(Clone, Debug)]
+struct Stiffness<const D: usize> {
+    slot: Vec<u32>,
+    pairs: Vec<(u32, u32)>,
+    values: Vec<[[f64; D]; D]>,
+    /// `column_start[j]..column_start[j + 1]`: the blocks of column node `j`.
+    column_start: Vec<usize>,
+}
+
+impl<const D: usize> Stiffness<D> {
+    fn new(visit: &dyn Fn(&mut BlockVisitor<'_, D>), nodes: usize) -> Self {
+        let mut seen = Vec::new();
+        visit(&mut |i, j, _| seen.push((j as u32, i as u32)));
+        let mut unique = seen.clone();
+        unique.sort_unstable();
+        unique.dedup();
+        let slot = seen
+            .iter()
+            .map(|p| unique.binary_search(p).expect("present") as u32)
+            .collect();
+        let mut column_start = vec![0; nodes + 1];
+        for &(j, _) in &unique {
+            column_start[j as usize + 1] += 1;
+        }
+        for j in 0..nodes {
+            column_start[j + 1] += column_start[j];
+        }
+        Stiffness {
+            slot,
+            values: vec![[[0.0; D]; D]; unique.len()],
+            pairs: unique.into_iter().map(|(j, i)| (i, j)).collect(),
+            column_start,
+        }
+    }
+
+    /// `out = K v` (flat, node-major).
+    fn apply(&self, v: &[f64], out: &mut [f64]) {
+        out.iter_mut().for_each(|o| *o = 0.0);
+        for (&(i, j), b) in self.pairs.iter().zip(&self.values) {
+            let (i, j) = (i as usize, j as usize);
+            for r in 0..D {
+                let mut s = 0.0;
+                for c in 0..D {
+                    s += b[r][c] * v[D * j + c];
+                }
+                out[D * i + r] += s;
+            }
+        }
+    }
+}
+
+/// The implicit coupling's state: all of it work space or rebuilt from the simulation's
+/// own state, so a checkpoint needs nothing of it.
+pub struct ImplicitCoupling<const D: usize> {
+    coupling: Coupling,
+    theta: f64,
+    settings: ImplicitSettings,
+    lattice: Option<LatticeMobility<D>>,
+    mobility: DMatrix<f64>,
+    stiffness: Stiffness<D>,
+    blocks: Vec<Block>,
+    gmres: Gmres,
+    /// `F(X^n)` once known (it is `F(X^{n+1})` of the step before).
+    force_now: Vec<[f64; D]>,
+    force_now_valid: bool,
+    force_iter: Vec<[f64; D]>,
+    force_spread: Vec<[f64; D]>,
+    u_old: Vec<Vec<f64>>,
+    b: Vec<f64>,
+    xk: Vec<f64>,
+    residual: Vec<f64>,
+    delta: Vec<f64>,
+    work: Vec<f64>,
+    work2: Vec<f64>,
+    nodes_k: Vec<[f64; D]>,
+    stencils: Vec<NodeStencil<D>>,
+    stats: ImplicitStats,
+}
+
+impl<const D: usize> ImplicitCoupling<D> {
+    /// Work space for `nodes` nodes of a structure whose stiffness pattern `visit` shows.
+    fn new<S: Immersed<D>>(
+        coupling: Coupling,
+        settings: ImplicitSettings,
+        sim: &mut Simulation<S, D>,
+    ) -> Result<Self, String> {
+        let theta = coupling
+            .theta()
+            .ok_or_else(|| "the explicit rule needs no implicit solver".to_string())?;
+        let nodes = sim.x.len();
+        let x = sim.x.clone();
+        let forces = sim.structure.implicit_forces().ok_or_else(|| {
+            "this structure offers no stiffness: the implicit coupling needs fibres".to_string()
+        })?;
+        let stiffness = Stiffness::new(&|v| forces.visit_stiffness(&x, v), nodes);
+        let n = D * nodes;
+        let bn = settings.block_nodes.max(1);
+        let mut blocks = Vec::new();
+        let mut s = 0;
+        while s < nodes {
+            let e = (s + bn).min(nodes);
+            let start = s.saturating_sub(settings.block_overlap);
+            let end = (e + settings.block_overlap).min(nodes);
+            let size = D * (end - start);
+            blocks.push(Block {
+                start,
+                end,
+                core: (s, e),
+                lu: DenseLu::new(size),
+                work: vec![0.0; size],
+            });
+            s = e;
+        }
+        let grid = sim.fluid.grid();
+        Ok(ImplicitCoupling {
+            coupling,
+            theta,
+            lattice: None,
+            mobility: DMatrix::zeros(n, n),
+            stiffness,
+            blocks,
+            gmres: Gmres::new(n, settings.restart),
+            settings,
+            force_now: vec![[0.0; D]; nodes],
+            force_now_valid: false,
+            force_iter: vec![[0.0; D]; nodes],
+            force_spread: vec![[0.0; D]; nodes],
+            u_old: grid.zeros_vector(),
+            b: vec![0.0; n],
+            xk: vec![0.0; n],
+            residual: vec![0.0; n],
+            delta: vec![0.0; n],
+            work: vec![0.0; n],
+            work2: vec![0.0; n],
+            nodes_k: vec![[0.0; D]; nodes],
+            stencils: Vec::with_capacity(nodes),
+            stats: ImplicitStats::default(),
+        })
+    }
+
+    /// The scheme.
+    pub fn coupling(&self) -> Coupling {
+        self.coupling
+    }
+
+    /// Work done so far.
+    pub fn stats(&self) -> ImplicitStats {
+        self.stats
+    }
+
+    /// Forgets cached state derived from the positions (after a restore).
+    fn invalidate(&mut self) {
+        self.force_now_valid = false;
+    }
+
+    /// Builds the block preconditioner of `I + c M K` from the current `M` and `K`.
+    fn build_preconditioner(&mut self, c: f64) {
+        let m = &self.mobility;
+        let k = &self.stiffness;
+        for blk in self.blocks.iter_mut() {
+            let size = D * (blk.end - blk.start);
+            let a = &mut blk.lu.a;
+            a.iter_mut().for_each(|v| *v = 0.0);
+            for r in 0..size {
+                a[r * size + r] = 1.0;
+            }
+            let row0 = D * blk.start;
+            for j in blk.start..blk.end {
+                for p in k.column_start[j]..k.column_start[j + 1] {
+                    let i = k.pairs[p].0 as usize;
+                    let kb = &k.values[p];
+                    for r in 0..size {
+                        let mrow = row0 + r;
+                        for cc in 0..D {
+                            let mut s = 0.0;
+                            for q in 0..D {
+                                s += m[(mrow, D * i + q)] * kb[q][cc];
+                            }
+                            a[r * size + D * (j - blk.start) + cc] += c * s;
+                        }
+                    }
+                }
+            }
+            blk.lu.factor();
+        }
+    }
+}
+
+/// `out = c M v`.
+fn mobility_apply(m: &DMatrix<f64>, v: &[f64], out: &mut [f64], c: f64) {
+    let n = v.len();
+    let v = nalgebra::DVectorView::from_slice(v, n);
+    let mut o = nalgebra::DVectorViewMut::from_slice(out, n);
+    o.gemv(c, m, &v, 0.0);
+}
+
+impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
+    /// Chooses how the structure's force is coupled to the fluid. An implicit coupling
+    /// needs a structure that offers its stiffness ([`Immersed::implicit_forces`]).
+    pub fn set_coupling(
+        &mut self,
+        coupling: Coupling,
+        settings: ImplicitSettings,
+    ) -> Result<(), String> {
+        self.implicit = match coupling {
+            Coupling::Explicit => None,
+            _ => Some(Box::new(ImplicitCoupling::new(coupling, settings, self)?)),
+        };
+        Ok(())
+    }
+
+    /// The coupling in use.
+    pub fn coupling(&self) -> Coupling {
+        self.implicit
+            .as_ref()
+            .map_or(Coupling::Explicit, |c| c.coupling())
+    }
+
+    /// The implicit solver's work so far, if the coupling is implicit.
+    pub fn implicit_stats(&self) -> Option<ImplicitStats> {
+        self.implicit.as_ref().map(|c| c.stats())
+    }
+
+    pub(super) fn invalidate_implicit(&mut self) {
+        if let Some(c) = self.implicit.as_mut() {
+            c.invalidate();
+        }
+    }
+
+    /// One step of the implicit coupling (see the module documentation).
+    pub(super) fn step_implicit(&mut self) -> Result<(), Divergence> {
+        let mut ic = self.implicit.take().expect("implicit coupling set");
+        let out = self.step_implicit_with(&mut ic);
+        self.implicit = Some(ic);
+        out
+    }
+
+    fn step_implicit_with(&mut self, ic: &mut ImplicitCoupling<D>) -> Result<(), Divergence> {
+        let dt = self.params.dt;
+        let theta = ic.theta;
+        let c = theta * theta * dt;
+        let nodes = self.x.len();
+        let grid = self.fluid.grid().clone();
+        if ic.lattice.as_ref().is_none_or(|l| l.dt() != dt) {
+            ic.lattice = Some(LatticeMobility::new(&mut self.fluid, dt));
+        }
+        for ((xh, x), v) in self.x_half.iter_mut().zip(&self.x).zip(&self.vel) {
+            for d in 0..D {
+                xh[d] = x[d] + 0.5 * dt * v[d];
+            }
+        }
+        let t_half = self.time + 0.5 * dt;
+        let forces = self
+            .structure
+            .implicit_forces()
+            .expect("checked when the coupling was set");
+        if !ic.force_now_valid {
+            forces.elastic_forces(&self.x, &mut ic.force_now);
+            ic.force_now_valid = true;
+        }
+        // The known part of the force: (1 − θ) F(X^n) + F_ext(X*, t^{n+1/2}).
+        for (s, f) in ic.force_spread.iter_mut().zip(&ic.force_now) {
+            for d in 0..D {
+                s[d] = (1.0 - theta) * f[d];
+            }
+        }
+        forces.add_external_forces(t_half, &self.x_half, &mut ic.force_spread);
+        spread(
+            &grid,
+            &self.x_half,
+            &ic.force_spread,
+            self.fluid.force_mut(),
+        );
+        for (o, u) in ic.u_old.iter_mut().zip(self.fluid.velocity()) {
+            o.copy_from_slice(u);
+        }
+        self.fluid.step(dt);
+        // b = X^n + Δt J[(1 − θ) u^n + θ u_a].
+        for (m, (o, u)) in self
+            .u_mean
+            .iter_mut()
+            .zip(ic.u_old.iter().zip(self.fluid.velocity()))
+        {
+            for (a, (p, q)) in m.iter_mut().zip(o.iter().zip(u)) {
+                *a = (1.0 - theta) * p + theta * q;
+            }
+        }
+        interpolate(&grid, &self.u_mean, &self.x_half, &mut self.vel_half);
+        for q in 0..nodes {
+            for d in 0..D {
+                ic.b[D * q + d] = self.x[q][d] + dt * self.vel_half[q][d];
+                // Newton starts from the explicit extrapolation.
+                ic.xk[D * q + d] = self.x[q][d] + dt * self.vel[q][d];
+            }
+        }
+        ic.lattice.as_ref().expect("made above").assemble(
+            &self.x_half,
+            &mut ic.stencils,
+            &mut ic.mobility,
+        );
+        let tol = ic.settings.tolerance * grid.h_min();
+        let mut newton = 0;
+        let mut krylov = 0;
+        let residual = loop {
+            for q in 0..nodes {
+                for d in 0..D {
+                    ic.nodes_k[q][d] = ic.xk[D * q + d];
+                }
+            }
+            forces.elastic_forces(&ic.nodes_k, &mut ic.force_iter);
+            for (w, f) in ic.work.chunks_exact_mut(D).zip(&ic.force_iter) {
+                w.copy_from_slice(f);
+            }
+            mobility_apply(&ic.mobility, &ic.work, &mut ic.work2, c);
+            let mut worst = 0.0f64;
+            for i in 0..D * nodes {
+                ic.residual[i] = -(ic.xk[i] - ic.b[i] - ic.work2[i]);
+                worst = worst.max(ic.residual[i].abs());
+            }
+            if !worst.is_finite() {
+                return Err(Divergence::ImplicitSolveFailed {
+                    iterations: newton,
+                    residual: worst / grid.h_min(),
+                });
+            }
+            if worst <= tol {
+                break worst;
+            }
+            if newton == ic.settings.max_newton {
+                return Err(Divergence::ImplicitSolveFailed {
+                    iterations: newton,
+                    residual: worst / grid.h_min(),
+                });
+            }
+            let stiff = &mut ic.stiffness;
+            stiff.values.iter_mut().for_each(|b| *b = [[0.0; D]; D]);
+            let mut count = 0;
+            forces.visit_stiffness(&ic.nodes_k, &mut |_, _, b| {
+                let v = &mut stiff.values[stiff.slot[count] as usize];
+                for r in 0..D {
+                    for q in 0..D {
+                        v[r][q] += b[r][q];
+                    }
+                }
+                count += 1;
+            });
+            if newton == 0 {
+                ic.build_preconditioner(c);
+            }
+            ic.delta.iter_mut().for_each(|v| *v = 0.0);
+            let (mobility, stiffness, blocks) = (&ic.mobility, &ic.stiffness, &mut ic.blocks);
+            let kv = &mut ic.work;
+            let mut op = |v: &[f64], out: &mut [f64]| {
+                stiffness.apply(v, kv);
+                mobility_apply(mobility, kv, out, c);
+                for (o, vi) in out.iter_mut().zip(v) {
+                    *o += vi;
+                }
+            };
+            let mut prec = |v: &[f64], out: &mut [f64]| {
+                for blk in blocks.iter_mut() {
+                    let lo = D * blk.start;
+                    blk.work.copy_from_slice(&v[lo..D * blk.end]);
+                    blk.lu.solve(&mut blk.work);
+                    let (cs, ce) = blk.core;
+                    out[D * cs..D * ce]
+                        .copy_from_slice(&blk.work[D * (cs - blk.start)..D * (ce - blk.start)]);
+                }
+            };
+            // Each Newton step solves to a fraction of its residual, and never below
+            // what the Newton tolerance needs.
+            let rnorm = ic.residual.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let ktol = (1e-4 * rnorm).max(0.1 * tol);
+            let out = ic.gmres.solve(
+                &mut op,
+                &mut prec,
+                &ic.residual,
+                &mut ic.delta,
+                ktol,
+                ic.settings.max_krylov,
+            );
+            krylov += out.iterations;
+            if !out.residual.is_finite()
+                || (!out.converged && out.iterations >= ic.settings.max_krylov)
+            {
+                return Err(Divergence::ImplicitSolveFailed {
+                    iterations: krylov,
+                    residual: out.residual / grid.h_min(),
+                });
+            }
+            for (x, d) in ic.xk.iter_mut().zip(&ic.delta) {
+                *x += d;
+            }
+            newton += 1;
+        };
+        // The fluid's share of θ F(X^{n+1}).
+        for (s, f) in ic.force_spread.iter_mut().zip(&ic.force_iter) {
+            for d in 0..D {
+                s[d] = theta * f[d];
+            }
+        }
+        spread(
+            &grid,
+            &self.x_half,
+            &ic.force_spread,
+            self.fluid.force_mut(),
+        );
+        self.fluid.add_force_response(dt);
+        // The total force of the step, for observers: (1 − θ) F^n + θ F^{n+1} + F_ext.
+        for (s, f) in ic.force_spread.iter_mut().zip(&ic.force_now) {
+            for d in 0..D {
+                s[d] += (1.0 - theta) * f[d];
+            }
+        }
+        forces.add_external_forces(t_half, &self.x_half, &mut ic.force_spread);
+        forces.record_forces(&ic.force_spread);
+        for q in 0..nodes {
+            for d in 0..D {
+                self.x[q][d] = ic.xk[D * q + d];
+            }
+        }
+        std::mem::swap(&mut ic.force_now, &mut ic.force_iter);
+        ic.stats.steps += 1;
+        ic.stats.newton += newton as u64;
+        ic.stats.krylov += krylov as u64;
+        ic.stats.last_newton = newton;
+        ic.stats.last_krylov = krylov;
+        ic.stats.last_residual = residual / grid.h_min();
+        Ok(())
+    }
+}
