@@ -47,6 +47,59 @@ fn driven_ch3_prints_per_cycle_metrics_and_writes_the_series() {
 }
 
 #[test]
+fn implicit_coupling_takes_the_advective_step_and_swims_like_the_explicit_rule() {
+    let run = |extra: &[&str]| -> serde_json::Value {
+        let mut args = vec!["simulate", "ch3", "--mode", "driven", "--set", "f=1.5"];
+        args.extend(TINY);
+        args.extend(["--cycles", "2"]);
+        args.extend(extra);
+        let out = jellybatch(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let explicit = run(&[]);
+    let implicit = run(&["--set", "coupling=implicit", "--set", "dt_fraction=0.5"]);
+    // Explicit jobs keep their parameter JSON, hence their job keys.
+    assert!(explicit["params"].get("coupling").is_none());
+    assert_eq!(implicit["params"]["coupling"], "implicit");
+    assert_eq!(implicit["derived"]["coupling"], "implicit");
+    assert_eq!(implicit["outcome"]["status"], "completed");
+    let steps = |v: &serde_json::Value| v["derived"]["steps_per_cycle"].as_f64().unwrap();
+    let advective = implicit["derived"]["dt_estimate"]["advective"]
+        .as_f64()
+        .unwrap();
+    let dt = implicit["derived"]["dt"].as_f64().unwrap();
+    assert!(dt <= 0.5 * advective && dt > 0.45 * advective, "dt {dt}");
+    assert!(
+        steps(&explicit) > 3.0 * steps(&implicit),
+        "{} against {} steps per cycle",
+        steps(&explicit),
+        steps(&implicit)
+    );
+    assert!(implicit["implicit"]["krylov"].as_u64().unwrap() > 0);
+    for (c, (e, i)) in explicit["cycles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(implicit["cycles"].as_array().unwrap())
+        .enumerate()
+    {
+        let (ae, ai) = (
+            e["amplitude"].as_f64().unwrap(),
+            i["amplitude"].as_f64().unwrap(),
+        );
+        assert!(
+            (ai - ae).abs() < 0.03 * ae,
+            "cycle {c}: amplitude {ai} against {ae}"
+        );
+    }
+}
+
+#[test]
 fn free_vibration_reports_turning_points() {
     let mut args = vec![
         "simulate",
@@ -77,6 +130,10 @@ fn unknown_keys_bad_values_and_modes_are_clear_errors() {
         (vec!["--set", "f=fast"], "parameter `f`"),
         (vec!["--set", "novalue"], "expected key=value"),
         (vec!["--mode", "swim"], "unknown mode `swim`"),
+        (
+            vec!["--set", "coupling=semi"],
+            "unknown variant `semi`, expected one of `explicit`, `implicit`, `implicit_euler`",
+        ),
     ] {
         let mut a = vec!["simulate", "ch3"];
         a.extend(args);

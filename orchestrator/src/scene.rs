@@ -252,7 +252,13 @@ impl Scene {
                     let cells = (d.grid[0] * d.grid[1]) as f64;
                     // 2.77 ms/step at 192x320 with 319 markers (~4.5e-8 s per cell-step),
                     // 0.12 ms/step at 32x40: a fixed ~6e-5 s per step on small grids.
-                    let per_step = 6e-5 + 4.5e-8 * cells + 2e-7 * d.markers as f64;
+                    let mut per_step = 6e-5 + 4.5e-8 * cells + 2e-7 * d.markers as f64;
+                    if !d.coupling.is_explicit() {
+                        // The dense Lagrangian mobility, its block preconditioner and the
+                        // Krylov products grow as markers²: 32 ms/step at 319 markers,
+                        // averaged over 10 cycles of the reference job.
+                        per_step += 2.9e-7 * (d.markers as f64).powi(2);
+                    }
                     d.steps as f64 * per_step
                 }
                 Err(_) => 0.0,

@@ -20,15 +20,16 @@ use crate::delta::stencil;
 use crate::fluid::FluidSolver;
 use crate::grid::Grid;
 use nalgebra::DMatrix;
+use wide::f64x4;
 
 /// The tabulated response of the fluid step to a unit nodal force at one face.
 pub struct LatticeMobility<const D: usize> {
     n: [usize; 3],
     h: [f64; 3],
     /// `padded[d][e]`: component `d` of the velocity change for a unit force along `e`
-    /// spread entirely onto the `e`-face with index 0, extended periodically by 6 points
-    /// past the top of every axis so that a correlation reads 7 consecutive values
-    /// without wrapping.
+    /// spread entirely onto the `e`-face with index 0, extended periodically by 7 points
+    /// past the top of every axis so that a correlation reads 8 consecutive values (7
+    /// used, the eighth weighted 0, which lets the row sums vectorise) without wrapping.
     padded: Vec<Vec<Vec<f64>>>,
     dt: f64,
 }
@@ -66,7 +67,7 @@ impl<const D: usize> LatticeMobility<D> {
         }
         let n = grid.n();
         let pad = |t: &Vec<f64>| -> Vec<f64> {
-            let p = [n[0] + 6, n[1] + 6, if D == 3 { n[2] + 6 } else { 1 }];
+            let p = [n[0] + 7, n[1] + 7, if D == 3 { n[2] + 7 } else { 1 }];
             let mut out = vec![0.0; p[0] * p[1] * p[2]];
             for k in 0..p[2] {
                 for j in 0..p[1] {
@@ -116,17 +117,17 @@ impl<const D: usize> LatticeMobility<D> {
                 let sb = &stencils[b];
                 // Per axis and pair of lattices (faces 0, centres 1): the correlation of the
                 // two stencils and the table offset it starts at, wrapped once.
-                let mut corr = [[[[0.0f64; 7]; 2]; 2]; 3];
+                let mut corr = [[[[0.0f64; 8]; 2]; 2]; 3];
                 let mut base = [[[0usize; 2]; 2]; 3];
                 for ax in 0..D {
                     for la in 0..2 {
                         for lb in 0..2 {
                             let (ma, wa) = sa.axis[ax][la];
                             let (mb, wb) = sb.axis[ax][lb];
-                            base[ax][la][lb] = (ma - mb - 3).rem_euclid(n[ax] as i64) as usize;
+                            base[ax][la][lb] = wrap(ma - mb - 3, n[ax] as i64);
                             let c = &mut corr[ax][la][lb];
-                            for (p, &wp) in wa.iter().enumerate() {
-                                for (r, &wr) in wb.iter().enumerate() {
+                            for (r, &wr) in wb.iter().enumerate() {
+                                for (p, &wp) in wa.iter().enumerate() {
                                     c[p + 3 - r] += wp * wr;
                                 }
                             }
@@ -153,38 +154,52 @@ impl<const D: usize> LatticeMobility<D> {
         }
     }
 
-    /// `Σ_k corr(k) table(base + k)` over the `7^D` offsets, on the padded table.
+    /// `Σ_k corr(k) table(base + k)` over the `7^D` offsets, on the padded table: rows
+    /// of 8 along x are summed with their y (and z) weights first, then dotted with the
+    /// x weights.
     #[inline(always)]
-    fn correlate(&self, table: &[f64], base: [usize; D], corr: [&[f64; 7]; D]) -> f64 {
-        let px = self.n[0] + 6;
-        let py = self.n[1] + 6;
-        let mut total = 0.0;
-        if D == 2 {
-            for (ky, cy) in corr[1].iter().enumerate() {
-                let start = (base[1] + ky) * px + base[0];
-                let row = &table[start..start + 7];
-                let mut s = 0.0;
-                for (c, g) in corr[0].iter().zip(row) {
-                    s += c * g;
-                }
-                total += cy * s;
+    fn correlate(&self, table: &[f64], base: [usize; D], corr: [&[f64; 8]; D]) -> f64 {
+        let px = self.n[0] + 7;
+        let py = self.n[1] + 7;
+        let (mut lo, mut hi) = (f64x4::ZERO, f64x4::ZERO);
+        let mut add_rows = |start: usize, weight: f64| {
+            for (ky, cy) in corr[1][..7].iter().enumerate() {
+                let s = start + ky * px;
+                let w = f64x4::splat(weight * cy);
+                let a: [f64; 4] = table[s..s + 4].try_into().expect("4 values");
+                let b: [f64; 4] = table[s + 4..s + 8].try_into().expect("4 values");
+                lo = w.mul_add(f64x4::from(a), lo);
+                hi = w.mul_add(f64x4::from(b), hi);
             }
+        };
+        if D == 2 {
+            add_rows(base[1] * px + base[0], 1.0);
         } else {
-            for (kz, cz) in corr[D - 1].iter().enumerate() {
-                let mut plane = 0.0;
-                for (ky, cy) in corr[1].iter().enumerate() {
-                    let start = ((base[D - 1] + kz) * py + base[1] + ky) * px + base[0];
-                    let row = &table[start..start + 7];
-                    let mut s = 0.0;
-                    for (c, g) in corr[0].iter().zip(row) {
-                        s += c * g;
-                    }
-                    plane += cy * s;
-                }
-                total += cz * plane;
+            for (kz, cz) in corr[D - 1][..7].iter().enumerate() {
+                add_rows(((base[D - 1] + kz) * py + base[1]) * px + base[0], *cz);
             }
         }
-        total
+        let cx: [f64; 8] = *corr[0];
+        let x_lo = f64x4::from([cx[0], cx[1], cx[2], cx[3]]);
+        let x_hi = f64x4::from([cx[4], cx[5], cx[6], cx[7]]);
+        (lo * x_lo + hi * x_hi).reduce_add()
+    }
+}
+
+/// `v mod n` in `0..n`, without a division for the common `−n ≤ v < 2n`.
+#[inline(always)]
+fn wrap(v: i64, n: i64) -> usize {
+    let w = if v < 0 {
+        v + n
+    } else if v >= n {
+        v - n
+    } else {
+        v
+    };
+    if (0..n).contains(&w) {
+        w as usize
+    } else {
+        v.rem_euclid(n) as usize
     }
 }
 

@@ -176,8 +176,8 @@ pub fn run(name: &str) -> Result<CaseReport, String> {
         "implicit-order" => crate::verify_implicit::implicit_order(
             64,
             0.2,
-            [&[32, 64, 128], &[128, 256, 512]],
-            1024,
+            [&[64, 128, 256], &[128, 256, 512]],
+            2048,
         ),
         _ => {
             return Err(format!(

@@ -2,7 +2,7 @@
 
 use solver::checkpoint::{load, save, CheckpointError};
 use solver::fiber::{CurveSpec, FiberModel, PairForce, Waveform};
-use solver::integrator::{Simulation, StepParams};
+use solver::integrator::{Coupling, ImplicitSettings, Simulation, StepParams};
 use solver::verify::ellipse_markers;
 use solver::{FluidParams, Grid};
 
@@ -71,6 +71,41 @@ fn resumed_run_is_bit_identical() {
         straight.fluid().max_speed()[0] > 1e-3,
         "the flow must be non-trivial"
     );
+    assert_eq!(bits(&straight), bits(&resumed));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The same run with the implicit coupling at 8x the explicit rule's step.
+fn new_implicit_sim() -> Simulation<FiberModel, 2> {
+    let mut sim = new_sim();
+    let dt = 8.0 * sim.params().dt;
+    sim.set_dt(dt);
+    sim.set_coupling(Coupling::Implicit, ImplicitSettings::default())
+        .unwrap();
+    sim
+}
+
+#[test]
+fn resumed_implicit_run_is_bit_identical() {
+    let dir = std::env::temp_dir().join(format!("jb-ckpt-imp-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("state.ckpt");
+
+    let mut straight = new_implicit_sim();
+    straight.run(30, &mut []).unwrap();
+
+    let mut first = new_implicit_sim();
+    first.run(13, &mut []).unwrap();
+    save(&first, &path, "cfg-imp").unwrap();
+    drop(first);
+    let mut resumed = new_implicit_sim();
+    load(&mut resumed, &path, "cfg-imp").unwrap();
+    resumed.run(17, &mut []).unwrap();
+
+    let stats = straight.implicit_stats().unwrap();
+    assert_eq!(stats.steps, 30);
+    assert!(stats.krylov > 0, "the implicit solve must have worked");
+    assert!(straight.fluid().max_speed()[0] > 1e-3);
     assert_eq!(bits(&straight), bits(&resumed));
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -2,7 +2,7 @@
 //! work in buffers made at construction (IBFE: after the first steps size them).
 
 use solver::fiber::{CurveSpec, FiberModel, PairForce, Waveform};
-use solver::integrator::{PowerIteration, Simulation, StepParams};
+use solver::integrator::{Coupling, ImplicitSettings, PowerIteration, Simulation, StepParams};
 use solver::scenes::oblate_bell::{OblateBell, OblateBellRun};
 use solver::verify::ellipse_markers;
 use solver::{FluidParams, FluidSolver, Grid};
@@ -65,6 +65,24 @@ fn steps_do_not_allocate() {
         sim.step().unwrap();
     }
     let ib_allocs = ALLOCS.load(Ordering::Relaxed) - before;
+
+    // The implicit coupling: mobility, stiffness, Newton, FGMRES and the block
+    // preconditioner work in space made when the coupling is set (the mobility's table
+    // on the first step).
+    sim.set_coupling(Coupling::Implicit, ImplicitSettings::default())
+        .unwrap();
+    sim.set_dt(4e-3);
+    sim.step().unwrap();
+    let before = ALLOCS.load(Ordering::Relaxed);
+    for _ in 0..5 {
+        sim.step().unwrap();
+    }
+    let implicit_allocs = ALLOCS.load(Ordering::Relaxed) - before;
+    assert!(sim.implicit_stats().unwrap().krylov > 0);
+    assert_eq!(
+        implicit_allocs, 0,
+        "implicit 2D IB steps allocated {implicit_allocs} times"
+    );
 
     let grid3 = Grid::new_3d([16, 12, 8], [1.0, 1.0, 1.0]).unwrap();
     let mut fluid3 = FluidSolver::new(&grid3, fluid);

@@ -115,3 +115,23 @@ fn stretched_thick_shell_conserves_its_area_and_its_period_converges() {
     assert_all_pass(&checks);
     assert!(periods.windows(2).all(|w| w[1] > w[0]), "{periods:?}");
 }
+
+#[test]
+fn implicit_coupling_keeps_the_ellipse_period_decay_and_energy() {
+    // N = 96 and the largest steps the advective CFL lets this non-stiff ellipse take.
+    assert_all_pass(&solver::verify_implicit::implicit_ellipse(
+        96,
+        1.5,
+        &[1.0, 3.0],
+    ));
+}
+
+#[test]
+fn implicit_schemes_converge_at_their_orders_in_time() {
+    assert_all_pass(&solver::verify_implicit::implicit_order(
+        32,
+        0.2,
+        [&[16, 32, 64], &[64, 128, 256]],
+        512,
+    ));
+}

@@ -16,6 +16,10 @@
 //!    preconditioned with overlapping blocks of nodes (below);
 //! 4. the fluid's velocity gets the response to `S θ F(X^{n+1})`.
 //!
+//! The first few steps of a run use θ = 1 (Rannacher's start, [`ImplicitSettings`]): an
+//! impulsive start — a squeezed bell let go — excites stiff modes that θ = ½ does not
+//! damp.
+//!
 //! For θ = ½ and forces linear in `X`, `⟨S F̄, ū⟩ = ⟨F̄, J ū⟩ = −(E^{n+1} − E^n)/Δt`, so
 //! kinetic plus elastic energy changes only by viscous dissipation and the explicit
 //! convection term, at any Δt. The scheme is second order (midpoint operators, trapezoidal
@@ -32,7 +36,7 @@ use crate::coupling::{interpolate, spread};
 use crate::guard::Divergence;
 use crate::krylov::Gmres;
 use crate::mobility::{LatticeMobility, NodeStencil};
-use crate::structure::Immersed;
+use crate::structure::{Immersed, ImplicitForces};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
@@ -88,6 +92,11 @@ pub struct ImplicitSettings {
     pub max_krylov: usize,
     /// FGMRES restart length.
     pub restart: usize,
+    /// Steps at the start of a run taken with θ = 1 whatever the scheme (Rannacher's
+    /// start): backward Euler damps the stiff modes an impulsive start excites, which
+    /// θ = ½ would carry on at the grid's Nyquist frequency. A fixed number of first-order
+    /// steps keeps the scheme second order.
+    pub startup_euler_steps: u64,
     /// Nodes per preconditioner block (its core).
     pub block_nodes: usize,
     /// Nodes each block extends past its core on either side.
@@ -97,12 +106,13 @@ pub struct ImplicitSettings {
 impl Default for ImplicitSettings {
     fn default() -> Self {
         ImplicitSettings {
-            tolerance: 1e-10,
+            tolerance: 1e-8,
             max_newton: 12,
             max_krylov: 300,
             restart: 60,
-            block_nodes: 48,
-            block_overlap: 12,
+            startup_euler_steps: 2,
+            block_nodes: 96,
+            block_overlap: 24,
         }
     }
 }
@@ -250,6 +260,22 @@ impl<const D: usize> Stiffness<D> {
             pairs: unique.into_iter().map(|(j, i)| (i, j)).collect(),
             column_start,
         }
+    }
+
+    /// Loads `K` at `x`.
+    fn load(&mut self, forces: &dyn ImplicitForces<D>, x: &[[f64; D]]) {
+        self.values.iter_mut().for_each(|b| *b = [[0.0; D]; D]);
+        let mut count = 0;
+        let (values, slot) = (&mut self.values, &self.slot);
+        forces.visit_stiffness(x, &mut |_, _, b| {
+            let v = &mut values[slot[count] as usize];
+            for r in 0..D {
+                for q in 0..D {
+                    v[r][q] += b[r][q];
+                }
+            }
+            count += 1;
+        });
     }
 
     /// `out = K v` (flat, node-major).
@@ -456,7 +482,11 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
 
     fn step_implicit_with(&mut self, ic: &mut ImplicitCoupling<D>) -> Result<(), Divergence> {
         let dt = self.params.dt;
-        let theta = ic.theta;
+        let theta = if self.step < ic.settings.startup_euler_steps {
+            1.0
+        } else {
+            ic.theta
+        };
         let c = theta * theta * dt;
         let nodes = self.x.len();
         let grid = self.fluid.grid().clone();
@@ -551,18 +581,7 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
                     residual: worst / grid.h_min(),
                 });
             }
-            let stiff = &mut ic.stiffness;
-            stiff.values.iter_mut().for_each(|b| *b = [[0.0; D]; D]);
-            let mut count = 0;
-            forces.visit_stiffness(&ic.nodes_k, &mut |_, _, b| {
-                let v = &mut stiff.values[stiff.slot[count] as usize];
-                for r in 0..D {
-                    for q in 0..D {
-                        v[r][q] += b[r][q];
-                    }
-                }
-                count += 1;
-            });
+            ic.stiffness.load(&*forces, &ic.nodes_k);
             if newton == 0 {
                 ic.build_preconditioner(c);
             }

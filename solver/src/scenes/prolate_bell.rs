@@ -108,6 +108,12 @@ pub struct ProlateBell {
     pub dt: f64,
     /// Fraction of the estimate used when `dt` = 0.
     pub dt_fraction: f64,
+    /// Which estimate `dt_fraction` multiplies: `coupling` (the coupling's own: the
+    /// explicit rule's stable step, or an implicit coupling's advective limit) or
+    /// `explicit` (the explicit rule's stable step whatever the coupling: the unit of a
+    /// stability map). Left out of the JSON at its default.
+    #[serde(skip_serializing_if = "DtBasis::is_coupling")]
+    pub dt_basis: DtBasis,
     /// Time-series rows per cycle.
     pub samples_per_cycle: usize,
 }
@@ -139,8 +145,27 @@ impl Default for ProlateBell {
             coupling: Coupling::Explicit,
             dt: 0.0,
             dt_fraction: 1.0,
+            dt_basis: DtBasis::Coupling,
             samples_per_cycle: 100,
         }
+    }
+}
+
+/// The estimate a job's `dt_fraction` multiplies.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DtBasis {
+    /// The coupling's own limit.
+    #[default]
+    Coupling,
+    /// The explicit rule's stable-step estimate.
+    Explicit,
+}
+
+impl DtBasis {
+    /// Whether this is the default.
+    pub fn is_coupling(&self) -> bool {
+        *self == DtBasis::Coupling
     }
 }
 
@@ -957,7 +982,7 @@ impl BellRun {
         sim.set_coupling(params.coupling, ImplicitSettings::default())?;
         let dt_target = if params.dt > 0.0 {
             params.dt
-        } else if params.coupling.is_explicit() {
+        } else if params.coupling.is_explicit() || params.dt_basis == DtBasis::Explicit {
             params.dt_fraction * estimate.limit()
         } else {
             params.dt_fraction * estimate.advective
