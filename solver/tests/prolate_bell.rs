@@ -175,39 +175,52 @@ fn seed_parameter_extremes_run_at_the_default_step() {
     }
 }
 
-#[test]
-fn a_checkpointed_driven_run_resumes_bit_for_bit() {
+fn resumes_bit_for_bit(p: &ProlateBell, label: &str) {
     use solver::scenes::prolate_bell::BellRun;
-    let p = ProlateBell {
-        cells_per_length: 16,
-        domain: [2.0, 2.5],
-        samples_per_cycle: 50,
-        ..Default::default()
-    };
-    let mut straight = BellRun::new(&p, Mode::Driven, 2.0).unwrap();
+    let mut straight = BellRun::new(p, Mode::Driven, 2.0).unwrap();
     straight.run_to_end();
-    let dir = std::env::temp_dir().join(format!("jb-bell-ckpt-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("jb-bell-ckpt-{label}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("bell.ckpt");
-    let mut first = BellRun::new(&p, Mode::Driven, 2.0).unwrap();
+    let mut first = BellRun::new(p, Mode::Driven, 2.0).unwrap();
     let half = first.derived().steps_per_cycle + 17;
     first.advance(half);
     first.save_checkpoint(&path).unwrap();
     drop(first);
-    let mut resumed = BellRun::new(&p, Mode::Driven, 2.0).unwrap();
+    let mut resumed = BellRun::new(p, Mode::Driven, 2.0).unwrap();
     resumed.resume(&path).unwrap();
     assert_eq!(resumed.sim.steps(), half);
     resumed.run_to_end();
     let (a, b) = (straight.report(), resumed.report());
     assert_eq!(a.cycles, b.cycles);
     assert_eq!(a.conservation, b.conservation);
+    assert_eq!(a.implicit, b.implicit, "{label}: solver work counts");
     assert_eq!(straight.probe.series, resumed.probe.series);
     assert_eq!(straight.sim.positions(), resumed.sim.positions());
     // Another run's checkpoint is refused.
-    let other = ProlateBell { f: 0.5, ..p };
+    let other = ProlateBell {
+        f: 0.5,
+        ..p.clone()
+    };
     let mut wrong = BellRun::new(&other, Mode::Driven, 2.0).unwrap();
     assert!(wrong.resume(&path).is_err());
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_checkpointed_driven_run_resumes_bit_for_bit() {
+    let p = ProlateBell {
+        cells_per_length: 16,
+        domain: [2.0, 2.5],
+        samples_per_cycle: 50,
+        ..Default::default()
+    };
+    resumes_bit_for_bit(&p, "explicit");
+    let implicit = ProlateBell {
+        coupling: solver::integrator::Coupling::Implicit,
+        ..p
+    };
+    resumes_bit_for_bit(&implicit, "implicit");
 }
 
 #[test]

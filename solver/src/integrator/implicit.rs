@@ -466,6 +466,14 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
         self.implicit.as_ref().map(|c| c.stats())
     }
 
+    /// Replaces the implicit solver's work counters (restoring a checkpoint, so that a
+    /// resumed run reports what an uninterrupted one would).
+    pub fn set_implicit_stats(&mut self, stats: ImplicitStats) {
+        if let Some(c) = self.implicit.as_mut() {
+            c.stats = stats;
+        }
+    }
+
     pub(super) fn invalidate_implicit(&mut self) {
         if let Some(c) = self.implicit.as_mut() {
             c.invalidate();

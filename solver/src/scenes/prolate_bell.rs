@@ -1087,7 +1087,11 @@ impl BellRun {
 
     /// Writes a checkpoint (simulation and measurements) atomically to `path`.
     pub fn save_checkpoint(&self, path: &Path) -> Result<(), CheckpointError> {
-        let extra = serde_json::json!({ "probe": self.probe, "wall_seconds": self.wall_seconds });
+        let extra = serde_json::json!({
+            "probe": self.probe,
+            "wall_seconds": self.wall_seconds,
+            "implicit": self.sim.implicit_stats(),
+        });
         checkpoint::save_with_extra(&self.sim, path, &self.config_id(), &extra.to_string())
     }
 
@@ -1100,11 +1104,16 @@ impl BellRun {
         struct Extra {
             probe: BellProbe,
             wall_seconds: f64,
+            #[serde(default)]
+            implicit: Option<ImplicitStats>,
         }
         let e: Extra = serde_json::from_str(&extra)
             .map_err(|e| CheckpointError::Corrupt(format!("measurements: {e}")))?;
         self.probe = e.probe;
         self.wall_seconds = e.wall_seconds;
+        if let Some(stats) = e.implicit {
+            self.sim.set_implicit_stats(stats);
+        }
         Ok(())
     }
 
