@@ -977,8 +977,10 @@ impl BellRun {
         };
         let period = 1.0 / frequency;
         // Peak speeds stay well below a few diameters per period; the structure binds
-        // the explicit rule, the advective limit an implicit coupling.
-        let estimate = sim.estimate_dt(2.0 * frequency, 0.5);
+        // the explicit rule, the advective limit an implicit coupling. Driven below its
+        // resonance the bell still snaps at its own frequency, so the expected speed
+        // follows the larger of the two.
+        let estimate = sim.estimate_dt(2.0 * frequency.max(params.f_ref), 0.5);
         sim.set_coupling(params.coupling, ImplicitSettings::default())?;
         let dt_target = if params.dt > 0.0 {
             params.dt
