@@ -494,21 +494,23 @@ mod tests {
         b.build(points.len())
     }
 
+    /// `x0` moved by `ax sin(kx q)` along x and `ay cos(ky q)` along y at marker `q`.
+    fn perturbed(x0: &[Vec2], [ax, kx]: [f64; 2], [ay, ky]: [f64; 2]) -> Vec<Vec2> {
+        x0.iter()
+            .enumerate()
+            .map(|(q, p)| {
+                let q = q as f64;
+                [p[0] + ax * (kx * q).sin(), p[1] + ay * (ky * q).cos()]
+            })
+            .collect()
+    }
+
     #[test]
     fn forces_are_minus_the_energy_gradient() {
         let x0 = wobbly_curve(40);
         let m = model(&x0);
         // Perturb away from the rest state so that every term contributes.
-        let x: Vec<Vec2> = x0
-            .iter()
-            .enumerate()
-            .map(|(q, p)| {
-                [
-                    p[0] + 0.004 * (q as f64).sin(),
-                    p[1] + 0.003 * (q as f64).cos(),
-                ]
-            })
-            .collect();
+        let x = perturbed(&x0, [0.004, 1.0], [0.003, 1.0]);
         let mut f = vec![[0.0; 2]; x.len()];
         m.elastic_forces(&x, &mut f);
         let eps = 1e-6;
@@ -531,16 +533,7 @@ mod tests {
         let x0 = wobbly_curve(40);
         let m = model(&x0);
         // Off the rest state, with springs both stretched and compressed.
-        let x: Vec<Vec2> = x0
-            .iter()
-            .enumerate()
-            .map(|(q, p)| {
-                [
-                    p[0] + 0.006 * (1.7 * q as f64).sin(),
-                    p[1] + 0.004 * (0.9 * q as f64).cos(),
-                ]
-            })
-            .collect();
+        let x = perturbed(&x0, [0.006, 1.7], [0.004, 0.9]);
         let n = x.len();
         let mut k = vec![0.0; 4 * n * n];
         m.visit_stiffness(&x, &mut |i, j, b| {
