@@ -618,6 +618,27 @@ dt_fraction = [1.0, 40.0]
             assert!(r[col].parse::<f64>().unwrap() > 0.0);
         }
     }
+    // A manual retry runs the job afresh (at the submitted step, with its retries), not
+    // the result its last attempt left in the run directory.
+    let bad_key = bad.key.clone();
+    assert!(s.ok(&["retry", "e2e"]).contains("re-queued 1 jobs"));
+    let out = s.jb(&["run", "--jobs", "1"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let attempts: i64 = conn
+        .query_row(
+            "SELECT COUNT(*) FROM attempts WHERE job_id = ?1",
+            [bad.id],
+            |r| r.get(0),
+        )
+        .unwrap();
+    assert_eq!(attempts, 6, "three more attempts, each a run");
+    let log = std::fs::read_to_string(db.run_dir(&bad_key).join("log.txt")).unwrap();
+    assert!(!log.contains("already present"), "{log}");
+    assert!(log.contains("attempt 6 of job"), "{log}");
 }
 
 #[test]

@@ -132,7 +132,7 @@ fn unknown_keys_bad_values_and_modes_are_clear_errors() {
         (vec!["--mode", "swim"], "unknown mode `swim`"),
         (
             vec!["--set", "coupling=semi"],
-            "unknown variant `semi`, expected one of `explicit`, `implicit`, `implicit_euler`",
+            "unknown variant `semi`, expected one of `explicit`, `implicit`, `implicit_cn`, `implicit_euler`",
         ),
     ] {
         let mut a = vec!["simulate", "ch3"];

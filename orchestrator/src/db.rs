@@ -892,9 +892,23 @@ impl Db {
         )
     }
 
-    /// Re-queues failed, diverged, cancelled and dep_failed jobs (fresh budgets).
-    pub fn retry(&mut self, study: Option<&str>, keys: &[String]) -> Result<usize> {
-        self.update_each(
+    /// Re-queues failed, diverged, cancelled and dep_failed jobs (fresh budgets). Returns
+    /// how many, and the keys of those that had ended failed or diverged: their run
+    /// directories still hold that attempt's result, which the next attempt would take
+    /// as its own (see [`crate::rundir::RunDir::clear_for_fresh_start`]).
+    pub fn retry(&mut self, study: Option<&str>, keys: &[String]) -> Result<(usize, Vec<String>)> {
+        let mut ended = Vec::new();
+        for id in self.select_ids(study, keys)? {
+            let (key, state): (String, String) =
+                self.conn
+                    .query_row("SELECT key, state FROM jobs WHERE id = ?1", [id], |r| {
+                        Ok((r.get(0)?, r.get(1)?))
+                    })?;
+            if state == "failed" || state == "diverged" {
+                ended.push(key);
+            }
+        }
+        let n = self.update_each(
             study,
             keys,
             "retry",
@@ -903,7 +917,8 @@ impl Db {
                  reason = NULL, failures = 0, diverged_count = 0, accepted_attempt = NULL,
                  dt_factor = 1, updated_at = ?2
              WHERE id = ?1 AND state IN ('failed','diverged','cancelled','dep_failed')",
-        )
+        )?;
+        Ok((n, ended))
     }
 
     /// Runs `sql` (parameters: job id, now) for each selected job in one transaction.

@@ -275,9 +275,13 @@ fn main() -> ExitCode {
             Ok(())
         }),
         Command::Retry { study, keys } => with_writer(&db, |d| {
-            let n = d
+            let (n, ended) = d
                 .retry(study.as_deref(), &keys)
                 .map_err(|e| e.to_string())?;
+            // Their results are in the database; the retry starts them afresh.
+            for key in &ended {
+                rundir::RunDir(d.run_dir(key)).clear_for_fresh_start();
+            }
             println!("re-queued {n} jobs");
             Ok(())
         }),

@@ -1,8 +1,8 @@
 //! Complete, bit-exact snapshots of a simulation.
 //!
 //! A checkpoint holds everything a step reads that is not rebuilt from the run's
-//! configuration: time, step count, node positions, the face velocities and the previous
-//! convection term. A run restored from it continues bit for bit as if never stopped.
+//! configuration: time, step count, node positions and velocities, the face velocities
+//! and the previous convection term. A run restored from it continues bit for bit as if never stopped.
 //!
 //! File layout (little endian): the magic `JBCKPT01`, a JSON header (length-prefixed),
 //! the arrays (count, then each as length + f64 values), and a SHA-256 of all preceding
@@ -63,6 +63,10 @@ struct Header {
     #[serde(default)]
     dt_prev: Option<f64>,
     config: String,
+    /// Whether the node velocities follow the positions (checkpoints before the implicit
+    /// coupling have none: their velocities are interpolated on restore).
+    #[serde(default)]
+    velocities: bool,
     /// Opaque state of the caller (e.g. a scene's running measurements), as JSON.
     #[serde(default)]
     extra: String,
@@ -97,6 +101,7 @@ pub fn save_with_extra<S: Immersed<D>, const D: usize>(
         dt: Some(sim.params().dt),
         dt_prev: Some(state.dt_prev),
         config: config.to_string(),
+        velocities: true,
         extra: extra.to_string(),
     };
     let mut buf = Vec::new();
@@ -105,12 +110,13 @@ pub fn save_with_extra<S: Immersed<D>, const D: usize>(
     buf.extend_from_slice(&(h.len() as u64).to_le_bytes());
     buf.extend_from_slice(&h);
     let flat_x: Vec<f64> = sim.positions().iter().flatten().copied().collect();
+    let flat_v: Vec<f64> = sim.node_velocities().iter().flatten().copied().collect();
     let arrays: Vec<&[f64]> = state
         .u
         .iter()
         .chain(&state.conv_prev)
         .map(|v| v.as_slice())
-        .chain(std::iter::once(flat_x.as_slice()))
+        .chain([flat_x.as_slice(), flat_v.as_slice()])
         .collect();
     buf.extend_from_slice(&(arrays.len() as u64).to_le_bytes());
     for a in arrays {
@@ -220,8 +226,11 @@ pub fn load_with_extra<S: Immersed<D>, const D: usize>(
         )));
     }
     let count = r.u64()? as usize;
-    if count != 2 * D + 1 {
-        return Err(CheckpointError::Corrupt(format!("{count} arrays")));
+    let expected = 2 * D + 1 + usize::from(header.velocities);
+    if count != expected {
+        return Err(CheckpointError::Corrupt(format!(
+            "{count} arrays, expected {expected}"
+        )));
     }
     let mut arrays = Vec::with_capacity(count);
     for _ in 0..count {
@@ -233,15 +242,22 @@ pub fn load_with_extra<S: Immersed<D>, const D: usize>(
                 .collect::<Vec<f64>>(),
         );
     }
+    let flat_v = header.velocities.then(|| arrays.pop().unwrap());
     let flat_x = arrays.pop().unwrap();
-    if flat_x.len() != header.nodes * D || arrays.iter().any(|a| a.len() != header.cells) {
+    if flat_x.len() != header.nodes * D
+        || flat_v.as_ref().is_some_and(|v| v.len() != header.nodes * D)
+        || arrays.iter().any(|a| a.len() != header.cells)
+    {
         return Err(CheckpointError::Corrupt("array sizes".into()));
     }
     let conv_prev = arrays.split_off(D);
-    let x: Vec<[f64; D]> = flat_x
-        .chunks_exact(D)
-        .map(|c| std::array::from_fn(|d| c[d]))
-        .collect();
+    let nodes = |flat: Vec<f64>| -> Vec<[f64; D]> {
+        flat.chunks_exact(D)
+            .map(|c| std::array::from_fn(|d| c[d]))
+            .collect()
+    };
+    let x = nodes(flat_x);
+    let velocities = flat_v.map(nodes);
     let dt = header.dt.unwrap_or(sim.params().dt);
     sim.restore_raw(
         header.time,
@@ -253,6 +269,7 @@ pub fn load_with_extra<S: Immersed<D>, const D: usize>(
             have_prev: header.have_prev,
             dt_prev: header.dt_prev.unwrap_or(dt),
         },
+        velocities,
     );
     sim.set_dt(dt);
     Ok(header.extra)

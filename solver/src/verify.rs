@@ -145,11 +145,11 @@ pub const CASES: &[(&str, &str)] = &[
     ),
     (
         "implicit-ellipse",
-        "implicit fibre coupling: the ellipse (K = 1, mu = 0.01, N = 128) at 1x, 2x and 3x the explicit stable step (3x reaches the advective CFL) keeps period and decay in band, energy never rises",
+        "implicit fibre coupling (theta = 0.55): the ellipse (K = 1, mu = 0.01, N = 128) at 1x, 2x and 3x the explicit stable step (3x reaches the advective CFL) keeps period and decay in band, energy never rises",
     ),
     (
         "implicit-order",
-        "implicit fibre coupling: observed order in time against a fine-step reference, >= 1.8 (theta = 1/2) and >= 0.9 (backward Euler), energy never rises",
+        "implicit fibre coupling: observed order in time against a fine-step reference, >= 1.8 (theta = 1/2), >= 0.9 (off-centred theta = 0.55, backward Euler), energy never rises",
     ),
     (
         "fe-forces",
@@ -176,7 +176,7 @@ pub fn run(name: &str) -> Result<CaseReport, String> {
         "implicit-order" => crate::verify_implicit::implicit_order(
             64,
             0.2,
-            [&[64, 128, 256], &[128, 256, 512]],
+            [&[64, 128, 256], &[64, 128, 256], &[128, 256, 512]],
             2048,
         ),
         _ => {

@@ -5,7 +5,8 @@
 use crate::integrator::Coupling;
 use crate::verify::{period_and_decay, run_ellipse_with, Check, EllipseStep};
 
-/// The ellipse (K = 1, μ = 0.01) on an `n × n` grid to `t_end` with the θ = ½ coupling at
+/// The ellipse (K = 1, μ = 0.01) on an `n × n` grid to `t_end` with the off-centred
+/// coupling (θ = 0.55, the studies' scheme) at
 /// each multiple of the explicit stable-step estimate in `factors`: period and decay in
 /// the explicit case's bands, and kinetic plus elastic energy never rising.
 pub fn implicit_ellipse(n: usize, t_end: f64, factors: &[f64]) -> Vec<Check> {
@@ -46,15 +47,20 @@ pub fn implicit_ellipse(n: usize, t_end: f64, factors: &[f64]) -> Vec<Check> {
     checks
 }
 
-/// Observed orders in time of both implicit schemes: the ellipse on an `n × n` grid to
-/// `t_end` in each count of `ladders` steps (θ = ½ first, backward Euler second) against
+/// Observed orders in time of the implicit schemes: the ellipse on an `n × n` grid to
+/// `t_end` in each count of `ladders` steps (θ = ½, θ = 0.55, backward Euler) against
 /// one reference run of the θ = ½ scheme in `reference` steps (same grid, same markers;
 /// its own error is far below either scheme's on its ladder); the error is the largest
 /// marker displacement from the reference. Also checks that no run's energy rose from
 /// one step to the next.
-pub fn implicit_order(n: usize, t_end: f64, ladders: [&[u64]; 2], reference: u64) -> Vec<Check> {
+pub fn implicit_order(n: usize, t_end: f64, ladders: [&[u64]; 3], reference: u64) -> Vec<Check> {
     let mut checks = Vec::new();
-    let fine = match run_ellipse_with(n, t_end, EllipseStep::Steps(reference), Coupling::Implicit) {
+    let fine = match run_ellipse_with(
+        n,
+        t_end,
+        EllipseStep::Steps(reference),
+        Coupling::ImplicitCn,
+    ) {
         Ok(r) => r,
         Err(e) => {
             checks.push(Check::at_most(
@@ -65,7 +71,12 @@ pub fn implicit_order(n: usize, t_end: f64, ladders: [&[u64]; 2], reference: u64
             return checks;
         }
     };
-    let schemes = [(Coupling::Implicit, 1.8), (Coupling::ImplicitEuler, 0.9)];
+    // The off-centred scheme is first order with a small constant: asserted as such.
+    let schemes = [
+        (Coupling::ImplicitCn, 1.8),
+        (Coupling::Implicit, 0.9),
+        (Coupling::ImplicitEuler, 0.9),
+    ];
     for ((coupling, min_order), steps) in schemes.into_iter().zip(ladders) {
         let mut errors = Vec::new();
         let mut dts = Vec::new();

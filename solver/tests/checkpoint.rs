@@ -43,6 +43,7 @@ fn bits(sim: &Simulation<FiberModel, 2>) -> Vec<u64> {
     sim.positions()
         .iter()
         .flatten()
+        .chain(sim.node_velocities().iter().flatten())
         .chain(sim.fluid().velocity().iter().flatten())
         .map(|v| v.to_bits())
         .chain([sim.time().to_bits(), sim.steps()])
@@ -106,6 +107,53 @@ fn resumed_implicit_run_is_bit_identical() {
     assert_eq!(stats.steps, 30);
     assert!(stats.krylov > 0, "the implicit solve must have worked");
     assert!(straight.fluid().max_speed()[0] > 1e-3);
+    assert_eq!(bits(&straight), bits(&resumed));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Rewrites a checkpoint in the layout from before node velocities were stored: no
+/// `velocities` in the header, one array fewer, a fresh checksum.
+fn without_velocities(bytes: &[u8]) -> Vec<u8> {
+    use sha2::{Digest, Sha256};
+    let body = &bytes[..bytes.len() - 32];
+    let u64_at = |p: usize| u64::from_le_bytes(body[p..p + 8].try_into().unwrap()) as usize;
+    let hlen = u64_at(8);
+    let mut header: serde_json::Value = serde_json::from_slice(&body[16..16 + hlen]).unwrap();
+    assert_eq!(header["velocities"], true);
+    header.as_object_mut().unwrap().remove("velocities");
+    let h = serde_json::to_vec(&header).unwrap();
+    let mut p = 16 + hlen;
+    let count = u64_at(p);
+    p += 8;
+    let first_array = p;
+    for _ in 0..count - 1 {
+        p += 8 + 8 * u64_at(p);
+    }
+    let mut out = body[..8].to_vec();
+    out.extend_from_slice(&(h.len() as u64).to_le_bytes());
+    out.extend_from_slice(&h);
+    out.extend_from_slice(&((count - 1) as u64).to_le_bytes());
+    out.extend_from_slice(&body[first_array..p]);
+    let sum = Sha256::digest(&out);
+    out.extend_from_slice(&sum);
+    out
+}
+
+#[test]
+fn a_checkpoint_from_before_node_velocities_still_resumes_an_explicit_run() {
+    let dir = std::env::temp_dir().join(format!("jb-ckpt-old-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("state.ckpt");
+    let mut straight = new_sim();
+    straight.run(40, &mut []).unwrap();
+    let mut first = new_sim();
+    first.run(15, &mut []).unwrap();
+    save(&first, &path, "cfg-old").unwrap();
+    let old = without_velocities(&std::fs::read(&path).unwrap());
+    std::fs::write(&path, old).unwrap();
+    let mut resumed = new_sim();
+    load(&mut resumed, &path, "cfg-old").unwrap();
+    resumed.run(25, &mut []).unwrap();
     assert_eq!(bits(&straight), bits(&resumed));
     std::fs::remove_dir_all(&dir).unwrap();
 }

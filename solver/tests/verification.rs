@@ -131,7 +131,7 @@ fn implicit_schemes_converge_at_their_orders_in_time() {
     assert_all_pass(&solver::verify_implicit::implicit_order(
         32,
         0.2,
-        [&[16, 32, 64], &[64, 128, 256]],
+        [&[16, 32, 64], &[16, 32, 64], &[64, 128, 256]],
         512,
     ));
 }

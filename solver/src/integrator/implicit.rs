@@ -3,9 +3,14 @@
 //!
 //! A θ-scheme for the structure's elastic force with the Lagrangian operators frozen at
 //! the midpoint predictor (Newren, Fogelson, Guy & Kirby 2007; the energy-stable
-//! "CN-like" scheme for θ = ½, backward Euler for θ = 1). From `t^n`:
+//! "CN-like" scheme for θ = ½, backward Euler for θ = 1; [`Coupling::Implicit`] is
+//! off-centred, θ = 0.55). From `t^n`:
 //!
-//! 1. `X* = X^n + Δt/2 U^n` (the explicit rule's predictor); `S = S[X*]`, `J = J[X*]`;
+//! 1. `X* = X^n + Δt/2 V^n`, `V^n = (X^n − X^{n−1})/Δt` the markers' velocity over the
+//!    step before (`R u^0` at the start); `S = S[X*]`, `J = J[X*]`. The explicit rule's
+//!    `R[X^n] u^n` would carry the end-point alternation of the stiff modes (below) into
+//!    the operators' positions: at L/32 and the advective step it made the bell's margin
+//!    speed jump from step to step 5× more than the explicit rule's;
 //! 2. the fluid steps from `u^n` with the known part of the force,
 //!    `S[(1 − θ) F(X^n) + F_ext(X*, t^{n+1/2})]`, to `u_a`;
 //! 3. `X^{n+1}` solves
@@ -23,7 +28,19 @@
 //! For θ = ½ and forces linear in `X`, `⟨S F̄, ū⟩ = ⟨F̄, J ū⟩ = −(E^{n+1} − E^n)/Δt`, so
 //! kinetic plus elastic energy changes only by viscous dissipation and the explicit
 //! convection term, at any Δt. The scheme is second order (midpoint operators, trapezoidal
-//! force); θ = 1 is first order and damps the stiff modes instead of keeping them.
+//! force); θ = 1 is first order and damps the stiff modes instead of keeping them. A
+//! stiff mode with `λΔt ≫ 1` keeps its energy under θ = ½ by flipping sign every step
+//! (amplification `(1 − λΔt/2)/(1 + λΔt/2) → −1`): the fluid velocity at the step's ends
+//! alternates, while the mean of two consecutive ends — what moves the markers — does not.
+//! Everything downstream of a step therefore reads the markers' step velocity.
+//!
+//! A mode that keeps its energy exactly is at the mercy of everything the linear analysis
+//! leaves out: the explicit convection, the operators moving with `X*` from step to step,
+//! the springs' nonlinearity. On the ch. 3 bell at L/64 and 1/4 or 1/8 of the advective
+//! step, θ = ½ ran 7 cycles as well as the explicit rule, then, as the bell swam into its
+//! own wake, a mode at the bell's wall grew (fluid speed 4 → 14 beside markers moving at
+//! 1.1, peak force 170 → 1000 in 0.35 s) until the CFL guard stopped the run. Off-centring
+//! (θ = 0.55: stiff modes shrink by 0.82 a step) ran the same steps cleanly.
 //!
 //! The preconditioner is restricted additive Schwarz on index blocks of nodes: the
 //! stiffness couples neighbours along a fibre and the mobility is largest between nearby
@@ -48,11 +65,27 @@ pub enum Coupling {
     /// structure's fastest coupled mode.
     #[default]
     Explicit,
-    /// The θ = ½ implicit scheme: second order, energy-stable at any step.
+    /// The off-centred scheme, θ = ½ + [`OFF_CENTRING`]: damps the stiff modes that θ = ½
+    /// keeps, at a first-order error `ε Δt` small beside the second-order one at the
+    /// steps used. The implicit scheme for studies.
     Implicit,
+    /// The θ = ½ (Crank–Nicolson-like) scheme: second order and energy-conserving in the
+    /// linear analysis, but its stiff modes neither decay nor settle: on the ch. 3 bell at
+    /// L/64 they grew once the bell met its wake and stopped two runs (model notes).
+    ImplicitCn,
     /// The θ = 1 (backward-Euler) implicit scheme: first order, damps stiff modes.
     ImplicitEuler,
 }
+
+/// How far above the tolerance a Newton residual that no longer falls (by half an
+/// iteration) is accepted: that is the round-off floor, not a failure to converge.
+const STALL_FACTOR: f64 = 100.0;
+
+/// `θ − ½` of [`Coupling::Implicit`]: a stiff mode's amplification per step tends to
+/// `−(1 − θ)/θ = −0.82` instead of −1. Off-centring by 0.05–0.1 is the usual choice of
+/// semi-implicit atmospheric models for the same reason; 0.05 ran the ch. 3 bell cleanly
+/// where θ = ½ diverged (docs/model-notes.md).
+pub const OFF_CENTRING: f64 = 0.05;
 
 impl Coupling {
     /// Whether this is the explicit rule.
@@ -64,7 +97,8 @@ impl Coupling {
     pub fn theta(&self) -> Option<f64> {
         match self {
             Coupling::Explicit => None,
-            Coupling::Implicit => Some(0.5),
+            Coupling::Implicit => Some(0.5 + OFF_CENTRING),
+            Coupling::ImplicitCn => Some(0.5),
             Coupling::ImplicitEuler => Some(1.0),
         }
     }
@@ -75,6 +109,7 @@ impl std::fmt::Display for Coupling {
         f.write_str(match self {
             Coupling::Explicit => "explicit",
             Coupling::Implicit => "implicit",
+            Coupling::ImplicitCn => "implicit_cn",
             Coupling::ImplicitEuler => "implicit_euler",
         })
     }
@@ -339,13 +374,18 @@ impl<const D: usize> ImplicitCoupling<D> {
         })?;
         let stiffness = Stiffness::new(&|v| forces.visit_stiffness(&x, v), nodes);
         let n = D * nodes;
-        let bn = settings.block_nodes.max(1);
+        // The stiff modes reach further along a finer fibre (in nodes): blocks grow as
+        // √nodes past 320 (measured on the ch. 3 bell: 96 nodes took 12 Krylov
+        // iterations a step at L/64 and failed to converge in 300 at L/256; 192 took 20).
+        let grow = (nodes as f64 / 320.0).sqrt().max(1.0);
+        let bn = ((settings.block_nodes as f64 * grow) as usize).max(1);
+        let overlap = (settings.block_overlap as f64 * grow) as usize;
         let mut blocks = Vec::new();
         let mut s = 0;
         while s < nodes {
             let e = (s + bn).min(nodes);
-            let start = s.saturating_sub(settings.block_overlap);
-            let end = (e + settings.block_overlap).min(nodes);
+            let start = s.saturating_sub(overlap);
+            let end = (e + overlap).min(nodes);
             let size = D * (end - start);
             blocks.push(Block {
                 start,
@@ -558,6 +598,7 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
         let tol = ic.settings.tolerance * grid.h_min();
         let mut newton = 0;
         let mut krylov = 0;
+        let mut last_worst = f64::INFINITY;
         let residual = loop {
             for q in 0..nodes {
                 for d in 0..D {
@@ -580,9 +621,13 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
                     residual: worst / grid.h_min(),
                 });
             }
-            if worst <= tol {
+            // Below `tol`, or stalled at the round-off floor of `θ²Δt M F` (its terms
+            // grow with the beams' stiffness, ∝ h⁻³: 1e-7 h at L/256) not far above it.
+            let stalled = newton > 0 && worst > 0.5 * last_worst && worst <= STALL_FACTOR * tol;
+            if worst <= tol || stalled {
                 break worst;
             }
+            last_worst = worst;
             if newton == ic.settings.max_newton {
                 return Err(Divergence::ImplicitSolveFailed {
                     iterations: newton,
@@ -662,6 +707,7 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
         forces.record_forces(&ic.force_spread);
         for q in 0..nodes {
             for d in 0..D {
+                self.vel[q][d] = (ic.xk[D * q + d] - self.x[q][d]) / dt;
                 self.x[q][d] = ic.xk[D * q + d];
             }
         }

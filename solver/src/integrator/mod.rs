@@ -16,7 +16,7 @@ use crate::guard::{Diverged, Divergence, GuardLimits};
 use crate::structure::Immersed;
 
 mod implicit;
-pub use implicit::{Coupling, ImplicitCoupling, ImplicitSettings, ImplicitStats};
+pub use implicit::{Coupling, ImplicitCoupling, ImplicitSettings, ImplicitStats, OFF_CENTRING};
 
 /// Numerical parameters of a run.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -122,7 +122,12 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
         &self.x
     }
 
-    /// Node velocities `U^n = R[X^n] u^n`.
+    /// Node velocities: `U^n = R[X^n] u^n` under the explicit rule; under an implicit
+    /// coupling the markers' velocity over the last step, `(X^n − X^{n−1}) / Δt` (`U^0`
+    /// before the first step). A θ = ½ step's end-point fluid velocity carries the stiff
+    /// modes' undamped step-to-step alternation (its trapezoidal force), which the markers,
+    /// moved by the step's mean velocity, never follow; the predictor and the observers
+    /// read this velocity so that the alternation reaches neither.
     pub fn node_velocities(&self) -> &[[f64; D]] {
         &self.vel
     }
@@ -152,20 +157,29 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
         self.fluid.kinetic_energy() + self.structure.energy(&self.x)
     }
 
-    /// Replaces time, step count, positions and the fluid state (used by checkpoints).
+    /// Replaces time, step count, positions, the fluid state and, under an implicit
+    /// coupling, the node velocities of [`Simulation::node_velocities`] (used by
+    /// checkpoints; without them the velocities are interpolated afresh).
     pub(crate) fn restore_raw(
         &mut self,
         time: f64,
         step: u64,
         x: Vec<[f64; D]>,
         fluid: crate::fluid::FluidState,
+        velocities: Option<Vec<[f64; D]>>,
     ) {
         assert_eq!(x.len(), self.x.len());
         self.time = time;
         self.step = step;
         self.x = x;
         self.fluid.restore(fluid);
-        self.refresh_node_velocity();
+        match velocities {
+            Some(v) if self.implicit.is_some() => {
+                assert_eq!(v.len(), self.vel.len());
+                self.vel = v;
+            }
+            _ => self.refresh_node_velocity(),
+        }
         self.invalidate_implicit();
     }
 
@@ -228,7 +242,9 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
             // The step did not complete: the clock stays where it was.
             return Err(at(reason, self));
         }
-        self.refresh_node_velocity();
+        if self.implicit.is_none() {
+            self.refresh_node_velocity();
+        }
         self.time += dt;
         self.step += 1;
         self.check().map_err(|reason| at(reason, self))

@@ -99,7 +99,8 @@ pub struct ProlateBell {
     /// Marker spacing in grid cells (seed: ds = h/2).
     pub ds_per_h: f64,
     /// How the fibres' force is coupled to the fluid: `explicit` (the midpoint rule, the
-    /// reference), `implicit` (θ = ½, second order) or `implicit_euler` (θ = 1). Left out
+    /// reference), `implicit` (off-centred, θ = 0.55: the one for studies), `implicit_cn`
+    /// (θ = ½, second order, stiff modes undamped) or `implicit_euler` (θ = 1). Left out
     /// of the parameters' JSON when explicit, so that explicit jobs keep their keys.
     #[serde(skip_serializing_if = "Coupling::is_explicit")]
     pub coupling: Coupling,
