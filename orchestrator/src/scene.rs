@@ -256,8 +256,12 @@ impl Scene {
                     if !d.coupling.is_explicit() {
                         // The dense Lagrangian mobility, its block preconditioner and the
                         // Krylov products grow as markers²: 32 ms/step at 319 markers,
-                        // averaged over 10 cycles of the reference job.
-                        per_step += 2.9e-7 * (d.markers as f64).powi(2);
+                        // averaged over 10 cycles of the reference job. Past that the
+                        // mobility (8·(2N)² bytes) leaves the cache and the blocks grow
+                        // as √N: measured 0.23–0.35 s/step at 637 markers (L/128) and
+                        // 2.5–3.9 s at 1275 (L/256), two jobs sharing two cores.
+                        let n = d.markers as f64;
+                        per_step += 2.9e-7 * n * n * (n / 319.0).max(1.0);
                     }
                     d.steps as f64 * per_step
                 }
