@@ -9,8 +9,8 @@
 //! 1. `X* = X^n + Δt/2 V^n`, `V^n = (X^n − X^{n−1})/Δt` the markers' velocity over the
 //!    step before (`R u^0` at the start); `S = S[X*]`, `J = J[X*]`. The explicit rule's
 //!    `R[X^n] u^n` would carry the end-point alternation of the stiff modes (below) into
-//!    the operators' positions: at L/32 and the advective step it made the bell's margin
-//!    speed jump from step to step 5× more than the explicit rule's;
+//!    the operators' positions: at L/32 and the advective step the bell's margin speed
+//!    then had a step-to-step roughness of 0.97 against the explicit rule's 0.14;
 //! 2. the fluid steps from `u^n` with the known part of the force,
 //!    `S[(1 − θ) F(X^n) + F_ext(X*, t^{n+1/2})]`, to `u_a`;
 //! 3. `X^{n+1}` solves
@@ -82,9 +82,9 @@ pub enum Coupling {
 const STALL_FACTOR: f64 = 100.0;
 
 /// `θ − ½` of [`Coupling::Implicit`]: a stiff mode's amplification per step tends to
-/// `−(1 − θ)/θ = −0.82` instead of −1. Off-centring by 0.05–0.1 is the usual choice of
-/// semi-implicit atmospheric models for the same reason; 0.05 ran the ch. 3 bell cleanly
-/// where θ = ½ diverged (docs/model-notes.md).
+/// `−(1 − θ)/θ = −0.82` instead of −1 (semi-implicit atmospheric models off-centre for
+/// the same reason); 0.05 ran the ch. 3 bell cleanly where θ = ½ diverged
+/// (docs/model-notes.md).
 pub const OFF_CENTRING: f64 = 0.05;
 
 impl Coupling {
