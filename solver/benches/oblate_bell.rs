@@ -7,7 +7,8 @@
 //!
 //! `cargo bench -p solver --bench oblate_bell` (criterion times the L/16 step; the table
 //! after it covers every size). `JELLYBATCH_BENCH_SIZES=32,48` picks the cells per
-//! length. Every figure is the fastest of 5–9 calls (the machine is shared).
+//! length and `JELLYBATCH_BENCH_DENSITY=2,1` the quadrature point densities. Every figure
+//! is the fastest of 5–9 calls (the machine is shared).
 
 mod common;
 use common::min_ms;
@@ -18,9 +19,10 @@ use solver::scenes::oblate_bell::{OblateBell, OblateBellRun};
 use solver::structure::Immersed;
 use solver::{FluidParams, FluidSolver, GuardLimits};
 
-fn bell(n: usize) -> OblateBellRun {
+fn bell(n: usize, point_density: f64) -> OblateBellRun {
     let p = OblateBell {
         cells_per_length: n,
+        point_density,
         domain: [2.5, 2.5, 5.0],
         center: [1.25, 1.25, 1.0],
         ..Default::default()
@@ -36,7 +38,7 @@ fn bell(n: usize) -> OblateBellRun {
 fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("ch4_bell_L16");
     g.sample_size(10);
-    let mut run = bell(16);
+    let mut run = bell(16, 2.0);
     g.bench_function("step", |b| b.iter(|| run.sim.step().unwrap()));
     g.finish();
 }
@@ -67,9 +69,9 @@ impl Parts {
     }
 }
 
-fn measure(n: usize) {
+fn measure(n: usize, density: f64) {
     let t0 = std::time::Instant::now();
-    let mut run = bell(n);
+    let mut run = bell(n, density);
     let setup = t0.elapsed().as_secs_f64();
     let mut one = 0.0;
     for threads in [1, 2] {
@@ -168,11 +170,12 @@ fn measure_parts(n: usize, run: &mut OblateBellRun, setup: f64, threads: usize) 
     let sum = parts.step_sum();
     let hours = steps_8 as f64 * step * 1e-3 / 3600.0;
     println!(
-        "\nh = L/{n}, grid {:?}, {threads} thread(s): {} tets, {} nodes, {} quadrature points, dt {dt:.3e}, setup {setup:.1} s",
+        "\nh = L/{n}, grid {:?}, {threads} thread(s): {} tets, {} nodes, {} quadrature points (point density {}), dt {dt:.3e}, setup {setup:.1} s",
         grid.n(),
         body.mesh.cell_count(),
         body.mesh.node_count(),
-        points.len()
+        points.len(),
+        run.params.point_density
     );
     println!("  step                 {step:9.1} ms");
     println!(
@@ -231,7 +234,13 @@ fn main() {
         .ok()
         .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect())
         .unwrap_or_else(|| vec![32]);
+    let densities: Vec<f64> = std::env::var("JELLYBATCH_BENCH_DENSITY")
+        .ok()
+        .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![2.0]);
     for n in sizes {
-        measure(n);
+        for &d in &densities {
+            measure(n, d);
+        }
     }
 }

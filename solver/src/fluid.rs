@@ -20,6 +20,7 @@
 use crate::fft::PeriodicFft;
 use crate::grid::Grid;
 use crate::momentum_rhs::{sweep, sweep_cui, Outputs, RhsCoeffs};
+use crate::planes::{for_planes, tasks_for, PlaneSlices};
 use rustfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
@@ -315,29 +316,22 @@ impl FluidSolver {
     }
 
     fn update_speed(&mut self) {
-        // Eight independent lanes let this vectorise; a NaN or infinity anywhere makes the
-        // lane sums non-finite, which is cheaper than testing every value.
-        let mut finite = true;
-        for d in 0..self.grid.dim() {
-            let mut m = [0.0f64; 8];
-            let mut s = [0.0f64; 8];
-            let chunks = self.u[d].chunks_exact(8);
-            let tail = chunks.remainder();
-            for ch in chunks {
-                for l in 0..8 {
-                    let a = ch[l].abs();
-                    m[l] = if a > m[l] { a } else { m[l] };
-                    s[l] += ch[l];
+        let u = &self.u;
+        let speed = |d: usize| max_abs_and_finite(&u[d]);
+        let s: [(f64, bool); 3] = if self.grid.dim() == 3 && tasks_for(3) > 1 {
+            let (a, (b, c)) = rayon::join(|| speed(0), || rayon::join(|| speed(1), || speed(2)));
+            [a, b, c]
+        } else {
+            std::array::from_fn(|d| {
+                if d < self.grid.dim() {
+                    speed(d)
+                } else {
+                    (0.0, true)
                 }
-            }
-            for (l, v) in tail.iter().enumerate() {
-                m[l] = m[l].max(v.abs());
-                s[l] += v;
-            }
-            self.max_speed[d] = m.iter().cloned().fold(0.0, f64::max);
-            finite &= s.iter().all(|v| v.is_finite()) && self.max_speed[d].is_finite();
-        }
-        self.finite = finite;
+            })
+        };
+        self.max_speed = s.map(|(m, _)| m);
+        self.finite = s.iter().all(|&(_, f)| f);
     }
 
     /// The explicit right-hand side of every component (see [`crate::momentum_rhs`]).
@@ -362,17 +356,29 @@ impl FluidSolver {
             inv_h: h.map(|x| 1.0 / x),
             inv_h2: h.map(|x| 1.0 / (x * x)),
         };
-        let out = Outputs {
-            force: &mut self.force,
-            prev: &mut self.conv_prev,
-            rhs: &mut self.rhs,
-        };
         let n = self.grid.n();
+        let mut arrays: [&mut [f64]; 9] = Default::default();
+        let outputs = [&mut self.force, &mut self.conv_prev, &mut self.rhs];
+        for (set, field) in outputs.into_iter().enumerate() {
+            for (d, a) in field.iter_mut().enumerate() {
+                arrays[3 * set + d] = &mut a[..];
+            }
+        }
+        let out = Outputs {
+            arrays,
+            k0: 0,
+            planes: n[2],
+        };
+        let u = &self.u;
+        let tasks = tasks_for(n[2]);
+        let plane = n[0] * n[1];
         match (self.grid.dim(), self.params.advection) {
-            (2, Advection::Cui) if c.convection => sweep_cui::<2>(n, &self.u, out, &c),
-            (2, _) => sweep::<2>(n, &self.u, out, &c),
-            (_, Advection::Cui) if c.convection => sweep_cui::<3>(n, &self.u, out, &c),
-            _ => sweep::<3>(n, &self.u, out, &c),
+            (2, Advection::Cui) if c.convection => sweep_cui::<2>(n, u, out, &c),
+            (2, _) => sweep::<2>(n, u, out, &c),
+            (_, Advection::Cui) if c.convection => {
+                for_planes(out, plane, tasks, &|o| sweep_cui::<3>(n, u, o, &c))
+            }
+            _ => for_planes(out, plane, tasks, &|o| sweep::<3>(n, u, o, &c)),
         }
     }
 
@@ -454,7 +460,8 @@ impl FluidSolver {
         self.update_speed();
     }
 
-    /// Crank–Nicolson solve and exact projection, mode by mode, one spectrum row at a time.
+    /// Crank–Nicolson solve and exact projection, mode by mode, one spectrum row at a time
+    /// (planes shared among the pool's threads: every mode is independent).
     fn solve_in_fourier_space(&mut self, dt: f64) {
         let dim = self.grid.dim();
         let [_, ny, nz] = self.grid.n();
@@ -462,44 +469,57 @@ impl FluidSolver {
         let half_nu_dt = 0.5 * self.params.mu / self.params.rho * dt;
         let p_scale = if dt > 0.0 { self.params.rho / dt } else { 0.0 };
         let [sx, sy, sz] = &self.symbols;
-        let (s0, rest) = self.spec.split_at_mut(1);
-        let (s1, s2) = rest.split_at_mut(1);
-        let (s0, s1) = (&mut s0[0], &mut s1[0]);
-        let mut s2 = s2.first_mut();
-        let mut pspec = self.pressure.as_mut().map(|(s, _)| s);
+        let mut arrays: [&mut [Complex64]; 4] = Default::default();
+        for (d, s) in self.spec.iter_mut().enumerate() {
+            arrays[d] = &mut s[..];
+        }
+        if let Some((s, _)) = self.pressure.as_mut() {
+            arrays[3] = &mut s[..];
+        }
+        let planes = PlaneSlices {
+            arrays,
+            k0: 0,
+            planes: nz,
+        };
         let (lap_x, div_x) = (&sx.lap[..nxh], &sx.div[..nxh]);
-        for k in 0..nz {
-            for j in 0..ny {
-                let base = nxh * (j + ny * k);
-                let lap_yz = sy.lap[j] + if dim == 3 { sz.lap[k] } else { 0.0 };
-                let (dy, dz) = (sy.div[j], sz.div[k]);
-                let r0 = &mut s0[base..base + nxh];
-                let r1 = &mut s1[base..base + nxh];
-                let r2 = match s2.as_mut() {
-                    Some(s) => &mut s[base..base + nxh],
-                    None => &mut [][..],
-                };
-                let rp = match pspec.as_mut() {
-                    Some(s) => &mut s[base..base + nxh],
-                    None => &mut [][..],
-                };
-                let row = ProjectRow {
-                    lap_x,
-                    div_x,
-                    lap_yz,
-                    dy,
-                    dz,
-                    half_nu_dt,
-                    p_scale,
-                };
-                match (r2.is_empty(), rp.is_empty()) {
-                    (true, true) => row.apply::<false, false>(r0, r1, r2, rp),
-                    (true, false) => row.apply::<false, true>(r0, r1, r2, rp),
-                    (false, true) => row.apply::<true, false>(r0, r1, r2, rp),
-                    (false, false) => row.apply::<true, true>(r0, r1, r2, rp),
+        let body = |p: PlaneSlices<'_, Complex64, 4>| {
+            let [s0, s1, s2, sp] = p.arrays;
+            for k in p.k0..p.k0 + p.planes {
+                for j in 0..ny {
+                    let base = nxh * (j + ny * (k - p.k0));
+                    let lap_yz = sy.lap[j] + if dim == 3 { sz.lap[k] } else { 0.0 };
+                    let (dy, dz) = (sy.div[j], sz.div[k]);
+                    let r0 = &mut s0[base..base + nxh];
+                    let r1 = &mut s1[base..base + nxh];
+                    let r2 = if s2.is_empty() {
+                        &mut [][..]
+                    } else {
+                        &mut s2[base..base + nxh]
+                    };
+                    let rp = if sp.is_empty() {
+                        &mut [][..]
+                    } else {
+                        &mut sp[base..base + nxh]
+                    };
+                    let row = ProjectRow {
+                        lap_x,
+                        div_x,
+                        lap_yz,
+                        dy,
+                        dz,
+                        half_nu_dt,
+                        p_scale,
+                    };
+                    match (r2.is_empty(), rp.is_empty()) {
+                        (true, true) => row.apply::<false, false>(r0, r1, r2, rp),
+                        (true, false) => row.apply::<false, true>(r0, r1, r2, rp),
+                        (false, true) => row.apply::<true, false>(r0, r1, r2, rp),
+                        (false, false) => row.apply::<true, true>(r0, r1, r2, rp),
+                    }
                 }
             }
-        }
+        };
+        for_planes(planes, nxh * ny, tasks_for(nz), &body);
     }
 }
 
@@ -553,6 +573,29 @@ impl ProjectRow<'_> {
             }
         }
     }
+}
+
+/// The largest |v| of `values`, and whether all are finite. Eight independent lanes let
+/// this vectorise; a NaN or infinity anywhere makes the lane sums non-finite, which is
+/// cheaper than testing every value.
+fn max_abs_and_finite(values: &[f64]) -> (f64, bool) {
+    let mut m = [0.0f64; 8];
+    let mut s = [0.0f64; 8];
+    let chunks = values.chunks_exact(8);
+    let tail = chunks.remainder();
+    for ch in chunks {
+        for l in 0..8 {
+            let a = ch[l].abs();
+            m[l] = if a > m[l] { a } else { m[l] };
+            s[l] += ch[l];
+        }
+    }
+    for (l, v) in tail.iter().enumerate() {
+        m[l] = m[l].max(v.abs());
+        s[l] += v;
+    }
+    let max = m.iter().cloned().fold(0.0, f64::max);
+    (max, s.iter().all(|v| v.is_finite()) && max.is_finite())
 }
 
 #[cfg(test)]

@@ -36,6 +36,7 @@ pub mod krylov;
 pub mod mobility;
 mod momentum_rhs;
 pub mod observe;
+mod planes;
 pub mod scenes;
 pub mod structure;
 pub mod verify;

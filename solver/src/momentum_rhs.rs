@@ -31,7 +31,10 @@
 //! formula through an accessor; interior points address their x neighbours directly and
 //! only the two seam points of each row wrap, which lets the compiler keep the inner loop
 //! tight. Dimension and component are const parameters, so the neighbour offsets are
-//! constants.
+//! constants. A sweep covers a run of z planes ([`crate::planes`]), so that several
+//! threads can share one.
+
+use crate::planes::PlaneSlices;
 
 /// Coefficients of one step.
 pub(crate) struct RhsCoeffs {
@@ -88,12 +91,9 @@ fn point<const DIM: usize, const D: usize>(
 /// third component repeats the first and the z offsets repeat the row; neither is read.
 type Rows<'a> = [[[&'a [f64]; 3]; 3]; 3];
 
-/// Per-component outputs of the sweep.
-pub(crate) struct Outputs<'a> {
-    pub force: &'a mut [Vec<f64>],
-    pub prev: &'a mut [Vec<f64>],
-    pub rhs: &'a mut [Vec<f64>],
-}
+/// The outputs of a sweep over a run of z planes: the force, `N(u^n)` and rhs arrays of
+/// the three components, in that order (a component the grid lacks is empty).
+pub(crate) type Outputs<'a> = PlaneSlices<'a, f64, 9>;
 
 /// Writes `rhs` for every component, keeps `N(u^n)` in `prev` for the next step and zeroes
 /// `force`. All components are done row by row in one pass, so each velocity row is read
@@ -101,15 +101,17 @@ pub(crate) struct Outputs<'a> {
 pub(crate) fn sweep<const DIM: usize>(
     n: [usize; 3],
     u: &[Vec<f64>],
-    mut out: Outputs<'_>,
+    out: Outputs<'_>,
     c: &RhsCoeffs,
 ) {
     let [nx, ny, nz] = n;
+    let (k0, planes) = (out.k0, out.planes);
+    let [f0, f1, f2, p0, p1, p2, r0, r1, r2] = out.arrays;
     let wrap =
         |m: usize, by: isize, len: usize| (m as isize + by).rem_euclid(len as isize) as usize;
-    for k in 0..nz {
+    for k in k0..k0 + planes {
         for j in 0..ny {
-            let base = nx * (j + ny * k);
+            let base = nx * (j + ny * (k - k0));
             let rows: Rows<'_> = std::array::from_fn(|comp| {
                 std::array::from_fn(|oy| {
                     std::array::from_fn(|oz| {
@@ -125,30 +127,29 @@ pub(crate) fn sweep<const DIM: usize>(
                 })
             });
             let range = base..base + nx;
-            let o = &mut out;
             row::<DIM, 0>(
                 &rows,
                 nx,
-                &mut o.force[0][range.clone()],
-                &mut o.prev[0][range.clone()],
-                &mut o.rhs[0][range.clone()],
+                &mut f0[range.clone()],
+                &mut p0[range.clone()],
+                &mut r0[range.clone()],
                 c,
             );
             row::<DIM, 1>(
                 &rows,
                 nx,
-                &mut o.force[1][range.clone()],
-                &mut o.prev[1][range.clone()],
-                &mut o.rhs[1][range.clone()],
+                &mut f1[range.clone()],
+                &mut p1[range.clone()],
+                &mut r1[range.clone()],
                 c,
             );
             if DIM == 3 {
                 row::<DIM, 2>(
                     &rows,
                     nx,
-                    &mut o.force[2][range.clone()],
-                    &mut o.prev[2][range.clone()],
-                    &mut o.rhs[2][range],
+                    &mut f2[range.clone()],
+                    &mut p2[range.clone()],
+                    &mut r2[range],
                     c,
                 );
             }
@@ -287,15 +288,17 @@ type Rows5<'a> = [[[&'a [f64]; 5]; 5]; 3];
 pub(crate) fn sweep_cui<const DIM: usize>(
     n: [usize; 3],
     u: &[Vec<f64>],
-    mut out: Outputs<'_>,
+    out: Outputs<'_>,
     c: &RhsCoeffs,
 ) {
     let [nx, ny, nz] = n;
+    let (k0, planes) = (out.k0, out.planes);
+    let [f0, f1, f2, p0, p1, p2, r0, r1, r2] = out.arrays;
     let wrap =
         |m: usize, by: isize, len: usize| (m as isize + by).rem_euclid(len as isize) as usize;
-    for k in 0..nz {
+    for k in k0..k0 + planes {
         for j in 0..ny {
-            let base = nx * (j + ny * k);
+            let base = nx * (j + ny * (k - k0));
             let rows: Rows5<'_> = std::array::from_fn(|comp| {
                 std::array::from_fn(|oy| {
                     std::array::from_fn(|oz| {
@@ -311,30 +314,29 @@ pub(crate) fn sweep_cui<const DIM: usize>(
                 })
             });
             let range = base..base + nx;
-            let o = &mut out;
             row_cui::<DIM, 0>(
                 &rows,
                 nx,
-                &mut o.force[0][range.clone()],
-                &mut o.prev[0][range.clone()],
-                &mut o.rhs[0][range.clone()],
+                &mut f0[range.clone()],
+                &mut p0[range.clone()],
+                &mut r0[range.clone()],
                 c,
             );
             row_cui::<DIM, 1>(
                 &rows,
                 nx,
-                &mut o.force[1][range.clone()],
-                &mut o.prev[1][range.clone()],
-                &mut o.rhs[1][range.clone()],
+                &mut f1[range.clone()],
+                &mut p1[range.clone()],
+                &mut r1[range.clone()],
                 c,
             );
             if DIM == 3 {
                 row_cui::<DIM, 2>(
                     &rows,
                     nx,
-                    &mut o.force[2][range.clone()],
-                    &mut o.prev[2][range.clone()],
-                    &mut o.rhs[2][range],
+                    &mut f2[range.clone()],
+                    &mut p2[range.clone()],
+                    &mut r2[range],
                     c,
                 );
             }
