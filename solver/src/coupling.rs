@@ -148,14 +148,23 @@ pub fn spread<const D: usize>(
         // SAFETY: D == 3, so `[f64; D]` is `[f64; 3]`.
         let points =
             unsafe { std::slice::from_raw_parts(points.as_ptr() as *const [f64; 3], points.len()) };
-        with_wide_registers(|| {
-            for (x, force) in points.iter().zip(forces) {
-                let s = MarkerStencil::new_3d(&lat, x);
-                // SAFETY: `field_pointers` checked every component's length, and the
-                // stencil's indices are reduced modulo the grid; nothing else holds `f`.
-                unsafe { spread_point_3d(grid.n(), &s, force, inv_vol, out) };
-            }
-        });
+        // SAFETY: D == 3 (the forces are `[f64; 3]` too); `field_pointers` checked every
+        // component's length, and the stencil's indices are reduced modulo the grid;
+        // nothing else holds `f`.
+        unsafe {
+            let forces =
+                std::slice::from_raw_parts(forces.as_ptr() as *const [f64; 3], forces.len());
+            spread_markers(
+                &lat,
+                grid.n(),
+                points,
+                forces,
+                None,
+                inv_vol,
+                out,
+                has_avx2(),
+            )
+        };
         return;
     }
     for (x, force) in points.iter().zip(forces) {
@@ -293,23 +302,141 @@ fn interpolate_point_3d(n: [usize; 3], s: &MarkerStencil, u: &[Vec<f64>], v: &mu
     }
 }
 
-/// Runs `body` compiled for AVX2 where the processor has it: the 4-wide stencil rows then
-/// take one register instead of two. The operations are the same IEEE ones (no fused
-/// multiply–add is formed), so the results are the same bits on either path.
+/// Whether the processor has AVX2: the marker loops then run compiled for it, and the
+/// 4-wide stencil rows take one register instead of two. The operations are the same IEEE
+/// ones (no fused multiply–add is formed), so the results are the same bits on either path.
 #[inline(always)]
-fn with_wide_registers<R>(body: impl FnOnce() -> R) -> R {
+fn has_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        #[target_feature(enable = "avx2")]
-        unsafe fn wide<R>(body: impl FnOnce() -> R) -> R {
-            body()
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Spreads the 3D markers `order` (indices into `points` and `forces`; all of them, in
+/// list order, when `None`). Inlined into [`spread_markers`] and its AVX2 twin.
+///
+/// # Safety
+/// As [`spread_point_3d`], for every marker in `order`.
+#[inline(always)]
+unsafe fn spread_markers_body(
+    lat: &Lattice,
+    n: [usize; 3],
+    points: &[[f64; 3]],
+    forces: &[[f64; 3]],
+    order: Option<&[u32]>,
+    inv_vol: f64,
+    out: [*mut f64; 3],
+) {
+    match order {
+        None => {
+            for (x, force) in points.iter().zip(forces) {
+                let s = MarkerStencil::new_3d(lat, x);
+                spread_point_3d(n, &s, force, inv_vol, out);
+            }
         }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the processor has AVX2.
-            return unsafe { wide(body) };
+        Some(order) => {
+            for &q in order {
+                let q = q as usize;
+                let s = MarkerStencil::new_3d(lat, &points[q]);
+                spread_point_3d(n, &s, &forces[q], inv_vol, out);
+            }
         }
     }
-    body()
+}
+
+/// [`spread_markers_body`] compiled for AVX2.
+///
+/// # Safety
+/// As [`spread_markers_body`], on a processor with AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn spread_markers_avx2(
+    lat: &Lattice,
+    n: [usize; 3],
+    points: &[[f64; 3]],
+    forces: &[[f64; 3]],
+    order: Option<&[u32]>,
+    inv_vol: f64,
+    out: [*mut f64; 3],
+) {
+    spread_markers_body(lat, n, points, forces, order, inv_vol, out)
+}
+
+/// Spreads the 3D markers `order` (see [`spread_markers_body`]), on AVX2 where it exists.
+///
+/// # Safety
+/// As [`spread_point_3d`], for every marker in `order`.
+#[allow(clippy::too_many_arguments)]
+unsafe fn spread_markers(
+    lat: &Lattice,
+    n: [usize; 3],
+    points: &[[f64; 3]],
+    forces: &[[f64; 3]],
+    order: Option<&[u32]>,
+    inv_vol: f64,
+    out: [*mut f64; 3],
+    wide: bool,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if wide {
+        return spread_markers_avx2(lat, n, points, forces, order, inv_vol, out);
+    }
+    let _ = wide;
+    spread_markers_body(lat, n, points, forces, order, inv_vol, out)
+}
+
+/// Interpolates `u` at the 3D markers `points` into `out`. Inlined into
+/// [`interpolate_markers`] and its AVX2 twin.
+#[inline(always)]
+fn interpolate_markers_body(
+    lat: &Lattice,
+    n: [usize; 3],
+    u: &[Vec<f64>],
+    points: &[[f64; 3]],
+    out: &mut [[f64; 3]],
+) {
+    for (x, v) in points.iter().zip(out.iter_mut()) {
+        let s = MarkerStencil::new_3d(lat, x);
+        interpolate_point_3d(n, &s, u, v);
+    }
+}
+
+/// [`interpolate_markers_body`] compiled for AVX2.
+///
+/// # Safety
+/// The processor must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn interpolate_markers_avx2(
+    lat: &Lattice,
+    n: [usize; 3],
+    u: &[Vec<f64>],
+    points: &[[f64; 3]],
+    out: &mut [[f64; 3]],
+) {
+    interpolate_markers_body(lat, n, u, points, out)
+}
+
+/// Interpolates at the 3D markers (see [`interpolate_markers_body`]), on AVX2 where it
+/// exists.
+fn interpolate_markers(
+    lat: &Lattice,
+    n: [usize; 3],
+    u: &[Vec<f64>],
+    points: &[[f64; 3]],
+    out: &mut [[f64; 3]],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        // SAFETY: the processor has AVX2.
+        return unsafe { interpolate_markers_avx2(lat, n, u, points, out) };
+    }
+    interpolate_markers_body(lat, n, u, points, out)
 }
 
 /// Markers per task of a parallel interpolation: below a few thousand the threads cost
@@ -352,12 +479,10 @@ fn interpolate_serial<const D: usize>(
         // SAFETY: D == 3, so `[f64; D]` is `[f64; 3]`.
         let points =
             unsafe { std::slice::from_raw_parts(points.as_ptr() as *const [f64; 3], points.len()) };
-        with_wide_registers(|| {
-            for (x, v) in points.iter().zip(out.iter_mut()) {
-                let s = MarkerStencil::new_3d(&lat, x);
-                interpolate_point_3d(grid.n(), &s, u, v);
-            }
-        });
+        // SAFETY: D == 3, so `[f64; D]` is `[f64; 3]`.
+        let out =
+            unsafe { std::slice::from_raw_parts_mut(out.as_mut_ptr() as *mut [f64; 3], out.len()) };
+        interpolate_markers(&lat, grid.n(), u, points, out);
         return;
     }
     for (x, v) in points.iter().zip(out.iter_mut()) {
@@ -441,14 +566,10 @@ impl Spreader {
         let slabs = (n[2] / SLAB) & !1;
         let planes = Planes(field_pointers(grid, f));
         let inv_vol = 1.0 / grid.cell_volume();
+        let wide = has_avx2();
         if slabs < 2 {
-            with_wide_registers(|| {
-                for (x, force) in points.iter().zip(forces) {
-                    let s = MarkerStencil::new_3d(&lat, x);
-                    // SAFETY: as in `spread`.
-                    unsafe { spread_point_3d(n, &s, force, inv_vol, planes.0) };
-                }
-            });
+            // SAFETY: as in `spread`.
+            unsafe { spread_markers(&lat, n, points, forces, None, inv_vol, planes.0, wide) };
             return;
         }
         let hz = grid.h()[2];
@@ -477,17 +598,14 @@ impl Spreader {
         for colour in 0..2 {
             (0..slabs / 2).into_par_iter().for_each(|j| {
                 let k = 2 * j + colour;
-                with_wide_registers(|| {
-                    for &q in &order[starts[k]..starts[k + 1]] {
-                        let q = q as usize;
-                        let s = MarkerStencil::new_3d(&lat, &points[q]);
-                        // SAFETY: the markers of slab k (planes kS … (k + 1)S − 1, the
-                        // last slab to n_z − 1) write planes kS − 2 … (k + 1)S + 1 (mod
-                        // n_z); the other slabs of this colour begin S − 3 > 0 planes
-                        // beyond, so no two tasks touch one value.
-                        unsafe { spread_point_3d(n, &s, &forces[q], inv_vol, planes.get()) };
-                    }
-                });
+                let slab = Some(&order[starts[k]..starts[k + 1]]);
+                // SAFETY: the markers of slab k (planes kS … (k + 1)S − 1, the last slab
+                // to n_z − 1) write planes kS − 2 … (k + 1)S + 1 (mod n_z); the other
+                // slabs of this colour begin S − 3 > 0 planes beyond, so no two tasks
+                // touch one value.
+                unsafe {
+                    spread_markers(&lat, n, points, forces, slab, inv_vol, planes.get(), wide)
+                };
             });
         }
     }
@@ -499,19 +617,17 @@ impl Spreader {
 #[doc(hidden)]
 pub fn stencils_only<const D: usize>(grid: &Grid, points: &[[f64; D]]) -> f64 {
     let lat = Lattice::of(grid);
-    with_wide_registers(|| {
-        points
-            .iter()
-            .map(|x| {
-                let s = if D == 3 {
-                    MarkerStencil::new_3d(&lat, &std::array::from_fn(|a| x[a]))
-                } else {
-                    MarkerStencil::new(&lat, x)
-                };
-                s.w[0][0][1] + s.w[1][D - 1][2] + s.idx[0][0][0] as f64 + s.idx[1][D - 1][3] as f64
-            })
-            .sum()
-    })
+    points
+        .iter()
+        .map(|x| {
+            let s = if D == 3 {
+                MarkerStencil::new_3d(&lat, &std::array::from_fn(|a| x[a]))
+            } else {
+                MarkerStencil::new(&lat, x)
+            };
+            s.w[0][0][1] + s.w[1][D - 1][2] + s.idx[0][0][0] as f64 + s.idx[1][D - 1][3] as f64
+        })
+        .sum()
 }
 
 /// A permutation that visits `points` cell by cell (z slowest, x fastest), for structures
