@@ -41,7 +41,7 @@ fn deformed_box<const D: usize>(seed: u64) -> (Mesh<D>, Vec<[f64; D]>) {
 /// differences.
 fn force_vs_energy<const D: usize>(law: Box<dyn Law<D>>, seed: u64) -> f64 {
     let (mesh, x) = deformed_box::<D>(seed);
-    let body = FeBody::new(mesh, vec![law]);
+    let mut body = FeBody::new(mesh, vec![law]);
     let mut f = vec![[0.0; D]; x.len()];
     body.nodal_forces(0.0, &x, &mut f);
     let scale = f.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -79,7 +79,7 @@ fn rigid<const D: usize>(law: Box<dyn Law<D>>) -> f64 {
         .iter()
         .map(|p| std::array::from_fn(|i| 0.3 + (0..D).map(|j| rot[i][j] * p[j]).sum::<f64>()))
         .collect();
-    let body = FeBody::new(mesh, vec![law]);
+    let mut body = FeBody::new(mesh, vec![law]);
     let mut f = vec![[0.0; D]; x.len()];
     body.nodal_forces(0.0, &x, &mut f);
     f.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()))
@@ -152,7 +152,7 @@ fn active_cauchy<const D: usize>() -> f64 {
     // The body pulls itself together along the fibre: Σ nodal forces is zero.
     let (mesh, x) = deformed_box::<D>(11);
     let cells = mesh.cell_count();
-    let body = FeBody::new(
+    let mut body = FeBody::new(
         mesh,
         vec![Box::new(ActiveTension::<D> {
             fibres: vec![f0; cells],

@@ -73,6 +73,14 @@ pub struct FeBody<const D: usize> {
     order_index: Vec<u32>,
     order_qp: Vec<Qp>,
     spreader: Spreader,
+    /// Each cell's contribution to the nodal forces of its nodes, computed in parallel and
+    /// summed into the nodes in cell order (the serial order, so the same bits).
+    cell_forces: Vec<[[f64; D]; 4]>,
+    /// The quadrature points that touch each node, as `(point, λ_j w)` in point order
+    /// (the order of the serial scatter, so that a parallel gather sums the same way):
+    /// node `n`'s are `gather[gather_start[n]..gather_start[n + 1]]`.
+    gather_start: Vec<u32>,
+    gather: Vec<(u32, f64)>,
 }
 
 /// How far a piece of the quadrature rule may stretch past `h / point_density` before the
@@ -130,6 +138,9 @@ impl<const D: usize> FeBody<D> {
             order_index: Vec::new(),
             order_qp: Vec::new(),
             spreader: Spreader::new(),
+            cell_forces: Vec::new(),
+            gather_start: Vec::new(),
+            gather: Vec::new(),
         }
     }
 
@@ -171,18 +182,33 @@ impl<const D: usize> FeBody<D> {
     }
 
     /// The nodal forces `f_k = −∫ P : ∇φ_k dX` at positions `x`, into `out`.
-    pub fn nodal_forces(&self, t: f64, x: &[[f64; D]], out: &mut [[f64; D]]) {
+    pub fn nodal_forces(&mut self, t: f64, x: &[[f64; D]], out: &mut [[f64; D]]) {
+        use rayon::prelude::*;
+        let mut cell_forces = std::mem::take(&mut self.cell_forces);
+        cell_forces.resize(self.mesh.cell_count(), [[0.0; D]; 4]);
+        cell_forces
+            .par_iter_mut()
+            .with_min_len(1024)
+            .enumerate()
+            .for_each(|(c, cf)| {
+                let p = self.stress(c, x, t);
+                let v = self.mesh.volume(c);
+                for (slot, g) in cf.iter_mut().zip(self.mesh.gradients(c)) {
+                    for i in 0..D {
+                        slot[i] = v * (0..D).map(|j| p[i][j] * g[j]).sum::<f64>();
+                    }
+                }
+            });
         out.iter_mut().for_each(|f| *f = [0.0; D]);
-        for c in 0..self.mesh.cell_count() {
-            let p = self.stress(c, x, t);
-            let v = self.mesh.volume(c);
-            for (&n, g) in self.mesh.cell(c).iter().zip(self.mesh.gradients(c)) {
+        for (c, cf) in cell_forces.iter().enumerate() {
+            for (&n, slot) in self.mesh.cell(c).iter().zip(cf) {
                 let node = &mut out[n as usize];
                 for i in 0..D {
-                    node[i] -= v * (0..D).map(|j| p[i][j] * g[j]).sum::<f64>();
+                    node[i] -= slot[i];
                 }
             }
         }
+        self.cell_forces = cell_forces;
     }
 
     /// Places the quadrature points at positions `x`. The rule — each cell bisected along
@@ -340,6 +366,36 @@ impl<const D: usize> FeBody<D> {
         self.order_qp
             .extend(self.order_index.iter().map(|&q| self.qp[q as usize]));
         std::mem::swap(&mut self.qp, &mut self.order_qp);
+        self.build_gather();
+    }
+
+    /// Builds the node → points table of the rule in use (see [`FeBody::gather`]).
+    fn build_gather(&mut self) {
+        let nodes = self.mesh.node_count();
+        self.gather_start.clear();
+        self.gather_start.resize(nodes + 1, 0);
+        for q in &self.qp {
+            for &n in self.mesh.cell(q.cell as usize) {
+                self.gather_start[n as usize + 1] += 1;
+            }
+        }
+        for n in 0..nodes {
+            self.gather_start[n + 1] += self.gather_start[n];
+        }
+        self.gather.clear();
+        self.gather
+            .resize(self.gather_start[nodes] as usize, (0, 0.0));
+        let mut cursor = std::mem::take(&mut self.order_index);
+        cursor.clear();
+        cursor.extend_from_slice(&self.gather_start[..nodes]);
+        for (i, q) in self.qp.iter().enumerate() {
+            for (j, &n) in self.mesh.cell(q.cell as usize).iter().enumerate() {
+                let slot = &mut cursor[n as usize];
+                self.gather[*slot as usize] = (i as u32, q.lam[j] * q.w);
+                *slot += 1;
+            }
+        }
+        self.order_index = cursor;
     }
 
     /// How many times the quadrature rule has been built.
@@ -364,18 +420,22 @@ impl<const D: usize> FeBody<D> {
 
     /// The force at each point: the interpolated nodal density times the point's weight.
     fn point_forces(&mut self, nodal: &[[f64; D]]) {
-        self.qp_v.clear();
+        use rayon::prelude::*;
+        self.qp_v.resize(self.qp.len(), [0.0; D]);
         let mesh = &self.mesh;
-        self.qp_v.extend(self.qp.iter().map(|q| {
-            let nodes = mesh.cell(q.cell as usize);
-            let mut v = [0.0; D];
-            for (j, &n) in nodes.iter().enumerate() {
-                for i in 0..D {
-                    v[i] += q.lam[j] * q.w * nodal[n as usize][i];
+        self.qp_v
+            .par_iter_mut()
+            .with_min_len(4096)
+            .zip(self.qp.par_iter())
+            .for_each(|(v, q)| {
+                let nodes = mesh.cell(q.cell as usize);
+                *v = [0.0; D];
+                for (j, &n) in nodes.iter().enumerate() {
+                    for i in 0..D {
+                        v[i] += q.lam[j] * q.w * nodal[n as usize][i];
+                    }
                 }
-            }
-            v
-        }));
+            });
     }
 
     /// Spreads the point forces `qp_v` from `qp_x`: in 3D by z slabs over the threads
@@ -526,20 +586,26 @@ impl<const D: usize> Immersed<D> for FeBody<D> {
         self.place_points(grid, x);
         self.qp_v.resize(self.qp_x.len(), [0.0; D]);
         interpolate(grid, u, &self.qp_x, &mut self.qp_v);
-        out.iter_mut().for_each(|o| *o = [0.0; D]);
-        for (q, v) in self.qp.iter().zip(&self.qp_v) {
-            let nodes = self.mesh.cell(q.cell as usize);
-            for (j, &n) in nodes.iter().enumerate() {
-                for i in 0..D {
-                    out[n as usize][i] += q.lam[j] * q.w * v[i];
+        // Each node gathers its points' contributions in point order: the sums of the
+        // serial scatter, node by node, so any number of threads gives the same bits.
+        use rayon::prelude::*;
+        let (start, gather, qp_v) = (&self.gather_start, &self.gather, &self.qp_v);
+        out.par_iter_mut()
+            .with_min_len(1024)
+            .zip(self.mass.par_iter())
+            .enumerate()
+            .for_each(|(n, (o, m))| {
+                let mut acc = [0.0; D];
+                for &(q, c) in &gather[start[n] as usize..start[n + 1] as usize] {
+                    let v = &qp_v[q as usize];
+                    for i in 0..D {
+                        acc[i] += c * v[i];
+                    }
                 }
-            }
-        }
-        for (o, m) in out.iter_mut().zip(&self.mass) {
-            for v in o.iter_mut() {
-                *v /= m;
-            }
-        }
+                for i in 0..D {
+                    o[i] = acc[i] / m;
+                }
+            });
     }
 
     fn energy(&self, x: &[[f64; D]]) -> f64 {
