@@ -123,6 +123,10 @@ enum Inner {
 /// parts (placement, spreading, interpolation, forces, check) after and before it in one
 /// `cargo bench --bench oblate_bell` run (193 against 502 ms on one core).
 const OBLATE_STRUCTURE_S: f64 = 0.146;
+/// How the bell's quadrature points grow with the point density: 322 045 points at
+/// density 2 and 1 302 613 at 3 for the ch. 4 bell at L/32 (a ratio of 4.04 = 1.5^3.44;
+/// the rule bisects tets in three dimensions).
+const OBLATE_POINTS_EXPONENT: f64 = 3.44;
 /// Seconds per grid cell per step of the bell scenes' fluid solve.
 const OBLATE_CELL_S: f64 = 3e-7;
 /// Mean step of an adaptive bell run over `dt_fraction` × the step model below:
@@ -282,7 +286,11 @@ impl Scene {
                 // the thickness while its surface is refined (209, 387 and 697 ms/step at
                 // L/18, 24, 32 in ch4-ladder before issue 20's faster coupling); the fluid
                 // ~3e-7 s per cell.
-                let per_step = OBLATE_STRUCTURE_S * (n / 32.0).powi(2) + OBLATE_CELL_S * cells_grid;
+                // The quadrature points, and with them the Lagrangian work, grow as the
+                // point density to the power OBLATE_POINTS_EXPONENT.
+                let points = (p.point_density / 2.0).powf(OBLATE_POINTS_EXPONENT);
+                let per_step =
+                    OBLATE_STRUCTURE_S * points * (n / 32.0).powi(2) + OBLATE_CELL_S * cells_grid;
                 // The stable step scales as h: 7.8e-3 at L/16 for every bell we ran.
                 let dt = if p.dt > 0.0 {
                     p.dt
