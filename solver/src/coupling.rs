@@ -154,16 +154,7 @@ pub fn spread<const D: usize>(
         unsafe {
             let forces =
                 std::slice::from_raw_parts(forces.as_ptr() as *const [f64; 3], forces.len());
-            spread_markers(
-                &lat,
-                grid.n(),
-                points,
-                forces,
-                None,
-                inv_vol,
-                out,
-                has_avx2(),
-            )
+            spread_markers(&lat, grid.n(), points, forces, None, inv_vol, out)
         };
         return;
     }
@@ -371,7 +362,6 @@ unsafe fn spread_markers_avx2(
 ///
 /// # Safety
 /// As [`spread_point_3d`], for every marker in `order`.
-#[allow(clippy::too_many_arguments)]
 unsafe fn spread_markers(
     lat: &Lattice,
     n: [usize; 3],
@@ -380,13 +370,11 @@ unsafe fn spread_markers(
     order: Option<&[u32]>,
     inv_vol: f64,
     out: [*mut f64; 3],
-    wide: bool,
 ) {
     #[cfg(target_arch = "x86_64")]
-    if wide {
+    if has_avx2() {
         return spread_markers_avx2(lat, n, points, forces, order, inv_vol, out);
     }
-    let _ = wide;
     spread_markers_body(lat, n, points, forces, order, inv_vol, out)
 }
 
@@ -566,10 +554,9 @@ impl Spreader {
         let slabs = (n[2] / SLAB) & !1;
         let planes = Planes(field_pointers(grid, f));
         let inv_vol = 1.0 / grid.cell_volume();
-        let wide = has_avx2();
         if slabs < 2 {
             // SAFETY: as in `spread`.
-            unsafe { spread_markers(&lat, n, points, forces, None, inv_vol, planes.0, wide) };
+            unsafe { spread_markers(&lat, n, points, forces, None, inv_vol, planes.0) };
             return;
         }
         let hz = grid.h()[2];
@@ -603,9 +590,7 @@ impl Spreader {
                 // to n_z − 1) write planes kS − 2 … (k + 1)S + 1 (mod n_z); the other
                 // slabs of this colour begin S − 3 > 0 planes beyond, so no two tasks
                 // touch one value.
-                unsafe {
-                    spread_markers(&lat, n, points, forces, slab, inv_vol, planes.get(), wide)
-                };
+                unsafe { spread_markers(&lat, n, points, forces, slab, inv_vol, planes.get()) };
             });
         }
     }

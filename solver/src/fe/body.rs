@@ -104,6 +104,32 @@ struct Qp {
 /// which the guard reports through the marker spacing it leaves.
 const MAX_DEPTH: u32 = 16;
 
+/// `out[q] = Σ_j coeff(q, j) · nodal[node j of q's cell]` at every point of the rule, in
+/// parallel (each point is independent): the positions of the points from the nodes'
+/// (`coeff = λ_j`), or their forces from the nodal force density (`coeff = λ_j w`).
+fn at_points<const D: usize>(
+    mesh: &Mesh<D>,
+    qp: &[Qp],
+    nodal: &[[f64; D]],
+    out: &mut Vec<[f64; D]>,
+    coeff: impl Fn(&Qp, usize) -> f64 + Sync,
+) {
+    use rayon::prelude::*;
+    out.resize(qp.len(), [0.0; D]);
+    out.par_iter_mut()
+        .with_min_len(4096)
+        .zip(qp.par_iter())
+        .for_each(|(v, q)| {
+            *v = [0.0; D];
+            for (j, &n) in mesh.cell(q.cell as usize).iter().enumerate() {
+                let c = coeff(q, j);
+                for i in 0..D {
+                    v[i] += c * nodal[n as usize][i];
+                }
+            }
+        });
+}
+
 impl<const D: usize> FeBody<D> {
     /// A body of `mesh` with the stress laws `laws` (their stresses add).
     pub fn new(mesh: Mesh<D>, laws: Vec<Box<dyn Law<D>>>) -> Self {
@@ -231,22 +257,7 @@ impl<const D: usize> FeBody<D> {
         if spacing != self.built_spacing || self.qp.is_empty() || !self.rule_holds(x, spacing) {
             self.build_rule(grid, x, spacing);
         }
-        use rayon::prelude::*;
-        self.qp_x.resize(self.qp.len(), [0.0; D]);
-        let mesh = &self.mesh;
-        self.qp_x
-            .par_iter_mut()
-            .with_min_len(4096)
-            .zip(self.qp.par_iter())
-            .for_each(|(pos, q)| {
-                let nodes = mesh.cell(q.cell as usize);
-                *pos = [0.0; D];
-                for (j, &n) in nodes.iter().enumerate() {
-                    for a in 0..D {
-                        pos[a] += q.lam[j] * x[n as usize][a];
-                    }
-                }
-            });
+        at_points(&self.mesh, &self.qp, x, &mut self.qp_x, |q, j| q.lam[j]);
     }
 
     /// Whether every piece of the current rule is still short enough at `x`: a piece is an
@@ -385,6 +396,8 @@ impl<const D: usize> FeBody<D> {
         self.gather.clear();
         self.gather
             .resize(self.gather_start[nodes] as usize, (0, 0.0));
+        // The next free slot of each node; `order_index` is done with until the next build
+        // and lends its buffer.
         let mut cursor = std::mem::take(&mut self.order_index);
         cursor.clear();
         cursor.extend_from_slice(&self.gather_start[..nodes]);
@@ -420,22 +433,9 @@ impl<const D: usize> FeBody<D> {
 
     /// The force at each point: the interpolated nodal density times the point's weight.
     fn point_forces(&mut self, nodal: &[[f64; D]]) {
-        use rayon::prelude::*;
-        self.qp_v.resize(self.qp.len(), [0.0; D]);
-        let mesh = &self.mesh;
-        self.qp_v
-            .par_iter_mut()
-            .with_min_len(4096)
-            .zip(self.qp.par_iter())
-            .for_each(|(v, q)| {
-                let nodes = mesh.cell(q.cell as usize);
-                *v = [0.0; D];
-                for (j, &n) in nodes.iter().enumerate() {
-                    for i in 0..D {
-                        v[i] += q.lam[j] * q.w * nodal[n as usize][i];
-                    }
-                }
-            });
+        at_points(&self.mesh, &self.qp, nodal, &mut self.qp_v, |q, j| {
+            q.lam[j] * q.w
+        });
     }
 
     /// Spreads the point forces `qp_v` from `qp_x`: in 3D by z slabs over the threads
