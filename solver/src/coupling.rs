@@ -15,7 +15,7 @@
 //! locally (along a fibre, or by cell, see [`cell_order`]): random order costs ~3× in 3D.
 
 use crate::delta::stencil;
-use crate::grid::Grid;
+use crate::grid::{image, Grid};
 
 /// What a stencil needs of the grid, read once per call rather than once per marker
 /// (`Grid::h` divides).
@@ -24,6 +24,8 @@ struct Lattice {
     n: [i64; 3],
     h: [f64; 3],
     inv_h: [f64; 3],
+    mirror: [bool; 3],
+    any_mirror: bool,
 }
 
 impl Lattice {
@@ -33,7 +35,32 @@ impl Lattice {
             n: n.map(|v| v as i64),
             h: grid.h(),
             inv_h: grid.h().map(|h| 1.0 / h),
+            mirror: grid.mirror(),
+            any_mirror: grid.has_mirror(),
         }
+    }
+}
+
+/// Folds the run `first, first + 1, …` of a stencil back across the mirror planes of
+/// axis `a`: each lattice point beyond a plane is replaced by its image and its weight
+/// by the weight times the image's sign (the face lattice, `lattice` 0, is the normal
+/// component's: odd, zero on a plane; the centre lattice is even). Spreading and
+/// interpolation share the folded stencil, so they stay adjoint; an even fold keeps the
+/// sum of the weights, so a tangential unit force still spreads to unit total. A run may
+/// then name one point twice, which both loops allow.
+#[inline(always)]
+fn fold(
+    lat: &Lattice,
+    a: usize,
+    lattice: usize,
+    first: i64,
+    idx: &mut [usize; 4],
+    w: &mut [f64; 4],
+) {
+    for b in 0..4 {
+        let (i, sign) = image(first + b as i64, lat.n[a] as usize, true, lattice == 0);
+        idx[b] = i;
+        w[b] *= sign;
     }
 }
 
@@ -79,6 +106,10 @@ impl MarkerStencil {
                 let na = n[a];
                 s.idx[lattice][a] = wrapped_run(m - 1, na);
                 s.w[lattice][a] = w;
+                if lat.mirror[a] {
+                    let (idx, w) = (&mut s.idx[lattice][a], &mut s.w[lattice][a]);
+                    fold(lat, a, lattice, m - 1, idx, w);
+                }
             }
         }
         s
@@ -118,6 +149,15 @@ impl MarkerStencil {
             s.idx[lattice][a] = wrapped_run(m[l] as i64 - 1, lat.n[a]);
             for b in 0..4 {
                 s.w[lattice][a][b] = w[b][l];
+            }
+        }
+        if lat.any_mirror {
+            for l in 0..6 {
+                let (lattice, a) = (l / 3, l % 3);
+                if lat.mirror[a] {
+                    let (idx, w) = (&mut s.idx[lattice][a], &mut s.w[lattice][a]);
+                    fold(lat, a, lattice, m[l] as i64 - 1, idx, w);
+                }
             }
         }
         s

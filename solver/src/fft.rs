@@ -138,6 +138,11 @@ impl PeriodicFft {
         self.nxh * self.n[1] * self.n[2]
     }
 
+    /// The spectrum's shape, x fastest: `[Nx/2 + 1, Ny, Nz]`.
+    pub fn shape(&self) -> [usize; 3] {
+        [self.nxh, self.n[1], self.n[2]]
+    }
+
     /// Entries along x of the half spectrum, `Nx/2 + 1`.
     pub fn nxh(&self) -> usize {
         self.nxh
@@ -293,10 +298,11 @@ impl PeriodicFft {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn pseudo_random(n: usize, seed: u64) -> Vec<f64> {
+    /// Reproducible values in [−½, ½).
+    pub(crate) fn pseudo_random(n: usize, seed: u64) -> Vec<f64> {
         let mut s = seed;
         (0..n)
             .map(|_| {

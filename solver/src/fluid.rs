@@ -19,6 +19,7 @@
 
 use crate::fft::PeriodicFft;
 use crate::grid::Grid;
+use crate::mirror_fft::MirrorFft;
 use crate::momentum_rhs::{sweep, sweep_cui, Outputs, RhsCoeffs};
 use crate::planes::{for_planes, tasks_for, PlaneSlices};
 use rustfft::num_complex::Complex64;
@@ -118,6 +119,17 @@ struct AxisSymbols {
 }
 
 impl AxisSymbols {
+    /// A mirror axis of `n` cells: sine and cosine modes `m < n` (see
+    /// [`crate::mirror_fft`]), with the real symbol `d_m = 2 sin(π m / 2n) / h` of the
+    /// face → centre difference and `−d_m²` of the second difference.
+    fn mirror(n: usize, h: f64) -> Self {
+        let d = |m: usize| 2.0 * (std::f64::consts::PI * m as f64 / (2 * n) as f64).sin() / h;
+        AxisSymbols {
+            lap: (0..n).map(|m| -d(m) * d(m)).collect(),
+            div: (0..n).map(|m| Complex64::new(d(m), 0.0)).collect(),
+        }
+    }
+
     fn new(n: usize, h: f64, count: usize) -> Self {
         let theta = |m: usize| 2.0 * std::f64::consts::PI * m as f64 / n as f64;
         AxisSymbols {
@@ -131,11 +143,50 @@ impl AxisSymbols {
     }
 }
 
+/// The transforms that diagonalise the operators: Fourier on a periodic box, Fourier and
+/// cosine/sine series on a box with mirror axes.
+enum Transform {
+    Periodic(PeriodicFft),
+    Mirror(MirrorFft),
+}
+
+impl Transform {
+    /// The spectrum's shape, x fastest.
+    fn shape(&self) -> [usize; 3] {
+        match self {
+            Transform::Periodic(f) => f.shape(),
+            Transform::Mirror(f) => f.shape(),
+        }
+    }
+
+    fn zeros_spectrum(&self) -> Vec<Complex64> {
+        match self {
+            Transform::Periodic(f) => f.zeros_spectrum(),
+            Transform::Mirror(f) => f.zeros_spectrum(),
+        }
+    }
+
+    /// Forward transform of component `comp` of a face field (`None`: a cell field).
+    fn forward(&mut self, real: &mut [f64], spec: &mut [Complex64], comp: Option<usize>) {
+        match self {
+            Transform::Periodic(f) => f.forward(real, spec),
+            Transform::Mirror(f) => f.forward(real, spec, comp),
+        }
+    }
+
+    fn inverse(&mut self, spec: &mut [Complex64], real: &mut [f64], comp: Option<usize>) {
+        match self {
+            Transform::Periodic(f) => f.inverse(spec, real),
+            Transform::Mirror(f) => f.inverse(spec, real, comp),
+        }
+    }
+}
+
 /// The Navier–Stokes integrator with its state and preallocated work space.
 pub struct FluidSolver {
     grid: Grid,
     params: FluidParams,
-    fft: PeriodicFft,
+    fft: Transform,
     symbols: [AxisSymbols; 3],
     u: Vec<Vec<f64>>,
     force: Vec<Vec<f64>>,
@@ -154,11 +205,22 @@ pub struct FluidSolver {
 impl FluidSolver {
     /// A fluid at rest on `grid`.
     pub fn new(grid: &Grid, params: FluidParams) -> Self {
-        let fft = PeriodicFft::new(grid);
+        let fft = if grid.has_mirror() {
+            Transform::Mirror(MirrorFft::new(grid))
+        } else {
+            Transform::Periodic(PeriodicFft::new(grid))
+        };
         let n = grid.n();
         let h = grid.h();
-        let counts = [fft.nxh(), n[1], n[2]];
-        let symbols = [0, 1, 2].map(|a| AxisSymbols::new(n[a], h[a], counts[a]));
+        let counts = fft.shape();
+        let mirror = grid.mirror();
+        let symbols = [0, 1, 2].map(|a| {
+            if mirror[a] {
+                AxisSymbols::mirror(n[a], h[a])
+            } else {
+                AxisSymbols::new(n[a], h[a], counts[a])
+            }
+        });
         let spec = (0..grid.dim()).map(|_| fft.zeros_spectrum()).collect();
         FluidSolver {
             grid: grid.clone(),
@@ -301,14 +363,15 @@ impl FluidSolver {
     pub fn step(&mut self, dt: f64) {
         self.explicit_rhs(dt);
         for d in 0..self.grid.dim() {
-            self.fft.forward(&mut self.rhs[d], &mut self.spec[d]);
+            self.fft
+                .forward(&mut self.rhs[d], &mut self.spec[d], Some(d));
         }
         self.solve_in_fourier_space(dt);
         for d in 0..self.grid.dim() {
-            self.fft.inverse(&mut self.spec[d], &mut self.u[d]);
+            self.fft.inverse(&mut self.spec[d], &mut self.u[d], Some(d));
         }
         if let Some((pspec, p)) = self.pressure.as_mut() {
-            self.fft.inverse(pspec, p);
+            self.fft.inverse(pspec, p, None);
         }
         self.have_prev = self.params.convection;
         self.dt_prev = dt;
@@ -355,6 +418,7 @@ impl FluidSolver {
             convection: self.params.convection,
             inv_h: h.map(|x| 1.0 / x),
             inv_h2: h.map(|x| 1.0 / (x * x)),
+            mirror: self.grid.mirror(),
         };
         let n = self.grid.n();
         let mut arrays: [&mut [f64]; 9] = Default::default();
@@ -387,13 +451,14 @@ impl FluidSolver {
     pub fn project(&mut self, field: &mut [Vec<f64>]) {
         for (d, c) in field.iter_mut().enumerate() {
             self.rhs[d].copy_from_slice(c);
-            self.fft.forward(&mut self.rhs[d], &mut self.spec[d]);
+            self.fft
+                .forward(&mut self.rhs[d], &mut self.spec[d], Some(d));
         }
         let saved = self.pressure.take();
         self.solve_in_fourier_space(0.0);
         self.pressure = saved;
         for (d, c) in field.iter_mut().enumerate() {
-            self.fft.inverse(&mut self.spec[d], c);
+            self.fft.inverse(&mut self.spec[d], c, Some(d));
         }
     }
 
@@ -407,13 +472,14 @@ impl FluidSolver {
             for (r, v) in self.rhs[d].iter_mut().zip(c.iter()) {
                 *r = scale * v;
             }
-            self.fft.forward(&mut self.rhs[d], &mut self.spec[d]);
+            self.fft
+                .forward(&mut self.rhs[d], &mut self.spec[d], Some(d));
         }
         let saved = self.pressure.take();
         self.solve_in_fourier_space(dt);
         self.pressure = saved;
         for (d, c) in field.iter_mut().enumerate() {
-            self.fft.inverse(&mut self.spec[d], c);
+            self.fft.inverse(&mut self.spec[d], c, Some(d));
         }
     }
 
@@ -428,7 +494,8 @@ impl FluidSolver {
                 *r = scale * *f;
                 *f = 0.0;
             }
-            self.fft.forward(&mut self.rhs[d], &mut self.spec[d]);
+            self.fft
+                .forward(&mut self.rhs[d], &mut self.spec[d], Some(d));
         }
         // The pressure spectrum of the correction goes to a buffer of its own.
         let main = self.pressure.take();
@@ -438,14 +505,15 @@ impl FluidSolver {
         }
         self.solve_in_fourier_space(dt);
         for d in 0..self.grid.dim() {
-            self.fft.inverse(&mut self.spec[d], &mut self.rhs[d]);
+            self.fft
+                .inverse(&mut self.spec[d], &mut self.rhs[d], Some(d));
             for (u, r) in self.u[d].iter_mut().zip(&self.rhs[d]) {
                 *u += r;
             }
         }
         if with_pressure {
             if let Some((ispec, inc)) = self.pressure.as_mut() {
-                self.fft.inverse(ispec, inc);
+                self.fft.inverse(ispec, inc, None);
             }
             self.pressure_increment = self.pressure.take();
         }
@@ -464,8 +532,7 @@ impl FluidSolver {
     /// (planes shared among the pool's threads: every mode is independent).
     fn solve_in_fourier_space(&mut self, dt: f64) {
         let dim = self.grid.dim();
-        let [_, ny, nz] = self.grid.n();
-        let nxh = self.fft.nxh();
+        let [nxh, ny, nz] = self.fft.shape();
         let half_nu_dt = 0.5 * self.params.mu / self.params.rho * dt;
         let p_scale = if dt > 0.0 { self.params.rho / dt } else { 0.0 };
         let [sx, sy, sz] = &self.symbols;

@@ -1,4 +1,5 @@
-//! The periodic staggered (MAC) grid in two or three dimensions.
+//! The periodic staggered (MAC) grid in two or three dimensions, optionally bounded by
+//! mirror planes along the axes other than the last ([`Grid::with_mirrors`]).
 //!
 //! Cell `(i, j, k)` is the box `[i hx, (i+1) hx) × [j hy, (j+1) hy) × [k hz, (k+1) hz)`.
 //! Pressure lives at cell centres. Velocity component `d` lives on the faces normal
@@ -14,6 +15,15 @@ pub struct Grid {
     dim: usize,
     n: [usize; 3],
     len: [f64; 3],
+    /// Axes bounded by mirror (symmetry) planes at `0` and `L` instead of periodic: see
+    /// [`Grid::with_mirrors`]. Left out of serialised grids when none is set, so a
+    /// periodic grid serialises as it always has.
+    #[serde(default, skip_serializing_if = "no_mirror")]
+    mirror: [bool; 3],
+}
+
+fn no_mirror(m: &[bool; 3]) -> bool {
+    !m.iter().any(|&b| b)
 }
 
 /// Errors in a grid description.
@@ -26,6 +36,9 @@ pub enum GridError {
     Cells(usize),
     /// Lengths must be positive and finite.
     Length(f64),
+    /// A mirror axis must be one of the first `dim − 1`: the last axis (the one the
+    /// bodies swim along) stays periodic, which the transforms need.
+    MirrorAxis(usize),
 }
 
 impl std::fmt::Display for GridError {
@@ -36,6 +49,10 @@ impl std::fmt::Display for GridError {
                 write!(f, "cell counts must be even and at least 4, got {n}")
             }
             GridError::Length(l) => write!(f, "box lengths must be positive and finite, got {l}"),
+            GridError::MirrorAxis(a) => write!(
+                f,
+                "axis {a} cannot be a mirror axis: only axes before the last (the swimming axis) can"
+            ),
         }
     }
 }
@@ -75,7 +92,35 @@ impl Grid {
             dim,
             n: nn,
             len: ll,
+            mirror: [false; 3],
         })
+    }
+
+    /// The same cells with mirror (symmetry) planes bounding the axes set in `axes`, at
+    /// coordinate `0` and `L` of each: a field is continued across them by reflection,
+    /// the velocity component normal to the plane odd (zero on it), the others and the
+    /// pressure even. Such a box is one half (or quarter) of a periodic box of twice the
+    /// length along each mirror axis, for flows with that symmetry.
+    pub fn with_mirrors(mut self, axes: [bool; 3]) -> Result<Self, GridError> {
+        for (a, &m) in axes.iter().enumerate() {
+            if m && a + 1 >= self.dim {
+                return Err(GridError::MirrorAxis(a));
+            }
+        }
+        self.mirror = axes;
+        Ok(self)
+    }
+
+    /// Which axes are bounded by mirror planes (see [`Grid::with_mirrors`]).
+    #[inline]
+    pub fn mirror(&self) -> [bool; 3] {
+        self.mirror
+    }
+
+    /// Whether any axis is a mirror axis.
+    #[inline]
+    pub fn has_mirror(&self) -> bool {
+        !no_mirror(&self.mirror)
     }
 
     /// Number of spatial dimensions (2 or 3).
@@ -168,6 +213,35 @@ impl Grid {
     }
 }
 
+/// The stored value standing for lattice point `m` along an axis of `n` cells: its index
+/// and the sign it carries. A periodic axis wraps (sign 1). A mirror axis reflects about
+/// the planes at `0` and `n` (the extended field has period `2n`): the face lattice of the
+/// component normal to the planes (`odd`) changes sign, and on a plane itself it is zero
+/// (sign 0); a centre lattice (`!odd`) is even about both planes.
+#[inline(always)]
+pub(crate) fn image(m: i64, n: usize, mirror: bool, odd: bool) -> (usize, f64) {
+    let n = n as i64;
+    if !mirror {
+        return (m.rem_euclid(n) as usize, 1.0);
+    }
+    let r = m.rem_euclid(2 * n);
+    if r < n {
+        if odd && r == 0 {
+            (0, 0.0)
+        } else {
+            (r as usize, 1.0)
+        }
+    } else if odd {
+        if r == n {
+            (0, 0.0)
+        } else {
+            ((2 * n - r) as usize, -1.0)
+        }
+    } else {
+        ((2 * n - 1 - r) as usize, 1.0)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -188,5 +262,31 @@ mod tests {
         assert_eq!(g.position(None, 1, 2, 0), [0.75, 0.3125, 0.0]);
         assert_eq!(g.cells(), 32);
         assert!((g.cell_volume() - 0.0625).abs() < 1e-15);
+    }
+
+    #[test]
+    fn mirror_images_reflect_with_parity() {
+        // Centres of 4 cells: ... 1 0 | 0 1 2 3 | 3 2 ...
+        let even: Vec<(usize, f64)> = (-2..6).map(|m| image(m, 4, true, false)).collect();
+        let want = [1, 0, 0, 1, 2, 3, 3, 2].map(|i| (i, 1.0));
+        assert_eq!(even, want);
+        // Faces: u(-m) = -u(m), zero on the planes at 0 and 4.
+        let odd: Vec<(usize, f64)> = (-2..7).map(|m| image(m, 4, true, true)).collect();
+        let want = [
+            (2, -1.0),
+            (1, -1.0),
+            (0, 0.0),
+            (1, 1.0),
+            (2, 1.0),
+            (3, 1.0),
+            (0, 0.0),
+            (3, -1.0),
+            (2, -1.0),
+        ];
+        assert_eq!(odd, want);
+        assert_eq!(image(-1, 4, false, true), (3, 1.0));
+        let g = Grid::new_3d([4, 4, 4], [1.0; 3]).unwrap();
+        assert!(g.clone().with_mirrors([true, true, false]).is_ok());
+        assert!(g.with_mirrors([false, false, true]).is_err());
     }
 }

@@ -33,6 +33,7 @@ pub mod grid;
 pub mod guard;
 pub mod integrator;
 pub mod krylov;
+pub mod mirror_fft;
 pub mod mobility;
 mod momentum_rhs;
 pub mod observe;
@@ -42,6 +43,7 @@ pub mod structure;
 pub mod verify;
 pub mod verify_fe;
 pub mod verify_implicit;
+pub mod verify_mirror;
 pub mod verify_shear;
 pub mod vorticity;
 

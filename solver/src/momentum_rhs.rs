@@ -34,6 +34,7 @@
 //! constants. A sweep covers a run of z planes ([`crate::planes`]), so that several
 //! threads can share one.
 
+use crate::grid::image;
 use crate::planes::PlaneSlices;
 
 /// Coefficients of one step.
@@ -46,6 +47,9 @@ pub(crate) struct RhsCoeffs {
     pub convection: bool,
     pub inv_h: [f64; 3],
     pub inv_h2: [f64; 3],
+    /// Mirror axes ([`crate::grid::Grid::with_mirrors`]): neighbours beyond a plane are
+    /// reflections, the normal component's with a sign.
+    pub mirror: [bool; 3],
 }
 
 /// Laplacian and convection term at one point, through `g(component, ox, oy, oz)`.
@@ -91,6 +95,41 @@ fn point<const DIM: usize, const D: usize>(
 /// third component repeats the first and the z offsets repeat the row; neither is read.
 type Rows<'a> = [[[&'a [f64]; 3]; 3]; 3];
 
+/// The sign each neighbour row carries (−1 or 0 for the normal component's reflection
+/// beyond a mirror plane, else 1), indexed as the rows.
+type Signs<const W: usize> = [[[f64; W]; W]; 3];
+
+/// The rows within `W / 2` of row `(j, k)` of every component, and their signs: periodic
+/// wraps along y and z, reflections across a mirror plane along y.
+#[inline(always)]
+fn neighbour_rows<const DIM: usize, const W: usize>(
+    n: [usize; 3],
+    u: &[Vec<f64>],
+    j: usize,
+    k: usize,
+    mirror: [bool; 3],
+) -> ([[[&[f64]; W]; W]; 3], Signs<W>) {
+    let [nx, ny, nz] = n;
+    let reach = (W / 2) as i64;
+    let mut signs = [[[1.0; W]; W]; 3];
+    let rows = std::array::from_fn(|comp| {
+        std::array::from_fn(|oy| {
+            std::array::from_fn(|oz| {
+                let (jj, sy) = image(j as i64 + oy as i64 - reach, ny, mirror[1], comp == 1);
+                let kk = if DIM == 3 {
+                    image(k as i64 + oz as i64 - reach, nz, false, false).0
+                } else {
+                    k
+                };
+                signs[comp][oy][oz] = sy;
+                let b = nx * (jj + ny * kk);
+                &u[if comp < DIM { comp } else { 0 }][b..b + nx]
+            })
+        })
+    });
+    (rows, signs)
+}
+
 /// The outputs of a sweep over a run of z planes: the force, `N(u^n)` and rhs arrays of
 /// the three components, in that order (a component the grid lacks is empty).
 pub(crate) type Outputs<'a> = PlaneSlices<'a, f64, 9>;
@@ -104,31 +143,17 @@ pub(crate) fn sweep<const DIM: usize>(
     out: Outputs<'_>,
     c: &RhsCoeffs,
 ) {
-    let [nx, ny, nz] = n;
+    let [nx, ny, _] = n;
     let (k0, planes) = (out.k0, out.planes);
     let [f0, f1, f2, p0, p1, p2, r0, r1, r2] = out.arrays;
-    let wrap =
-        |m: usize, by: isize, len: usize| (m as isize + by).rem_euclid(len as isize) as usize;
     for k in k0..k0 + planes {
         for j in 0..ny {
             let base = nx * (j + ny * (k - k0));
-            let rows: Rows<'_> = std::array::from_fn(|comp| {
-                std::array::from_fn(|oy| {
-                    std::array::from_fn(|oz| {
-                        let jj = wrap(j, oy as isize - 1, ny);
-                        let kk = if DIM == 3 {
-                            wrap(k, oz as isize - 1, nz)
-                        } else {
-                            k
-                        };
-                        let b = nx * (jj + ny * kk);
-                        &u[if comp < DIM { comp } else { 0 }][b..b + nx]
-                    })
-                })
-            });
+            let (rows, signs) = neighbour_rows::<DIM, 3>(n, u, j, k, c.mirror);
             let range = base..base + nx;
             row::<DIM, 0>(
                 &rows,
+                &signs,
                 nx,
                 &mut f0[range.clone()],
                 &mut p0[range.clone()],
@@ -137,6 +162,7 @@ pub(crate) fn sweep<const DIM: usize>(
             );
             row::<DIM, 1>(
                 &rows,
+                &signs,
                 nx,
                 &mut f1[range.clone()],
                 &mut p1[range.clone()],
@@ -146,6 +172,7 @@ pub(crate) fn sweep<const DIM: usize>(
             if DIM == 3 {
                 row::<DIM, 2>(
                     &rows,
+                    &signs,
                     nx,
                     &mut f2[range.clone()],
                     &mut p2[range.clone()],
@@ -161,6 +188,7 @@ pub(crate) fn sweep<const DIM: usize>(
 #[inline(always)]
 fn row<const DIM: usize, const D: usize>(
     rows: &Rows<'_>,
+    signs: &Signs<3>,
     nx: usize,
     f: &mut [f64],
     p: &mut [f64],
@@ -176,12 +204,26 @@ fn row<const DIM: usize, const D: usize>(
     for i in [0, nx - 1] {
         let v = point::<DIM, D>(
             |comp, ox, oy, oz| {
-                let x = (i as isize + ox).rem_euclid(nx as isize) as usize;
-                rows[comp][(oy + 1) as usize][(oz + 1) as usize][x]
+                let (x, sx) = image(i as i64 + ox as i64, nx, c.mirror[0], comp == 0);
+                let (oy, oz) = ((oy + 1) as usize, (oz + 1) as usize);
+                sx * signs[comp][oy][oz] * rows[comp][oy][oz][x]
             },
             c,
         );
         finish(i, v);
+    }
+    if is_reflected(signs) {
+        for i in 1..nx - 1 {
+            let v = point::<DIM, D>(
+                |comp, ox, oy, oz| {
+                    let (oy, oz) = ((oy + 1) as usize, (oz + 1) as usize);
+                    signs[comp][oy][oz] * rows[comp][oy][oz][(i as isize + ox) as usize]
+                },
+                c,
+            );
+            finish(i, v);
+        }
+        return;
     }
     for i in 1..nx - 1 {
         let v = point::<DIM, D>(
@@ -192,6 +234,12 @@ fn row<const DIM: usize, const D: usize>(
         );
         finish(i, v);
     }
+}
+
+/// Whether any neighbour row is a signed reflection (only rows next to a mirror plane).
+#[inline(always)]
+fn is_reflected<const W: usize>(signs: &Signs<W>) -> bool {
+    signs.iter().flatten().flatten().any(|&s| s != 1.0)
 }
 
 /// CUI (cubic upwind interpolation) value at a face, from the upwind point `u`, the point
@@ -291,31 +339,17 @@ pub(crate) fn sweep_cui<const DIM: usize>(
     out: Outputs<'_>,
     c: &RhsCoeffs,
 ) {
-    let [nx, ny, nz] = n;
+    let [nx, ny, _] = n;
     let (k0, planes) = (out.k0, out.planes);
     let [f0, f1, f2, p0, p1, p2, r0, r1, r2] = out.arrays;
-    let wrap =
-        |m: usize, by: isize, len: usize| (m as isize + by).rem_euclid(len as isize) as usize;
     for k in k0..k0 + planes {
         for j in 0..ny {
             let base = nx * (j + ny * (k - k0));
-            let rows: Rows5<'_> = std::array::from_fn(|comp| {
-                std::array::from_fn(|oy| {
-                    std::array::from_fn(|oz| {
-                        let jj = wrap(j, oy as isize - 2, ny);
-                        let kk = if DIM == 3 {
-                            wrap(k, oz as isize - 2, nz)
-                        } else {
-                            k
-                        };
-                        let b = nx * (jj + ny * kk);
-                        &u[if comp < DIM { comp } else { 0 }][b..b + nx]
-                    })
-                })
-            });
+            let (rows, signs) = neighbour_rows::<DIM, 5>(n, u, j, k, c.mirror);
             let range = base..base + nx;
             row_cui::<DIM, 0>(
                 &rows,
+                &signs,
                 nx,
                 &mut f0[range.clone()],
                 &mut p0[range.clone()],
@@ -324,6 +358,7 @@ pub(crate) fn sweep_cui<const DIM: usize>(
             );
             row_cui::<DIM, 1>(
                 &rows,
+                &signs,
                 nx,
                 &mut f1[range.clone()],
                 &mut p1[range.clone()],
@@ -333,6 +368,7 @@ pub(crate) fn sweep_cui<const DIM: usize>(
             if DIM == 3 {
                 row_cui::<DIM, 2>(
                     &rows,
+                    &signs,
                     nx,
                     &mut f2[range.clone()],
                     &mut p2[range.clone()],
@@ -348,6 +384,7 @@ pub(crate) fn sweep_cui<const DIM: usize>(
 #[inline(always)]
 fn row_cui<const DIM: usize, const D: usize>(
     rows: &Rows5<'_>,
+    signs: &Signs<5>,
     nx: usize,
     f: &mut [f64],
     p: &mut [f64],
@@ -366,12 +403,26 @@ fn row_cui<const DIM: usize, const D: usize>(
     for i in (0..lo).chain(hi..nx) {
         let v = point_cui::<DIM, D>(
             |comp, ox, oy, oz| {
-                let x = (i as isize + ox).rem_euclid(nx as isize) as usize;
-                rows[comp][(oy + 2) as usize][(oz + 2) as usize][x]
+                let (x, sx) = image(i as i64 + ox as i64, nx, c.mirror[0], comp == 0);
+                let (oy, oz) = ((oy + 2) as usize, (oz + 2) as usize);
+                sx * signs[comp][oy][oz] * rows[comp][oy][oz][x]
             },
             c,
         );
         finish(i, v);
+    }
+    if is_reflected(signs) {
+        for i in lo..hi {
+            let v = point_cui::<DIM, D>(
+                |comp, ox, oy, oz| {
+                    let (oy, oz) = ((oy + 2) as usize, (oz + 2) as usize);
+                    signs[comp][oy][oz] * rows[comp][oy][oz][(i as isize + ox) as usize]
+                },
+                c,
+            );
+            finish(i, v);
+        }
+        return;
     }
     for i in lo..hi {
         let v = point_cui::<DIM, D>(

@@ -120,6 +120,10 @@ pub const CASES: &[(&str, &str)] = &[
         "Minion-Brown thin doubly periodic shear layer (rho = 80, delta = 0.05, Re = 10 000) to t = 1, N = 64, 128: centred convection's grid-scale noise (15-115x CUI's); both schemes make the spurious braid vortex",
     ),
     (
+        "mirror",
+        "mirror-symmetric boxes: fluid in half and quarter boxes = the full periodic box restricted (random field and force, centred and CUI, 20 steps, 1e-12); folded spreading and interpolation = the full box with images (1e-14); Taylor-Green with mirror axes keeps its order",
+    ),
+    (
         "ellipse",
         "IBAMR's fibre ellipse (K = 1, mu = 0.01): n = 2 period, decay rate, area conservation",
     ),
@@ -179,6 +183,7 @@ pub fn run(name: &str) -> Result<CaseReport, String> {
             c
         }
         "shear-layer" => crate::verify_shear::shear_layer(&[64, 128]),
+        "mirror" => crate::verify_mirror::mirror_checks(),
         "ellipse" => ellipse(&EllipseCase::default()).checks,
         "membrane-pressure" => membrane_pressure(64),
         "adjoint" => adjoint(),
@@ -770,7 +775,8 @@ pub(crate) fn pressure_plateaus(grid: &Grid, p: &[f64], inside: f64, outside: f6
     (sin / nin as f64, sout / nout as f64)
 }
 
-fn lcg(seed: u64) -> impl FnMut() -> f64 {
+/// Reproducible values in [0, 1).
+pub(crate) fn lcg(seed: u64) -> impl FnMut() -> f64 {
     let mut s = seed
         .wrapping_mul(6364136223846793005)
         .wrapping_add(1442695040888963407);
