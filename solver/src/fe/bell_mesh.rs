@@ -34,6 +34,14 @@ pub struct BellShape {
     /// Element layers through the thickness (at least one through the thin margin); 0
     /// picks [`BellShape::auto_layers`].
     pub layers: usize,
+    /// Mesh one quadrant (x ≥ 0, y ≥ 0) and reflect it into the other three, so that the
+    /// mesh is exactly symmetric about the planes x = 0 and y = 0 (the azimuths are
+    /// rounded up to a multiple of 4). The default (false) splits every block cell the
+    /// same way round, which no reflection maps onto itself. A bell in a mirror box uses
+    /// this mesh's quadrant or half ([`BellMesh::reduce`]); a full box with it is that
+    /// run's exact reference. Left out of the JSON form while false.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub mirrored: bool,
 }
 
 impl Default for BellShape {
@@ -47,6 +55,7 @@ impl Default for BellShape {
             d: 0.1,
             edge_per_h: 1.0,
             layers: 0,
+            mirrored: false,
         }
     }
 }
@@ -62,6 +71,20 @@ pub struct BellMesh {
     pub rings: usize,
     /// Nodes per ring.
     pub azimuths: usize,
+}
+
+/// One quadrant or half of a mirrored [`BellMesh`] (see [`BellMesh::reduce`]).
+pub struct ReducedBell {
+    /// The tetrahedra of the part.
+    pub mesh: Mesh<3>,
+    /// Their nodes' reference positions.
+    pub nodes: Vec<[f64; 3]>,
+    /// For every node of the whole mesh, the node of the part it is an image of and the
+    /// signs of the image's x and y relative to it.
+    pub images: Vec<(u32, [f64; 2])>,
+    /// Per node of the part, which of x and y it lies on the plane of (bit 0: x = 0,
+    /// bit 1: y = 0), for the mirror axes of the part only.
+    pub on_plane: Vec<u8>,
 }
 
 impl BellShape {
@@ -111,6 +134,28 @@ impl BellShape {
         [r * phi.cos(), r * phi.sin(), b * psi.cos()]
     }
 
+    /// [`BellShape::point`] at azimuth `j` of `n_phi` (a multiple of 4), computed in the
+    /// first quadrant and reflected exactly, with the coordinates on the planes x = 0
+    /// and y = 0 exactly zero.
+    fn mirrored_point(&self, psi: f64, j: usize, n_phi: usize, t: f64) -> [f64; 3] {
+        let quarter = n_phi / 4;
+        let (jq, sx, sy) = match j / quarter {
+            0 => (j, 1.0, 1.0),
+            1 => (2 * quarter - j, -1.0, 1.0),
+            2 => (j - 2 * quarter, -1.0, -1.0),
+            _ => (n_phi - j, 1.0, -1.0),
+        };
+        let phi = 2.0 * PI * jq as f64 / n_phi as f64;
+        let mut p = self.point(psi, phi, t);
+        if jq == 0 {
+            p[1] = 0.0;
+        }
+        if jq == quarter {
+            p[0] = 0.0;
+        }
+        [sx * p[0] + 0.0, sy * p[1] + 0.0, p[2]]
+    }
+
     /// The exact volume of the shell: the hemiellipsoid difference plus the margin ring.
     pub fn exact_volume(&self) -> f64 {
         let cap =
@@ -154,7 +199,10 @@ impl BellShape {
                 psi_end * (k as f64 - 1.0 + f) / samples as f64
             })
             .collect();
-        let n_phi = ((2.0 * PI * self.a_ex / edge).ceil() as usize).max(8);
+        let mut n_phi = ((2.0 * PI * self.a_ex / edge).ceil() as usize).max(8);
+        if self.mirrored {
+            n_phi = n_phi.div_ceil(4) * 4;
+        }
         let layers = if self.layers == 0 {
             self.auto_layers(edge)
         } else {
@@ -172,8 +220,13 @@ impl BellShape {
                         continue;
                     }
                     id[slot(i, j, k)] = nodes.len() as u32;
-                    let phi = 2.0 * PI * j as f64 / n_phi as f64;
-                    nodes.push(self.point(psis[i], phi, k as f64 / layers as f64));
+                    let t = k as f64 / layers as f64;
+                    nodes.push(if self.mirrored {
+                        self.mirrored_point(psis[i], j, n_phi, t)
+                    } else {
+                        let phi = 2.0 * PI * j as f64 / n_phi as f64;
+                        self.point(psis[i], phi, t)
+                    });
                 }
             }
         }
@@ -186,21 +239,44 @@ impl BellShape {
             [2, 0, 1],
             [2, 1, 0],
         ];
-        for i in 0..n_psi {
-            for j in 0..n_phi {
-                for k in 0..layers {
-                    for perm in perms {
-                        let mut p = [i, j, k];
-                        let mut tet = vec![id[slot(p[0], p[1], p[2])]];
-                        for a in perm {
-                            p[a] += 1;
-                            tet.push(id[slot(p[0], p[1], p[2])]);
-                        }
-                        let mut uniq = tet.clone();
-                        uniq.sort_unstable();
-                        uniq.dedup();
-                        if uniq.len() == 4 {
-                            cells.extend(tet);
+        // A mirrored mesh splits the first quadrant's block cells and reflects them, in
+        // the order x ≥ 0 ≤ y, x ≤ 0 ≤ y, x ≤ 0 ≥ y, x ≥ 0 ≥ y; a reflection turns a
+        // tetrahedron inside out, so two of its vertices swap.
+        let quadrants = if self.mirrored { 4 } else { 1 };
+        let sector = n_phi / quadrants;
+        for q in 0..quadrants {
+            let flip = |j: usize, n: usize| -> isize {
+                match q {
+                    0 => j as isize,
+                    1 => (n / 2) as isize - j as isize,
+                    2 => (n / 2 + j) as isize,
+                    _ => -(j as isize),
+                }
+            };
+            let reflects = q % 2 == 1;
+            for i in 0..n_psi {
+                for j in 0..sector {
+                    for k in 0..layers {
+                        for perm in perms {
+                            let mut p = [i, j, k];
+                            let at = |p: [usize; 3]| {
+                                let jj = flip(p[1], n_phi).rem_euclid(n_phi as isize) as usize;
+                                id[slot(p[0], jj, p[2])]
+                            };
+                            let mut tet = vec![at(p)];
+                            for a in perm {
+                                p[a] += 1;
+                                tet.push(at(p));
+                            }
+                            let mut uniq = tet.clone();
+                            uniq.sort_unstable();
+                            uniq.dedup();
+                            if uniq.len() == 4 {
+                                if reflects {
+                                    tet.swap(1, 2);
+                                }
+                                cells.extend(tet);
+                            }
                         }
                     }
                 }
@@ -216,9 +292,112 @@ impl BellShape {
     }
 }
 
+impl BellMesh {
+    /// The part of a mirrored mesh ([`BellShape::mirrored`]) on the positive side of the
+    /// planes x = 0 (if `mirror[0]`) and y = 0 (if `mirror[1]`): the first quadrant, or
+    /// the half y ≥ 0. Its cells are those of the part in the whole mesh's order, its
+    /// nodes those they use in the whole mesh's order.
+    pub fn reduce(&self, mirror: [bool; 2]) -> Result<ReducedBell, String> {
+        if mirror[0] && !mirror[1] {
+            return Err("a bell reduces to the half y >= 0 or to a quadrant, not to x >= 0".into());
+        }
+        let parts = match mirror {
+            [true, true] => 4,
+            [false, true] => 2,
+            _ => 1,
+        };
+        if !self.azimuths.is_multiple_of(4) {
+            return Err("only a mirrored bell mesh (shape.mirrored) can be reduced".into());
+        }
+        let cells = self.mesh.cell_count();
+        if !cells.is_multiple_of(4) {
+            return Err("a mirrored bell has four copies of each cell".into());
+        }
+        let kept = cells / parts;
+        let mut keep = vec![u32::MAX; self.nodes.len()];
+        let mut nodes = Vec::new();
+        let mut conn = Vec::with_capacity(4 * kept);
+        let mut used = vec![false; self.nodes.len()];
+        for c in 0..kept {
+            for &n in self.mesh.cell(c) {
+                used[n as usize] = true;
+            }
+        }
+        for (n, &u) in used.iter().enumerate() {
+            if u {
+                keep[n] = nodes.len() as u32;
+                nodes.push(self.nodes[n]);
+            }
+        }
+        for c in 0..kept {
+            conn.extend(self.mesh.cell(c).iter().map(|&n| keep[n as usize]));
+        }
+        // Every node is the image of one of the part: reflect it into the part.
+        let index: std::collections::HashMap<[u64; 3], u32> = nodes
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (p.map(|v: f64| (v + 0.0).to_bits()), i as u32))
+            .collect();
+        let mut images = Vec::with_capacity(self.nodes.len());
+        for p in &self.nodes {
+            let sx = if mirror[0] && p[0] < 0.0 { -1.0 } else { 1.0 };
+            let sy = if mirror[1] && p[1] < 0.0 { -1.0 } else { 1.0 };
+            let q = [sx * p[0] + 0.0, sy * p[1] + 0.0, p[2]];
+            let r = index
+                .get(&q.map(|v| v.to_bits()))
+                .ok_or("a node of the bell has no image in its part: the mesh is not mirrored")?;
+            images.push((*r, [sx, sy]));
+        }
+        let on_plane = nodes
+            .iter()
+            .map(|p| u8::from(mirror[0] && p[0] == 0.0) | (u8::from(mirror[1] && p[1] == 0.0) << 1))
+            .collect();
+        Ok(ReducedBell {
+            mesh: Mesh::from_nodes(&nodes, conn)?,
+            nodes,
+            images,
+            on_plane,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_mirrored_bell_is_four_reflected_quadrants() {
+        let shape = BellShape {
+            mirrored: true,
+            ..Default::default()
+        };
+        let b = shape.mesh(1.0 / 16.0).unwrap();
+        assert_eq!(b.azimuths % 4, 0);
+        let q = b.mesh.quality(&b.nodes);
+        assert!(q.volume[0] > 0.0, "{q:?}");
+        let exact = shape.exact_volume();
+        assert!((q.total_volume / exact - 1.0).abs() < 0.03, "{q:?}");
+        for (mirror, parts) in [([true, true], 4.0), ([false, true], 2.0)] {
+            let r = b.reduce(mirror).unwrap();
+            let v = r.mesh.reference_volume();
+            // The parts are exact copies: the same volume to round-off.
+            assert!((parts * v / q.total_volume - 1.0).abs() < 1e-12, "{v}");
+            assert!(r
+                .nodes
+                .iter()
+                .all(|p| p[1] >= 0.0 && (!mirror[0] || p[0] >= 0.0)));
+            for (n, &(k, s)) in r.images.iter().enumerate() {
+                let (p, q) = (b.nodes[n], r.nodes[k as usize]);
+                assert_eq!(
+                    [s[0] * q[0] + 0.0, s[1] * q[1] + 0.0, q[2]],
+                    [p[0] + 0.0, p[1] + 0.0, p[2]]
+                );
+            }
+            assert!(r.on_plane.contains(&2));
+        }
+        let plain = BellShape::default().mesh(1.0 / 16.0).unwrap();
+        assert!(plain.reduce([true, true]).is_err() || plain.azimuths % 4 == 0);
+    }
 
     #[test]
     fn the_meshed_bell_has_the_analytic_shell_volume_and_no_bad_cells() {

@@ -81,6 +81,51 @@ pub struct FeBody<const D: usize> {
     /// node `n`'s are `gather[gather_start[n]..gather_start[n + 1]]`.
     gather_start: Vec<u32>,
     gather: Vec<(u32, f64)>,
+    /// Per node, the axes whose velocity component is held at zero (bit `a` for axis
+    /// `a`): nodes on a mirror plane of the box stay on it (empty: none).
+    plane_nodes: Vec<u8>,
+    /// Break ties between equally long edges of the bisection (to a relative 1e-10) by
+    /// where the edge lies, about the vertical axis through this point ([`mirror_longer`]),
+    /// rather than by its vertices' order, which a reflected cell reverses: a mesh made
+    /// of reflected copies then gets reflected rules. `None` (the default) keeps the rule
+    /// of every body built before this existed.
+    pub mirror_ties: Option<[f64; D]>,
+}
+
+/// Whether edge `(i, j)` of a piece, `d2` long squared, beats the longest so far. Lengths
+/// within a relative 1e-10 tie, and a tie goes to the edge whose midpoint is higher (the
+/// last coordinate), then farther from the axis along the first, then the second
+/// coordinate: what reflections about vertical planes through `axis` leave alone, to the
+/// same tolerance (the rounding of a mirrored position differs in its last bits).
+fn mirror_longer<const D: usize>(
+    p: &[[f64; D]; 4],
+    axis: &[f64; D],
+    d2: f64,
+    (i, j): (usize, usize),
+    (best, bi, bj): (f64, usize, usize),
+) -> bool {
+    const TIE: f64 = 1e-10;
+    if d2 > best * (1.0 + TIE) {
+        return true;
+    }
+    if d2 < best * (1.0 - TIE) {
+        return false;
+    }
+    let key = |i: usize, j: usize| -> [f64; D] {
+        let m: [f64; D] = std::array::from_fn(|a| 0.5 * (p[i][a] + p[j][a]) - axis[a]);
+        std::array::from_fn(|a| if a == 0 { m[D - 1] } else { m[a - 1].abs() })
+    };
+    let (a, b) = (key(i, j), key(bi, bj));
+    let scale = d2.sqrt().max(f64::MIN_POSITIVE);
+    for c in 0..D {
+        if a[c] > b[c] + TIE * scale {
+            return true;
+        }
+        if a[c] < b[c] - TIE * scale {
+            return false;
+        }
+    }
+    false
 }
 
 /// How far a piece of the quadrature rule may stretch past `h / point_density` before the
@@ -131,6 +176,14 @@ fn at_points<const D: usize>(
 }
 
 impl<const D: usize> FeBody<D> {
+    /// Holds the velocity components of the nodes on mirror planes at zero: `mask[n]`
+    /// has bit `a` set for a node on a plane normal to axis `a` (an empty mask: none).
+    /// By symmetry their images' velocities cancel those components in the whole body.
+    pub fn set_plane_nodes(&mut self, mask: Vec<u8>) {
+        assert!(mask.is_empty() || mask.len() == self.mesh.node_count());
+        self.plane_nodes = mask;
+    }
+
     /// A body of `mesh` with the stress laws `laws` (their stresses add).
     pub fn new(mesh: Mesh<D>, laws: Vec<Box<dyn Law<D>>>) -> Self {
         let mut mass = vec![0.0; mesh.node_count()];
@@ -167,6 +220,8 @@ impl<const D: usize> FeBody<D> {
             cell_forces: Vec::new(),
             gather_start: Vec::new(),
             gather: Vec::new(),
+            plane_nodes: Vec::new(),
+            mirror_ties: None,
         }
     }
 
@@ -231,6 +286,15 @@ impl<const D: usize> FeBody<D> {
                 let node = &mut out[n as usize];
                 for i in 0..D {
                     node[i] -= slot[i];
+                }
+            }
+        }
+        // On a mirror plane the normal force of the missing image cells cancels this
+        // part's: the whole body's nodal force there is tangential.
+        for (node, &mask) in out.iter_mut().zip(&self.plane_nodes) {
+            for (i, v) in node.iter_mut().enumerate() {
+                if mask >> i & 1 == 1 {
+                    *v = 0.0;
                 }
             }
         }
@@ -317,7 +381,11 @@ impl<const D: usize> FeBody<D> {
                 for i in 0..k {
                     for j in i + 1..k {
                         let d2: f64 = (0..D).map(|a| (p[i][a] - p[j][a]).powi(2)).sum();
-                        if d2 > longest.0 {
+                        let longer = match &self.mirror_ties {
+                            None => d2 > longest.0,
+                            Some(axis) => mirror_longer(&p, axis, d2, (i, j), longest),
+                        };
+                        if longer {
                             longest = (d2, i, j);
                         }
                     }
@@ -590,6 +658,7 @@ impl<const D: usize> Immersed<D> for FeBody<D> {
         // serial scatter, node by node, so any number of threads gives the same bits.
         use rayon::prelude::*;
         let (start, gather, qp_v) = (&self.gather_start, &self.gather, &self.qp_v);
+        let planes = &self.plane_nodes;
         out.par_iter_mut()
             .with_min_len(1024)
             .zip(self.mass.par_iter())
@@ -604,6 +673,13 @@ impl<const D: usize> Immersed<D> for FeBody<D> {
                 }
                 for i in 0..D {
                     o[i] = acc[i] / m;
+                }
+                if let Some(&mask) = planes.get(n) {
+                    for (i, v) in o.iter_mut().enumerate() {
+                        if mask >> i & 1 == 1 {
+                            *v = 0.0;
+                        }
+                    }
                 }
             });
     }

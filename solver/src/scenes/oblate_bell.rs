@@ -98,6 +98,52 @@ pub struct OblateBell {
     /// jobs keep their keys.
     #[serde(skip_serializing_if = "Advection::is_centred")]
     pub convection: Advection,
+    /// The mirror symmetry the box exploits: `none` (the whole periodic box), `half`
+    /// (y ≥ y_c: the plane of the bell's axis and the turn) or `quarter` (x ≥ x_c and
+    /// y ≥ y_c: uniform activation only). The box then holds that part of the bell and
+    /// of the domain, bounded by mirror planes, and every metric is of the whole bell.
+    /// It uses the mirrored mesh ([`BellShape::mirrored`]), whose full-box run it
+    /// reproduces to round-off. Left out of the JSON form while `none`.
+    #[serde(skip_serializing_if = "Symmetry::is_none")]
+    pub symmetry: Symmetry,
+}
+
+/// Which mirror symmetry of a bell scene its box exploits (see [`OblateBell::symmetry`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Symmetry {
+    /// The whole periodic box.
+    #[default]
+    None,
+    /// The half y ≥ y_c: a mirror plane through the axis, normal to y.
+    Half,
+    /// The quadrant x ≥ x_c, y ≥ y_c.
+    Quarter,
+}
+
+impl Symmetry {
+    /// Whether this is the default (the whole box), left out of serialised parameters.
+    pub fn is_none(&self) -> bool {
+        *self == Symmetry::None
+    }
+
+    /// The mirror axes of the box.
+    pub fn mirrors(&self) -> [bool; 3] {
+        match self {
+            Symmetry::None => [false; 3],
+            Symmetry::Half => [false, true, false],
+            Symmetry::Quarter => [true, true, false],
+        }
+    }
+
+    /// Copies of the box's part in the whole bell.
+    pub fn copies(&self) -> usize {
+        match self {
+            Symmetry::None => 1,
+            Symmetry::Half => 2,
+            Symmetry::Quarter => 4,
+        }
+    }
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -132,6 +178,7 @@ impl Default for OblateBell {
             wave_periodic: false,
             reestimate_radius: 0.0,
             convection: Advection::Centred,
+            symmetry: Symmetry::None,
         }
     }
 }
@@ -278,6 +325,43 @@ impl OblateBell {
             ));
         }
         self.shape.validate()?;
+        if self.symmetry == Symmetry::Quarter && self.wave_travel != 0.0 {
+            return Err((
+                "symmetry",
+                format!(
+                    "the turning wave (wave_travel = {}) breaks the mirror x -> -x that \"quarter\" \
+                     needs; a turning bell keeps only the y mirror: use \"half\"",
+                    self.wave_travel
+                ),
+            ));
+        }
+        let cells = self.grid_cells();
+        for (a, &m) in self.symmetry.mirrors().iter().enumerate() {
+            if !m {
+                continue;
+            }
+            let at = self.center[a] * self.cells_per_length as f64;
+            if (at - at.round()).abs() > 1e-9 {
+                return Err((
+                    "center",
+                    format!(
+                        "a mirror plane runs through the bell's axis, which must lie on a grid \
+                         face: center[{a}] = {} is {at} cells, not a whole number",
+                        self.center[a]
+                    ),
+                ));
+            }
+            if !cells[a].is_multiple_of(4) {
+                return Err((
+                    "domain",
+                    format!(
+                        "the mirror box holds half of the {} cells along axis {a}, which must \
+                         be a multiple of 4 (an even half)",
+                        cells[a]
+                    ),
+                ));
+            }
+        }
         let half = [self.shape.a_ex, self.shape.a_ex, self.shape.b_ex];
         for (a, half) in half.iter().enumerate() {
             let lo = self.center[a] - half - if a == 2 { self.shape.d } else { 0.0 };
@@ -376,14 +460,32 @@ impl OblateBell {
         }
     }
 
-    fn grid(&self) -> Result<Grid, String> {
+    /// Cells of the whole periodic box per axis.
+    fn grid_cells(&self) -> [usize; 3] {
         let n = |len: f64| {
             let c = (len * self.cells_per_length as f64).round() as usize;
             c + c % 2
         };
-        let ns = [n(self.domain[0]), n(self.domain[1]), n(self.domain[2])];
+        [n(self.domain[0]), n(self.domain[1]), n(self.domain[2])]
+    }
+
+    /// The box: the whole periodic one, or its part beyond the mirror planes through the
+    /// bell's axis (half the cells along each mirror axis, the planes at 0 and L/2 of
+    /// the part).
+    fn grid(&self) -> Result<Grid, String> {
+        let mirrors = self.symmetry.mirrors();
+        let ns: [usize; 3] =
+            std::array::from_fn(|a| self.grid_cells()[a] / if mirrors[a] { 2 } else { 1 });
         let h = self.h();
-        Grid::new_3d(ns, ns.map(|c| c as f64 * h)).map_err(|e| e.to_string())
+        Grid::new_3d(ns, ns.map(|c| c as f64 * h))
+            .and_then(|g| g.with_mirrors(mirrors))
+            .map_err(|e| e.to_string())
+    }
+
+    /// Where the box's origin lies in the whole box: the bell's axis along a mirror axis.
+    fn origin(&self) -> [f64; 3] {
+        let m = self.symmetry.mirrors();
+        std::array::from_fn(|a| if m[a] { self.center[a] } else { 0.0 })
     }
 }
 
@@ -466,6 +568,11 @@ pub struct OblateBellRun {
     /// Margin cells (reference height above the tip below `d`), their azimuth ϑ and their
     /// weight `β · volume / margin volume`, for the margin-mean tension of eq. 5.2.2.
     margin_cells: Vec<(f64, f64)>,
+    /// In a mirror box: for each node of the whole bell, its image in the part and the
+    /// signs of x and y (see [`crate::fe::bell_mesh::ReducedBell::images`]).
+    images: Option<Vec<(u32, [f64; 2])>>,
+    /// Where the box's origin lies in the whole box.
+    origin: [f64; 3],
 }
 
 impl OblateBellRun {
@@ -474,8 +581,24 @@ impl OblateBellRun {
         p.validate()
             .map_err(|(k, r)| format!("parameter `{k}`: {r}"))?;
         let grid = p.grid()?;
-        let bell = p.shape.mesh(p.h())?;
-        let mesh = bell.mesh;
+        let mirrors = p.symmetry.mirrors();
+        let shape = BellShape {
+            mirrored: p.shape.mirrored || !p.symmetry.is_none(),
+            ..p.shape.clone()
+        };
+        let whole = shape.mesh(p.h())?;
+        // The box's part of the bell: all of it, or the quadrant or half beyond the
+        // mirror planes, whose nodes on a plane keep their normal velocity zero.
+        let part = if p.symmetry.is_none() {
+            None
+        } else {
+            Some(whole.reduce([mirrors[0], mirrors[1]])?)
+        };
+        let whole_nodes = whole.nodes;
+        let (mesh, part_nodes, images, on_plane) = match part {
+            Some(r) => (r.mesh, r.nodes, Some(r.images), r.on_plane),
+            None => (whole.mesh, whole_nodes.clone(), None, Vec::new()),
+        };
         let cells = mesh.cell_count();
         let tip = -p.shape.d;
         let mut eta = Vec::with_capacity(cells);
@@ -488,14 +611,14 @@ impl OblateBellRun {
         for c in 0..cells {
             let v = mesh.cell(c);
             let centroid: [f64; 3] = std::array::from_fn(|i| {
-                v.iter().map(|&n| bell.nodes[n as usize][i]).sum::<f64>() / 4.0
+                v.iter().map(|&n| part_nodes[n as usize][i]).sum::<f64>() / 4.0
             });
             eta.push(p.eta_base + (p.eta_top - p.eta_base) * OblateBell::gamma(&centroid));
             let r = (centroid[0].powi(2) + centroid[1].powi(2))
                 .sqrt()
                 .max(1e-12);
             fibres.push([-centroid[1] / r, centroid[0] / r, 0.0]);
-            let corners: [[f64; 3]; 4] = std::array::from_fn(|j| bell.nodes[v[j] as usize]);
+            let corners: [[f64; 3]; 4] = std::array::from_fn(|j| part_nodes[v[j] as usize]);
             beta.push(p.cell_beta(&corners, tip, &rules));
             vartheta.push((centroid[0] / r).clamp(-1.0, 1.0).acos());
             margin_cell.push(centroid[2] - tip < p.shape.d);
@@ -521,24 +644,28 @@ impl OblateBellRun {
         let laws: Vec<Box<dyn Law<3>>> = vec![Box::new(passive), Box::new(active)];
         let mut body = FeBody::new(mesh, laws);
         body.point_density = p.point_density;
-        let x0: Vec<[f64; 3]> = bell
-            .nodes
+        body.set_plane_nodes(on_plane);
+        let origin = p.origin();
+        if shape.mirrored {
+            body.mirror_ties = Some(std::array::from_fn(|a| p.center[a] - origin[a]));
+        }
+        let x0: Vec<[f64; 3]> = part_nodes
             .iter()
-            .map(|n| std::array::from_fn(|i| n[i] + p.center[i]))
+            .map(|n| std::array::from_fn(|i| n[i] + p.center[i] - origin[i]))
             .collect();
-        let margin: Vec<u32> = (0..bell.nodes.len() as u32)
-            .filter(|&n| bell.nodes[n as usize][2] - tip < p.shape.d)
+        let margin: Vec<u32> = (0..whole_nodes.len() as u32)
+            .filter(|&n| whole_nodes[n as usize][2] - tip < p.shape.d)
             .collect();
-        let apex = (0..bell.nodes.len())
-            .filter(|&n| bell.nodes[n][0] == 0.0 && bell.nodes[n][1] == 0.0)
-            .max_by(|&a, &b| bell.nodes[a][2].total_cmp(&bell.nodes[b][2]))
+        let apex = (0..whole_nodes.len())
+            .filter(|&n| whole_nodes[n][0] == 0.0 && whole_nodes[n][1] == 0.0)
+            .max_by(|&a, &b| whole_nodes[a][2].total_cmp(&whole_nodes[b][2]))
             .ok_or("no apex node")? as u32;
         let side = |theta0: f64| -> Vec<u32> {
             margin
                 .iter()
                 .copied()
                 .filter(|&n| {
-                    let p = bell.nodes[n as usize];
+                    let p = whole_nodes[n as usize];
                     let theta = p[1].atan2(p[0]).abs();
                     (theta - theta0).abs() < PI / 6.0
                 })
@@ -590,13 +717,37 @@ impl OblateBellRun {
                 margin,
                 apex,
                 sides,
-                reference: bell.nodes,
+                reference: whole_nodes,
             },
             params: p.clone(),
             estimate,
             reference_volume,
             margin_cells,
+            images,
+            origin,
         })
+    }
+
+    /// The whole bell's node positions in the whole box: the simulated ones, or, in a
+    /// mirror box, every node of the whole mesh as the reflection of its image in the
+    /// part.
+    pub fn whole_positions(&self) -> std::borrow::Cow<'_, [[f64; 3]]> {
+        let x = self.sim.positions();
+        match &self.images {
+            None => std::borrow::Cow::Borrowed(x),
+            Some(images) => {
+                let o = self.origin;
+                std::borrow::Cow::Owned(
+                    images
+                        .iter()
+                        .map(|&(k, s)| {
+                            let p = x[k as usize];
+                            [o[0] + s[0] * p[0], o[1] + s[1] * p[1], p[2]]
+                        })
+                        .collect(),
+                )
+            }
+        }
     }
 
     /// The y-vorticity on the xz-plane through the bell's initial axis, with the cut of the
@@ -607,7 +758,7 @@ impl OblateBellRun {
         let [nx, _, nz] = g.n();
         let [hx, hy, hz] = g.h();
         let [lx, _, lz] = g.len();
-        let j = plane_index(g, self.params.center[1]);
+        let j = plane_index(g, self.params.center[1] - self.origin[1]);
         let y0 = (j as f64 + 0.5) * hy;
         let w = vorticity_y_plane(g, self.sim.fluid().velocity(), j);
         let mesh = &self.sim.structure().mesh;
@@ -678,7 +829,7 @@ impl OblateBellRun {
 
     /// The bell axis `(x, y)`: the centroid of the nodes.
     fn axis(&self) -> [f64; 2] {
-        let x = self.sim.positions();
+        let x = self.whole_positions();
         let n = x.len() as f64;
         [
             x.iter().map(|p| p[0]).sum::<f64>() / n,
@@ -688,7 +839,7 @@ impl OblateBellRun {
 
     /// Mean distance of the margin nodes from the axis.
     fn margin_radius(&self, axis: [f64; 2]) -> f64 {
-        let x = self.sim.positions();
+        let x = self.whole_positions();
         let m = &self.nodes.margin;
         m.iter()
             .map(|&k| {
@@ -717,13 +868,14 @@ impl OblateBellRun {
     /// What the per-step work and cost of transport need: time, margin radius, apex height.
     fn stroke_state(&self) -> [f64; 3] {
         let radius = self.margin_radius(self.axis());
-        let apex = self.sim.positions()[self.nodes.apex as usize][2];
+        let apex = self.whole_positions()[self.nodes.apex as usize][2];
         [self.sim.time(), radius, apex]
     }
 
     /// The bell's state now.
     pub fn sample(&self) -> BellSample {
-        let x = self.sim.positions();
+        let whole = self.whole_positions();
+        let x = &whole[..];
         let axis = self.axis();
         let m = &self.nodes.margin;
         let radius = self.margin_radius(axis);
@@ -742,7 +894,7 @@ impl OblateBellRun {
             t,
             margin_radius: radius,
             apex_z: apex[2],
-            volume_ratio: self.sim.structure().volume(x) / self.reference_volume,
+            volume_ratio: self.sim.structure().volume(self.sim.positions()) / self.reference_volume,
             margin_tension: tension,
             tilt_deg,
             offset_deg,
@@ -1184,7 +1336,7 @@ impl OblateJob {
             crate::checkpoint::CheckpointError::Corrupt(format!("measurements: {e}"))
         })?;
         if let Some(power) = self.run.power.as_mut() {
-            if progress.power.len() != self.run.nodes.reference.len() {
+            if progress.power.len() != self.run.sim.positions().len() {
                 return Err(crate::checkpoint::CheckpointError::Corrupt(
                     "adaptive run without its power-iteration vector".into(),
                 ));
@@ -1194,7 +1346,7 @@ impl OblateJob {
         progress.power = Vec::new();
         let rule = std::mem::take(&mut progress.rule);
         if !rule.is_empty() {
-            if rule.len() != self.run.nodes.reference.len() {
+            if rule.len() != self.run.sim.positions().len() {
                 return Err(crate::checkpoint::CheckpointError::Corrupt(
                     "quadrature rule of another mesh".into(),
                 ));
@@ -1433,5 +1585,87 @@ mod tests {
         ] {
             assert!((x - y).abs() <= 0.01 * y.abs(), "{x} vs {y}");
         }
+    }
+
+    /// The coarse bell on the mirrored mesh at a pinned step, in the box `symmetry`.
+    fn mirrored_bell(symmetry: Symmetry, wave_travel: f64) -> OblateBell {
+        OblateBell {
+            cells_per_length: 12,
+            domain: [2.0, 2.0, 2.5],
+            center: [1.0, 1.0, 1.0],
+            shape: BellShape {
+                mirrored: true,
+                ..Default::default()
+            },
+            dt: 0.01,
+            wave_travel,
+            symmetry,
+            ..Default::default()
+        }
+    }
+
+    fn samples(p: &OblateBell, steps: u64) -> Vec<BellSample> {
+        let mut run = OblateBellRun::new(p).unwrap();
+        let mut out = vec![run.sample()];
+        run.run(steps, 5, &mut out).unwrap();
+        out
+    }
+
+    #[test]
+    fn a_quarter_or_half_box_is_the_whole_box_to_round_off() {
+        for (symmetry, wave) in [(Symmetry::Quarter, 0.0), (Symmetry::Half, 1.0)] {
+            let whole = samples(&mirrored_bell(Symmetry::None, wave), 20);
+            let part = samples(&mirrored_bell(symmetry, wave), 20);
+            for (a, b) in whole.iter().zip(&part) {
+                for (x, y) in [
+                    (a.margin_radius, b.margin_radius),
+                    (a.apex_z, b.apex_z),
+                    (a.volume_ratio, b.volume_ratio),
+                    (a.margin_tension, b.margin_tension),
+                ] {
+                    assert!((x - y).abs() <= 1e-11 * x.abs(), "{symmetry:?}: {x} vs {y}");
+                }
+                // Angles in degrees: the whole box's are round-off about zero (quarter)
+                // or the turn itself (half).
+                for (x, y) in [(a.tilt_deg, b.tilt_deg), (a.offset_deg, b.offset_deg)] {
+                    assert!(
+                        (x - y).abs() <= 1e-9 * (1.0 + x.abs()),
+                        "{symmetry:?}: {x} vs {y}"
+                    );
+                }
+            }
+            // The half box's turning bell does turn: the test compares something.
+            if wave > 0.0 {
+                assert!(
+                    whole.last().unwrap().tilt_deg.abs() > 1e-6,
+                    "{:?}",
+                    whole.last()
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_box_that_would_break_the_scene_symmetry_is_refused() {
+        let turning_quarter = mirrored_bell(Symmetry::Quarter, 1.0)
+            .validate()
+            .unwrap_err();
+        assert_eq!(turning_quarter.0, "symmetry");
+        assert!(turning_quarter.1.contains("half"), "{}", turning_quarter.1);
+        let off_face = OblateBell {
+            center: [1.01, 1.0, 1.0],
+            ..mirrored_bell(Symmetry::Quarter, 0.0)
+        };
+        assert_eq!(off_face.validate().unwrap_err().0, "center");
+        let odd_half = OblateBell {
+            domain: [2.0, 2.0 + 1.0 / 6.0, 2.5],
+            ..mirrored_bell(Symmetry::Half, 0.0)
+        };
+        assert_eq!(odd_half.validate().unwrap_err().0, "domain");
+        // The key is left out of the whole box's JSON, so old jobs keep their identity.
+        let json = serde_json::to_value(OblateBell::default()).unwrap();
+        assert!(json.get("symmetry").is_none());
+        let json = serde_json::to_value(mirrored_bell(Symmetry::Half, 0.0)).unwrap();
+        assert_eq!(json["symmetry"], "half");
     }
 }
