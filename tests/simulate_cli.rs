@@ -224,3 +224,29 @@ fn convection_scheme_is_a_listed_key_of_both_bells_and_checked() {
         );
     }
 }
+
+#[test]
+fn a_mirror_box_that_would_break_the_scene_symmetry_is_refused() {
+    // The turning wave breaks x -> -x: ch. 6 keeps only the half box.
+    let out = jellybatch(&["simulate", "ch6", "--set", "symmetry=quarter"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("symmetry") && err.contains("half"), "{err}");
+    // The bell's axis must lie on a grid face of the mirror axes.
+    let out = jellybatch(&[
+        "simulate",
+        "ch4",
+        "--set",
+        "symmetry=quarter",
+        "--set",
+        "center=[1.51,1.5,1.5]",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("center") && err.contains("grid face"), "{err}");
+    let out = jellybatch(&["simulate", "ch4", "--set", "symmetry=octant"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("quarter"));
+    let out = jellybatch(&["simulate", "ch4", "--list-params"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("symmetry"));
+}

@@ -5,7 +5,7 @@
 //! JSON specification onto a solver run and its report onto named scalar metrics.
 
 use serde_json::{Map, Value};
-use solver::scenes::oblate_bell::{OblateBell, OblateJob, SAMPLE_COLUMNS};
+use solver::scenes::oblate_bell::{OblateBell, OblateJob, Symmetry, SAMPLE_COLUMNS};
 use solver::scenes::overrides::{self, OverrideError};
 use solver::scenes::prolate_bell::{BellRun, Mode, ProlateBell, RunOutcome, SERIES_COLUMNS};
 use solver::Diverged;
@@ -129,6 +129,15 @@ const OBLATE_STRUCTURE_S: f64 = 0.146;
 const OBLATE_POINTS_EXPONENT: f64 = 3.44;
 /// Seconds per grid cell per step of the bell scenes' fluid solve.
 const OBLATE_CELL_S: f64 = 3e-7;
+/// Cost per quadrature point of a mirror box's Lagrangian work over the whole box's (the
+/// stencils that cross a plane are folded): 37.6 against 138.4 ms for a quarter of the
+/// points (ch. 4 bell, L/32) and 82 against 152 ms for half of them (ch. 6), `cargo bench
+/// --bench oblate_bell`, one run each, mirrored mesh in both boxes.
+const MIRROR_STRUCTURE_FACTOR: f64 = 1.09;
+/// Cost per grid cell of a mirror box's fluid step over the whole box's (its cosine and
+/// sine transforms cost more per value than the periodic FFT), quarter and half box: fluid
+/// step 29.7 against 78.5 ms (ch. 4, L/32) and 74.8 against 122.8 ms (ch. 6), as above.
+const MIRROR_CELL_FACTOR: [f64; 2] = [1.51, 1.22];
 /// Mean step of an adaptive bell run over `dt_fraction` × the step model below:
 /// measured 0.82 for the ch. 4 bell at L/32, 0.75 at L/24 and 0.70 for the ch. 6 bell
 /// at L/32 (docs/model-notes.md, "Adaptive step"); the deforming bell is stiffer than the
@@ -289,8 +298,17 @@ impl Scene {
                 // The quadrature points, and with them the Lagrangian work, grow as the
                 // point density to the power OBLATE_POINTS_EXPONENT.
                 let points = (p.point_density / 2.0).powf(OBLATE_POINTS_EXPONENT);
-                let per_step =
-                    OBLATE_STRUCTURE_S * points * (n / 32.0).powi(2) + OBLATE_CELL_S * cells_grid;
+                // A mirror box holds 1/copies of the cells and of the points; its cosine
+                // and sine transforms and the folds at its planes cost more per value.
+                let copies = p.symmetry.copies() as f64;
+                let (fold, transform) = match p.symmetry {
+                    Symmetry::None => (1.0, 1.0),
+                    Symmetry::Quarter => (MIRROR_STRUCTURE_FACTOR, MIRROR_CELL_FACTOR[0]),
+                    Symmetry::Half => (MIRROR_STRUCTURE_FACTOR, MIRROR_CELL_FACTOR[1]),
+                };
+                let per_step = (OBLATE_STRUCTURE_S * points * (n / 32.0).powi(2) * fold
+                    + OBLATE_CELL_S * cells_grid * transform)
+                    / copies;
                 // The stable step scales as h: 7.8e-3 at L/16 for every bell we ran.
                 let dt = if p.dt > 0.0 {
                     p.dt

@@ -7,25 +7,44 @@
 //!
 //! `cargo bench -p solver --bench oblate_bell` (criterion times the L/16 step; the table
 //! after it covers every size). `JELLYBATCH_BENCH_SIZES=32,48` picks the cells per
-//! length and `JELLYBATCH_BENCH_DENSITY=2,1` the quadrature point densities. Every figure
-//! is the fastest of 5–9 calls (the machine is shared).
+//! length, `JELLYBATCH_BENCH_DENSITY=2,1` the quadrature point densities,
+//! `JELLYBATCH_BENCH_SYMMETRY=none,quarter` the boxes (default: the whole box and the
+//! quarter, on the mirrored mesh both, with the ratio of their steps), and
+//! `JELLYBATCH_BENCH_SCENE=ch6` the turning bell of ch. 6 (its 3 L × 3 L × 5 L box; give it
+//! `none,half`). Every figure is the fastest of 5–9 calls (the machine is shared).
 
 mod common;
 use common::min_ms;
 use criterion::{criterion_group, Criterion};
 use solver::coupling::{interpolate, spread};
+use solver::fe::bell_mesh::BellShape;
 use solver::fft::PeriodicFft;
-use solver::scenes::oblate_bell::{OblateBell, OblateBellRun};
+use solver::mirror_fft::MirrorFft;
+use solver::scenes::oblate_bell::{OblateBell, OblateBellRun, Symmetry};
 use solver::structure::Immersed;
 use solver::{FluidParams, FluidSolver, GuardLimits};
 
-fn bell(n: usize, point_density: f64) -> OblateBellRun {
+/// The ch. 4 study bell (or ch. 6's with `turning`); `symmetry: None` the default mesh,
+/// else the mirrored mesh in that box.
+fn bell(n: usize, point_density: f64, symmetry: Option<Symmetry>, turning: bool) -> OblateBellRun {
+    let base = if turning {
+        OblateBell::turning()
+    } else {
+        OblateBell {
+            domain: [2.5, 2.5, 5.0],
+            center: [1.25, 1.25, 1.0],
+            ..Default::default()
+        }
+    };
     let p = OblateBell {
         cells_per_length: n,
         point_density,
-        domain: [2.5, 2.5, 5.0],
-        center: [1.25, 1.25, 1.0],
-        ..Default::default()
+        symmetry: symmetry.unwrap_or_default(),
+        shape: BellShape {
+            mirrored: symmetry.is_some(),
+            ..base.shape.clone()
+        },
+        ..base
     };
     let mut run = OblateBellRun::new(&p).expect("reference parameters are valid");
     // Into the contraction, so that the tension, the flow and the deformation are on.
@@ -38,7 +57,7 @@ fn bell(n: usize, point_density: f64) -> OblateBellRun {
 fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("ch4_bell_L16");
     g.sample_size(10);
-    let mut run = bell(16, 2.0);
+    let mut run = bell(16, 2.0, None, false);
     g.bench_function("step", |b| b.iter(|| run.sim.step().unwrap()));
     g.finish();
 }
@@ -69,9 +88,20 @@ impl Parts {
     }
 }
 
-fn measure(n: usize, density: f64) {
+/// Measures one bell; returns its one-thread step in ms.
+fn measure(n: usize, density: f64, symmetry: Option<Symmetry>, turning: bool) -> f64 {
     let t0 = std::time::Instant::now();
-    let mut run = bell(n, density);
+    let mut run = bell(n, density, symmetry, turning);
+    println!(
+        "\n{} bell, box {:?}{}",
+        if turning { "ch. 6" } else { "ch. 4" },
+        run.params.symmetry,
+        if symmetry.is_some() {
+            " (mirrored mesh)"
+        } else {
+            ""
+        }
+    );
     let setup = t0.elapsed().as_secs_f64();
     let mut one = 0.0;
     for threads in [1, 2] {
@@ -86,6 +116,13 @@ fn measure(n: usize, density: f64) {
             println!("  2 threads: step {:.2}× faster than on 1", one / step);
         }
     }
+    one
+}
+
+/// One FFT round trip of a velocity component on `grid` (mirror axes or not).
+enum RoundTrip {
+    Periodic(PeriodicFft),
+    Mirror(Box<MirrorFft>),
 }
 
 fn measure_parts(n: usize, run: &mut OblateBellRun, setup: f64, threads: usize) -> f64 {
@@ -106,17 +143,33 @@ fn measure_parts(n: usize, run: &mut OblateBellRun, setup: f64, threads: usize) 
     let mut x_moved = x.clone();
     x_moved.iter_mut().for_each(|p| p[2] += 1e-9);
 
-    let mut fft = PeriodicFft::new(&grid);
+    let mut fft = if grid.has_mirror() {
+        RoundTrip::Mirror(Box::new(MirrorFft::new(&grid)))
+    } else {
+        RoundTrip::Periodic(PeriodicFft::new(&grid))
+    };
     let mut real = run.sim.fluid().velocity()[0].clone();
-    let mut spec = fft.zeros_spectrum();
+    let mut spec = match &fft {
+        RoundTrip::Periodic(f) => f.zeros_spectrum(),
+        RoundTrip::Mirror(f) => f.zeros_spectrum(),
+    };
     let fft_round_trip = min_ms(
-        || {
-            fft.forward(&mut real, &mut spec);
-            fft.inverse(&mut spec, &mut real);
+        || match &mut fft {
+            RoundTrip::Periodic(f) => {
+                f.forward(&mut real, &mut spec);
+                f.inverse(&mut spec, &mut real);
+            }
+            RoundTrip::Mirror(f) => {
+                f.forward(&mut real, &mut spec, Some(0));
+                f.inverse(&mut spec, &mut real, Some(0));
+            }
         },
         reps,
     );
-    let mut fluid = FluidSolver::new(&grid, FluidParams::new(1.0, run.params.mu()));
+    let mut fluid = FluidSolver::new(
+        &grid,
+        FluidParams::new(1.0, run.params.mu()).with_advection(run.params.convection),
+    );
     fluid.set_velocity(run.sim.fluid().velocity().to_vec());
     let fluid_step = min_ms(|| fluid.step(dt), reps);
 
@@ -238,9 +291,32 @@ fn main() {
         .ok()
         .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect())
         .unwrap_or_else(|| vec![2.0]);
+    let turning = std::env::var("JELLYBATCH_BENCH_SCENE").is_ok_and(|s| s.trim() == "ch6");
+    let symmetries: Vec<Option<Symmetry>> = std::env::var("JELLYBATCH_BENCH_SYMMETRY")
+        .unwrap_or_else(|_| "none,quarter".into())
+        .split(',')
+        .map(|v| match v.trim() {
+            "quarter" => Some(Symmetry::Quarter),
+            "half" => Some(Symmetry::Half),
+            "none" => Some(Symmetry::None),
+            _ => None,
+        })
+        .collect();
     for n in sizes {
         for &d in &densities {
-            measure(n, d);
+            let steps: Vec<(Option<Symmetry>, f64)> = symmetries
+                .iter()
+                .map(|&s| (s, measure(n, d, s, turning)))
+                .collect();
+            if let Some(&(_, whole)) = steps.iter().find(|s| s.0 == Some(Symmetry::None)) {
+                for (s, step) in steps.iter().filter(|s| s.0.is_some_and(|s| !s.is_none())) {
+                    println!(
+                        "\nL/{n}, density {d}: the {:?} box's step is {:.2}× faster than the whole box's (1 thread, same run)",
+                        s.unwrap(),
+                        whole / step
+                    );
+                }
+            }
         }
     }
 }

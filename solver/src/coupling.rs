@@ -41,6 +41,14 @@ impl Lattice {
     }
 }
 
+/// Whether the run `first … first + 3` reaches a plane of a mirror axis of `n` cells (its
+/// face lattice's first point on the plane at 0 counts: it is no degree of freedom).
+/// Runs inside the box are already right as [`wrapped_run`] made them.
+#[inline(always)]
+fn crosses(first: i64, n: i64) -> bool {
+    first <= 0 || first + 3 >= n
+}
+
 /// Folds the run `first, first + 1, …` of a stencil back across the mirror planes of
 /// axis `a`: each lattice point beyond a plane is replaced by its image and its weight
 /// by the weight times the image's sign (the face lattice, `lattice` 0, is the normal
@@ -106,7 +114,7 @@ impl MarkerStencil {
                 let na = n[a];
                 s.idx[lattice][a] = wrapped_run(m - 1, na);
                 s.w[lattice][a] = w;
-                if lat.mirror[a] {
+                if lat.mirror[a] && crosses(m - 1, na) {
                     let (idx, w) = (&mut s.idx[lattice][a], &mut s.w[lattice][a]);
                     fold(lat, a, lattice, m - 1, idx, w);
                 }
@@ -154,9 +162,10 @@ impl MarkerStencil {
         if lat.any_mirror {
             for l in 0..6 {
                 let (lattice, a) = (l / 3, l % 3);
-                if lat.mirror[a] {
+                let first = m[l] as i64 - 1;
+                if lat.mirror[a] && crosses(first, lat.n[a]) {
                     let (idx, w) = (&mut s.idx[lattice][a], &mut s.w[lattice][a]);
-                    fold(lat, a, lattice, m[l] as i64 - 1, idx, w);
+                    fold(lat, a, lattice, first, idx, w);
                 }
             }
         }

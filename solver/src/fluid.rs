@@ -147,7 +147,7 @@ impl AxisSymbols {
 /// cosine/sine series on a box with mirror axes.
 enum Transform {
     Periodic(PeriodicFft),
-    Mirror(MirrorFft),
+    Mirror(Box<MirrorFft>),
 }
 
 impl Transform {
@@ -206,7 +206,7 @@ impl FluidSolver {
     /// A fluid at rest on `grid`.
     pub fn new(grid: &Grid, params: FluidParams) -> Self {
         let fft = if grid.has_mirror() {
-            Transform::Mirror(MirrorFft::new(grid))
+            Transform::Mirror(Box::new(MirrorFft::new(grid)))
         } else {
             Transform::Periodic(PeriodicFft::new(grid))
         };

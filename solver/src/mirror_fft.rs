@@ -15,9 +15,10 @@
 //! face difference maps cosine `m` to sine `m` times `−d_m`, and the Laplacian of either is
 //! `−d_m²`, the periodic symbol of wave number `m` on the doubled axis. The fluid's exact
 //! Crank–Nicolson solve and projection therefore carry over mode by mode
-//! ([`crate::fluid`]). Both families are kept unnormalised (`rustdct`'s DCT-II and DST-I),
-//! which scales every mode `m ≥ 1` of both alike, so the symbols act on them unchanged;
-//! the inverse divides by `n/2` per mirror axis.
+//! ([`crate::fluid`]). Both families are kept unnormalised (the DCT-II and DST-I of
+//! `rustdct`'s conventions, computed here on real FFTs, [`TrigPlans`]), which scales every
+//! mode `m ≥ 1` of both alike, so the symbols act on them unchanged; the inverse divides
+//! by `n/2` per mirror axis.
 //!
 //! The last axis (the one a body swims along) stays periodic: it takes the real-to-complex
 //! transform, and any other periodic axis a complex one. The spectrum is then
@@ -29,7 +30,6 @@
 
 use crate::grid::Grid;
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
-use rustdct::{DctPlanner, Dst1, TransformType2And3};
 use rustfft::num_complex::Complex64;
 use rustfft::{Fft, FftPlanner};
 use std::ops::Range;
@@ -45,8 +45,7 @@ pub struct MirrorFft {
     mirror: [bool; 3],
     /// The spectrum's shape: the last axis halved (plus one), the others as the grid.
     shape: [usize; 3],
-    dct: [Option<Arc<dyn TransformType2And3<f64>>>; 3],
-    dst: [Option<Arc<dyn Dst1<f64>>>; 3],
+    trig: [Option<TrigPlans>; 3],
     r2c: Arc<dyn RealToComplex<f64>>,
     c2r: Arc<dyn ComplexToReal<f64>>,
     fwd: [Option<Arc<dyn Fft<f64>>>; 3],
@@ -58,19 +57,125 @@ pub struct MirrorFft {
 /// One task's buffers: gathered real and complex lines and the plans' scratch.
 struct Work {
     real: Vec<f64>,
-    real_scratch: Vec<f64>,
     cplx: Vec<Complex64>,
     cplx_scratch: Vec<Complex64>,
+    line: LineWork,
+}
+
+/// The buffers of one cosine or sine transform of a line.
+struct LineWork {
+    real: Vec<f64>,
+    cplx: Vec<Complex64>,
+    scratch: Vec<Complex64>,
 }
 
 impl Work {
-    fn new([real, real_scratch, cplx, cplx_scratch]: [usize; 4]) -> Self {
+    fn new([real, line, cplx, cplx_scratch]: [usize; 4]) -> Self {
         let zero = Complex64::new(0.0, 0.0);
         Work {
             real: vec![0.0; real],
-            real_scratch: vec![0.0; real_scratch],
             cplx: vec![zero; cplx],
             cplx_scratch: vec![zero; cplx_scratch],
+            line: LineWork {
+                real: vec![0.0; 2 * line],
+                cplx: vec![zero; line + 1],
+                scratch: vec![zero; cplx_scratch],
+            },
+        }
+    }
+}
+
+/// The cosine and sine transforms along one mirror axis of `n` cells (n even), on real
+/// FFTs: the DCT-II by Makhoul's reordering (one real FFT of length n), its inverse the
+/// same way back, the DST-I of the `n − 1` interior faces from the real FFT of their odd
+/// extension (length 2n). Half the work of `rustdct`'s complex FFTs of length n and 2n
+/// (measured: the quarter box's round trip fell from 6.5 ms to 3.6 ms).
+struct TrigPlans {
+    n: usize,
+    r2c: Arc<dyn RealToComplex<f64>>,
+    c2r: Arc<dyn ComplexToReal<f64>>,
+    odd: Arc<dyn RealToComplex<f64>>,
+    /// `(cos, sin)` of `π k / 2n`, `k = 0 … n/2`.
+    twiddle: Vec<(f64, f64)>,
+}
+
+impl TrigPlans {
+    fn new(n: usize, planner: &mut RealFftPlanner<f64>) -> Self {
+        assert!(n.is_multiple_of(2), "mirror axes have an even cell count");
+        TrigPlans {
+            n,
+            r2c: planner.plan_fft_forward(n),
+            c2r: planner.plan_fft_inverse(n),
+            odd: planner.plan_fft_forward(2 * n),
+            twiddle: (0..=n / 2)
+                .map(|k| {
+                    let t = std::f64::consts::PI * k as f64 / (2 * n) as f64;
+                    (t.cos(), t.sin())
+                })
+                .collect(),
+        }
+    }
+
+    fn scratch_len(&self) -> usize {
+        self.r2c
+            .get_scratch_len()
+            .max(self.c2r.get_scratch_len())
+            .max(self.odd.get_scratch_len())
+    }
+
+    /// `X_k = Σ_i x_i cos(π k (i + ½) / n)` in place (rustdct's unnormalised DCT-II).
+    fn dct2(&self, x: &mut [f64], w: &mut LineWork) {
+        let n = self.n;
+        let (v, spec) = (&mut w.real[..n], &mut w.cplx[..n / 2 + 1]);
+        for m in 0..n / 2 {
+            v[m] = x[2 * m];
+            v[n - 1 - m] = x[2 * m + 1];
+        }
+        self.r2c
+            .process_with_scratch(v, spec, &mut w.scratch)
+            .expect("line buffers are sized by the plan");
+        for (k, (&c, &(cs, sn))) in spec.iter().zip(&self.twiddle).enumerate() {
+            x[k] = c.re * cs + c.im * sn;
+            if k > 0 && k < n / 2 {
+                x[n - k] = c.re * sn - c.im * cs;
+            }
+        }
+    }
+
+    /// The inverse of [`TrigPlans::dct2`] times `n/2` in place (rustdct's DCT-III).
+    fn dct3(&self, x: &mut [f64], w: &mut LineWork) {
+        let n = self.n;
+        let (v, spec) = (&mut w.real[..n], &mut w.cplx[..n / 2 + 1]);
+        for (k, (c, &(cs, sn))) in spec.iter_mut().zip(&self.twiddle).enumerate() {
+            let (a, b) = (x[k], if k == 0 { 0.0 } else { x[n - k] });
+            *c = Complex64::new(a * cs + b * sn, a * sn - b * cs);
+        }
+        // The imaginary parts of the zero and Nyquist bins are zero up to rounding;
+        // realfft ignores them (and says so).
+        let _ = self.c2r.process_with_scratch(spec, v, &mut w.scratch);
+        for m in 0..n / 2 {
+            x[2 * m] = 0.5 * v[m];
+            x[2 * m + 1] = 0.5 * v[n - 1 - m];
+        }
+    }
+
+    /// `S_k = Σ_{i=1}^{n−1} x_i sin(π k i / n)` for `k = 1 … n − 1` in place (rustdct's
+    /// DST-I of `x[1..]`); `x[0]`, on the plane, is set to zero. Its own inverse times n/2.
+    fn dst1(&self, x: &mut [f64], w: &mut LineWork) {
+        let n = self.n;
+        let (y, spec) = (&mut w.real[..2 * n], &mut w.cplx[..n + 1]);
+        y[0] = 0.0;
+        y[n] = 0.0;
+        for i in 1..n {
+            y[i] = x[i];
+            y[2 * n - i] = -x[i];
+        }
+        self.odd
+            .process_with_scratch(y, spec, &mut w.scratch)
+            .expect("line buffers are sized by the plan");
+        x[0] = 0.0;
+        for k in 1..n {
+            x[k] = -0.5 * spec[k].im;
         }
     }
 }
@@ -136,25 +241,19 @@ impl Lines {
 /// A transform of one gathered line.
 #[derive(Clone, Copy)]
 enum RealOp<'a> {
-    Dct2(&'a dyn TransformType2And3<f64>),
-    Dct3(&'a dyn TransformType2And3<f64>),
+    Dct2(&'a TrigPlans),
+    Dct3(&'a TrigPlans),
     /// A DST-I of the line's entries `1 ..` (entry 0, on the plane, is set to zero).
-    Dst1(&'a dyn Dst1<f64>),
+    Dst1(&'a TrigPlans),
 }
 
 impl RealOp<'_> {
     #[inline]
-    fn apply(self, line: &mut [f64], scratch: &mut [f64]) {
+    fn apply(self, line: &mut [f64], w: &mut LineWork) {
         match self {
-            RealOp::Dct2(p) => p.process_dct2_with_scratch(line, scratch),
-            RealOp::Dct3(p) => p.process_dct3_with_scratch(line, scratch),
-            RealOp::Dst1(p) => {
-                // rustdct 0.7's FFT-based DST-I reads two entries of its scratch that it
-                // assumes zero and never writes: a reused scratch must be cleared.
-                scratch.fill(0.0);
-                p.process_dst1_with_scratch(&mut line[1..], scratch);
-                line[0] = 0.0;
-            }
+            RealOp::Dct2(p) => p.dct2(line, w),
+            RealOp::Dct3(p) => p.dct3(line, w),
+            RealOp::Dst1(p) => p.dst1(line, w),
         }
     }
 }
@@ -216,12 +315,10 @@ unsafe fn real_lines(
     work: &mut Work,
     op: RealOp<'_>,
 ) {
-    let Work {
-        real, real_scratch, ..
-    } = work;
+    let Work { real, line: w, .. } = work;
     gathered_lines(data, g, outer, inner, real, |lines| {
         for line in lines.chunks_exact_mut(g.len) {
-            op.apply(line, real_scratch);
+            op.apply(line, w);
         }
     });
 }
@@ -324,23 +421,17 @@ impl MirrorFft {
         assert!(!mirror[last], "the last axis stays periodic");
         let mut shape = n;
         shape[last] = n[last] / 2 + 1;
-        let mut dct_planner = DctPlanner::<f64>::new();
+        let mut rplan = RealFftPlanner::<f64>::new();
         let mut fft_planner = FftPlanner::<f64>::new();
-        let mut dct: [Option<Arc<dyn TransformType2And3<f64>>>; 3] = [None, None, None];
-        let mut dst: [Option<Arc<dyn Dst1<f64>>>; 3] = [None, None, None];
+        let mut trig: [Option<TrigPlans>; 3] = [None, None, None];
         let mut fwd: [Option<Arc<dyn Fft<f64>>>; 3] = [None, None, None];
         let mut inv: [Option<Arc<dyn Fft<f64>>>; 3] = [None, None, None];
-        let mut real_scratch = 0;
         let mut cplx_scratch = 0;
         for a in 0..last {
             if mirror[a] {
-                let c = dct_planner.plan_dct2(n[a]);
-                let s = dct_planner.plan_dst1(n[a] - 1);
-                real_scratch = real_scratch
-                    .max(c.get_scratch_len())
-                    .max(s.get_scratch_len());
-                dct[a] = Some(c);
-                dst[a] = Some(s);
+                let t = TrigPlans::new(n[a], &mut rplan);
+                cplx_scratch = cplx_scratch.max(t.scratch_len());
+                trig[a] = Some(t);
             } else {
                 let f = fft_planner.plan_fft_forward(n[a]);
                 let i = fft_planner.plan_fft_inverse(n[a]);
@@ -351,21 +442,19 @@ impl MirrorFft {
                 inv[a] = Some(i);
             }
         }
-        let mut rplan = RealFftPlanner::<f64>::new();
         let r2c = rplan.plan_fft_forward(n[last]);
         let c2r = rplan.plan_fft_inverse(n[last]);
         cplx_scratch = cplx_scratch
             .max(r2c.get_scratch_len())
             .max(c2r.get_scratch_len());
         let longest = n[..dim].iter().copied().max().unwrap_or(1);
-        let lens = [BLOCK * longest, real_scratch, BLOCK * longest, cplx_scratch];
+        let lens = [BLOCK * longest, longest, BLOCK * longest, cplx_scratch];
         MirrorFft {
             dim,
             n,
             mirror,
             shape,
-            dct,
-            dst,
+            trig,
             r2c,
             c2r,
             fwd,
@@ -411,14 +500,13 @@ impl MirrorFft {
         assert_eq!(real.len(), self.n.iter().product::<usize>());
         let g = Lines::along(self.n, a);
         let odd = comp == Some(a);
-        let dct = self.dct[a].clone().expect("a mirror axis has its plans");
-        let dst = self.dst[a].clone().expect("a mirror axis has its plans");
-        let op = match (odd, forward) {
-            (true, _) => RealOp::Dst1(dst.as_ref()),
-            (false, true) => RealOp::Dct2(dct.as_ref()),
-            (false, false) => RealOp::Dct3(dct.as_ref()),
-        };
         let t = self.tasks(g.count_to_share());
+        let trig = self.trig[a].as_ref().expect("a mirror axis has its plans");
+        let op = match (odd, forward) {
+            (true, _) => RealOp::Dst1(trig),
+            (false, true) => RealOp::Dct2(trig),
+            (false, false) => RealOp::Dct3(trig),
+        };
         let ptr = Shared(real.as_mut_ptr());
         if t == 1 {
             // SAFETY: every line lies within `real` (its length is checked above).
@@ -646,6 +734,43 @@ mod tests {
                     "thread counts differ"
                 );
             }
+        }
+    }
+
+    #[test]
+    fn the_real_fft_transforms_are_rustdcts() {
+        use rustdct::DctPlanner;
+        let mut planner = DctPlanner::<f64>::new();
+        let mut rplan = RealFftPlanner::<f64>::new();
+        for n in [4usize, 6, 10, 30, 40, 64] {
+            let t = TrigPlans::new(n, &mut rplan);
+            let zero = Complex64::new(0.0, 0.0);
+            let mut w = LineWork {
+                real: vec![0.0; 2 * n],
+                cplx: vec![zero; n + 1],
+                scratch: vec![zero; t.scratch_len()],
+            };
+            let x = pseudo_random(n, n as u64);
+            let dct = planner.plan_dct2(n);
+            let (mut a, mut b) = (x.clone(), x.clone());
+            t.dct2(&mut a, &mut w);
+            dct.process_dct2(&mut b);
+            let close = |a: &[f64], b: &[f64]| {
+                a.iter()
+                    .zip(b)
+                    .all(|(p, q)| (p - q).abs() < 1e-13 * (1.0 + q.abs()))
+            };
+            assert!(close(&a, &b), "DCT-II n = {n}");
+            let (mut a, mut b) = (x.clone(), x.clone());
+            t.dct3(&mut a, &mut w);
+            dct.process_dct3(&mut b);
+            assert!(close(&a, &b), "DCT-III n = {n}");
+            let dst = planner.plan_dst1(n - 1);
+            let (mut a, mut b) = (x.clone(), x[1..].to_vec());
+            t.dst1(&mut a, &mut w);
+            dst.process_dst1(&mut b);
+            assert_eq!(a[0], 0.0);
+            assert!(close(&a[1..], &b), "DST-I n = {n}");
         }
     }
 

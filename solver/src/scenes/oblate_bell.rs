@@ -618,7 +618,13 @@ impl OblateBellRun {
                 .sqrt()
                 .max(1e-12);
             fibres.push([-centroid[1] / r, centroid[0] / r, 0.0]);
-            let corners: [[f64; 3]; 4] = std::array::from_fn(|j| part_nodes[v[j] as usize]);
+            let mut corners: [[f64; 3]; 4] = std::array::from_fn(|j| part_nodes[v[j] as usize]);
+            if shape.mirrored {
+                // The 512-point rule is not symmetric under a swap of vertices, which a
+                // reflected cell has: β (a function of height) is averaged over the
+                // corners taken by height, the same for a cell and its images.
+                corners.sort_by(|a, b| a[2].total_cmp(&b[2]));
+            }
             beta.push(p.cell_beta(&corners, tip, &rules));
             vartheta.push((centroid[0] / r).clamp(-1.0, 1.0).acos());
             margin_cell.push(centroid[2] - tip < p.shape.d);
