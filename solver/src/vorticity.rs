@@ -51,7 +51,13 @@ pub fn vorticity_y_plane(grid: &Grid, u: &[Vec<f64>], j: usize) -> Vec<f64> {
     for k in 0..nz {
         let km = (k + nz - 1) % nz;
         for i in 0..nx {
-            let im = (i + nx - 1) % nx;
+            // Across a mirror plane at x = 0, w is even: no x-difference there (and u,
+            // odd, is zero on it).
+            let im = if i == 0 && grid.mirror()[0] {
+                0
+            } else {
+                (i + nx - 1) % nx
+            };
             let du_dz = (u[0][grid.index(i, j, k)] - u[0][grid.index(i, j, km)]) / h[2];
             let dw_dx = (u[2][grid.index(i, j, k)] - u[2][grid.index(im, j, k)]) / h[0];
             w[i + nx * k] = du_dz - dw_dx;

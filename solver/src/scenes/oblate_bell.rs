@@ -764,22 +764,56 @@ impl OblateBellRun {
         let [nx, _, nz] = g.n();
         let [hx, hy, hz] = g.h();
         let [lx, _, lz] = g.len();
-        let j = plane_index(g, self.params.center[1] - self.origin[1]);
+        let o = self.origin;
+        // The cell-centre plane just above the axis (a whole box rounds the half up).
+        let j = if g.mirror()[1] {
+            0
+        } else {
+            plane_index(g, self.params.center[1])
+        };
         let y0 = (j as f64 + 0.5) * hy;
         let w = vorticity_y_plane(g, self.sim.fluid().velocity(), j);
         let mesh = &self.sim.structure().mesh;
         let facets = mesh.boundary_facets();
-        let outline = plane_cut(mesh, &facets, self.sim.positions(), y0)
+        // The part's faces on the mirror plane x = 0 are inside the whole bell: no outline.
+        let mut outline: Vec<Vec<[f64; 2]>> = plane_cut(mesh, &facets, self.sim.positions(), y0)
             .into_iter()
-            .map(|s| s.to_vec())
+            .filter(|s| !(g.mirror()[0] && s.iter().all(|p| p[0] == 0.0)))
+            .map(|s| s.iter().map(|p| [p[0] + o[0], p[1]]).collect())
             .collect();
+        let (na, extent, values) = if g.mirror()[0] {
+            // The whole plane: ω_y is odd under x -> 2 x_c - x, and the lattice points
+            // i h, i = -(n - 1) ... n - 1, about the axis stand for the whole box's.
+            let na = 2 * nx - 1;
+            let mut v = vec![0.0f32; na * nz];
+            for k in 0..nz {
+                for i in 0..nx {
+                    let val = w[i + nx * k] as f32;
+                    v[(nx - 1 + i) + na * k] = val;
+                    v[(nx - 1 - i) + na * k] = -val;
+                }
+            }
+            let mirrored: Vec<Vec<[f64; 2]>> = outline
+                .iter()
+                .map(|s| s.iter().map(|p| [2.0 * o[0] - p[0], p[1]]).collect())
+                .collect();
+            outline.extend(mirrored);
+            let half = (nx as f64 - 0.5) * hx;
+            (na, [o[0] - half, o[0] + half, -0.5 * hz, lz - 0.5 * hz], v)
+        } else {
+            (
+                nx,
+                [-0.5 * hx, lx - 0.5 * hx, -0.5 * hz, lz - 0.5 * hz],
+                w.iter().map(|&v| v as f32).collect(),
+            )
+        };
         crate::vorticity::FieldSlice {
             t: self.sim.time(),
-            label: format!("ω_y at y = {y0:.2}"),
-            na: nx,
+            label: format!("ω_y at y = {:.2}", y0 + o[1]),
+            na,
             nb: nz,
-            extent: [-0.5 * hx, lx - 0.5 * hx, -0.5 * hz, lz - 0.5 * hz],
-            values: w.iter().map(|&v| v as f32).collect(),
+            extent,
+            values,
             outline,
         }
     }
@@ -1673,5 +1707,31 @@ mod tests {
         assert!(json.get("symmetry").is_none());
         let json = serde_json::to_value(mirrored_bell(Symmetry::Half, 0.0)).unwrap();
         assert_eq!(json["symmetry"], "half");
+    }
+
+    #[test]
+    fn a_quarter_box_plots_the_whole_plane_of_the_whole_box() {
+        let run = |symmetry| {
+            let mut r = OblateBellRun::new(&mirrored_bell(symmetry, 0.0)).unwrap();
+            r.run(15, 15, &mut Vec::new()).unwrap();
+            r.field_slice()
+        };
+        let (whole, quarter) = (run(Symmetry::None), run(Symmetry::Quarter));
+        assert_eq!(quarter.na, whole.na - 1);
+        assert_eq!(whole.label, quarter.label);
+        // The quarter's lattice is the whole box's from its second column on.
+        assert!((quarter.extent[0] - (whole.extent[0] + 1.0 / 12.0)).abs() < 1e-12);
+        let scale = whole.values.iter().fold(0.0f32, |a, b| a.max(b.abs()));
+        assert!(scale > 0.0);
+        for k in 0..whole.nb {
+            for i in 0..quarter.na {
+                let (a, b) = (
+                    whole.values[i + 1 + whole.na * k],
+                    quarter.values[i + quarter.na * k],
+                );
+                assert!((a - b).abs() <= 1e-5 * scale, "({i}, {k}): {a} vs {b}");
+            }
+        }
+        assert_eq!(quarter.outline.len(), whole.outline.len());
     }
 }
