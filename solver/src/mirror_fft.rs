@@ -411,6 +411,25 @@ unsafe fn real_complex_lines(
     }
 }
 
+/// Runs `body` on the outer and inner line ranges of each of `t` tasks, each with its own
+/// work space; with one task directly, so that a serial job never touches rayon's queues.
+fn run_tasks(
+    work: &mut [Work],
+    g: Lines,
+    t: usize,
+    body: impl Fn(Range<usize>, Range<usize>, &mut Work) + Sync,
+) {
+    use rayon::prelude::*;
+    if t == 1 {
+        body(0..g.outer, 0..g.stride, &mut work[0]);
+        return;
+    }
+    work[..t].par_iter_mut().enumerate().for_each(|(k, w)| {
+        let (outer, inner) = g.share(k, t);
+        body(outer, inner, w)
+    });
+}
+
 impl MirrorFft {
     /// Plans the transforms of `grid`, which must have a mirror axis.
     pub fn new(grid: &Grid) -> Self {
@@ -496,7 +515,6 @@ impl MirrorFft {
     /// The real-to-real pass along mirror axis `a` of component `comp` (`None`: a cell
     /// field).
     fn mirror_pass(&mut self, real: &mut [f64], a: usize, comp: Option<usize>, forward: bool) {
-        use rayon::prelude::*;
         assert_eq!(real.len(), self.n.iter().product::<usize>());
         let g = Lines::along(self.n, a);
         let odd = comp == Some(a);
@@ -508,52 +526,26 @@ impl MirrorFft {
             (false, false) => RealOp::Dct3(trig),
         };
         let ptr = Shared(real.as_mut_ptr());
-        if t == 1 {
-            // SAFETY: every line lies within `real` (its length is checked above).
-            unsafe { real_lines(ptr.0, g, 0..g.outer, 0..g.stride, &mut self.work[0], op) };
-            return;
-        }
-        self.work[..t]
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(k, work)| {
-                let (outer, inner) = g.share(k, t);
-                // SAFETY: the tasks' ranges are disjoint and within `real`.
-                unsafe { real_lines(ptr.get(), g, outer, inner, work, op) };
-            });
+        run_tasks(&mut self.work, g, t, |outer, inner, work| {
+            // SAFETY: the tasks' ranges are disjoint, and every line lies within `real`
+            // (its length is checked above).
+            unsafe { real_lines(ptr.get(), g, outer, inner, work, op) }
+        });
     }
 
     /// The complex pass along periodic axis `a` (not the last) of a spectrum.
     fn periodic_pass(&mut self, spec: &mut [Complex64], a: usize, forward: bool) {
-        use rayon::prelude::*;
         assert_eq!(spec.len(), self.spectrum_len());
         let g = Lines::along(self.shape, a);
         let plan = if forward { &self.fwd[a] } else { &self.inv[a] };
         let plan = plan.clone().expect("a periodic axis has its plans");
         let t = self.tasks(g.count_to_share());
         let ptr = Shared(spec.as_mut_ptr());
-        if t == 1 {
-            // SAFETY: every line lies within `spec` (its length is checked above).
-            unsafe {
-                complex_lines(
-                    ptr.0,
-                    g,
-                    0..g.outer,
-                    0..g.stride,
-                    &mut self.work[0],
-                    plan.as_ref(),
-                )
-            };
-            return;
-        }
-        self.work[..t]
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(k, work)| {
-                let (outer, inner) = g.share(k, t);
-                // SAFETY: the tasks' ranges are disjoint and within `spec`.
-                unsafe { complex_lines(ptr.get(), g, outer, inner, work, plan.as_ref()) };
-            });
+        run_tasks(&mut self.work, g, t, |outer, inner, work| {
+            // SAFETY: the tasks' ranges are disjoint, and every line lies within `spec`
+            // (its length is checked above).
+            unsafe { complex_lines(ptr.get(), g, outer, inner, work, plan.as_ref()) }
+        });
     }
 
     /// The real ↔ complex pass along the last axis.
