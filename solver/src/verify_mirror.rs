@@ -164,7 +164,6 @@ pub fn coupling_against_full_box<const D: usize>(grid: &Grid, points: usize) -> 
     for d in 0..D {
         let want = restrict(grid, &s_full[d]);
         let scale = max_abs(want.iter().copied());
-        // The normal component on a plane is no degree of freedom (zero by symmetry).
         let diff = max_abs(want.iter().zip(&s_small[d]).map(|(a, b)| a - b));
         spread_diff = spread_diff.max(diff / scale);
     }
@@ -174,7 +173,10 @@ pub fn coupling_against_full_box<const D: usize>(grid: &Grid, points: usize) -> 
     let u_full: Vec<Vec<f64>> = (0..D).map(|d| extend(grid, Some(d), &u[d])).collect();
     let mut v_small = vec![[0.0; D]; points];
     let mut v_full = vec![[0.0; D]; points];
-    interpolate(grid, &u_full_restricted(grid, &u_full), &x, &mut v_small);
+    // The restriction of the extension is the field with its normal component zero on
+    // the planes, which are no degree of freedom.
+    let u_small: Vec<Vec<f64>> = u_full.iter().map(|c| restrict(grid, c)).collect();
+    interpolate(grid, &u_small, &x, &mut v_small);
     interpolate(&full, &u_full, &x, &mut v_full);
     let scale = max_abs(v_full.iter().flatten().copied());
     let interp_diff = max_abs(
@@ -185,12 +187,6 @@ pub fn coupling_against_full_box<const D: usize>(grid: &Grid, points: usize) -> 
             .map(|(a, b)| a - b),
     ) / scale;
     (spread_diff, interp_diff)
-}
-
-/// The restriction of an extended field: the field itself, with the normal component
-/// on the planes zero.
-fn u_full_restricted(grid: &Grid, u_full: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    u_full.iter().map(|c| restrict(grid, c)).collect()
 }
 
 /// The Taylor–Green vortex in the plane of axes `a` (mirror) and `b` (periodic), uniform

@@ -550,6 +550,25 @@ impl BellSample {
     }
 }
 
+/// The whole bell's node positions ([`OblateBellRun::whole_positions`]).
+pub enum WholePositions<'a> {
+    /// A whole box: the simulated positions themselves.
+    Simulated(&'a [[f64; 3]]),
+    /// A mirror box: rebuilt from the part by reflection.
+    Reflected(std::cell::Ref<'a, Vec<[f64; 3]>>),
+}
+
+impl std::ops::Deref for WholePositions<'_> {
+    type Target = [[f64; 3]];
+
+    fn deref(&self) -> &[[f64; 3]] {
+        match self {
+            WholePositions::Simulated(x) => x,
+            WholePositions::Reflected(b) => b,
+        }
+    }
+}
+
 /// A bell job.
 pub struct OblateBellRun {
     /// The simulation.
@@ -573,6 +592,8 @@ pub struct OblateBellRun {
     images: Option<Vec<(u32, [f64; 2])>>,
     /// Where the box's origin lies in the whole box.
     origin: [f64; 3],
+    /// The buffer of [`OblateBellRun::whole_positions`] in a mirror box.
+    whole: std::cell::RefCell<Vec<[f64; 3]>>,
 }
 
 impl OblateBellRun {
@@ -731,29 +752,27 @@ impl OblateBellRun {
             margin_cells,
             images,
             origin,
+            whole: std::cell::RefCell::new(Vec::new()),
         })
     }
 
     /// The whole bell's node positions in the whole box: the simulated ones, or, in a
     /// mirror box, every node of the whole mesh as the reflection of its image in the
-    /// part.
-    pub fn whole_positions(&self) -> std::borrow::Cow<'_, [[f64; 3]]> {
+    /// part (rebuilt in a buffer kept for it, so a step's measurement allocates nothing).
+    pub fn whole_positions(&self) -> WholePositions<'_> {
         let x = self.sim.positions();
-        match &self.images {
-            None => std::borrow::Cow::Borrowed(x),
-            Some(images) => {
-                let o = self.origin;
-                std::borrow::Cow::Owned(
-                    images
-                        .iter()
-                        .map(|&(k, s)| {
-                            let p = x[k as usize];
-                            [o[0] + s[0] * p[0], o[1] + s[1] * p[1], p[2]]
-                        })
-                        .collect(),
-                )
-            }
-        }
+        let Some(images) = &self.images else {
+            return WholePositions::Simulated(x);
+        };
+        let o = self.origin;
+        let mut buf = self.whole.borrow_mut();
+        buf.clear();
+        buf.extend(images.iter().map(|&(k, s)| {
+            let p = x[k as usize];
+            [o[0] + s[0] * p[0], o[1] + s[1] * p[1], p[2]]
+        }));
+        drop(buf);
+        WholePositions::Reflected(self.whole.borrow())
     }
 
     /// The y-vorticity on the xz-plane through the bell's initial axis, with the cut of the
@@ -867,9 +886,8 @@ impl OblateBellRun {
         Ok(((t_end - now) / n, n as u64))
     }
 
-    /// The bell axis `(x, y)`: the centroid of the nodes.
-    fn axis(&self) -> [f64; 2] {
-        let x = self.whole_positions();
+    /// The bell axis `(x, y)`: the centroid of the whole bell's nodes `x`.
+    fn axis(x: &[[f64; 3]]) -> [f64; 2] {
         let n = x.len() as f64;
         [
             x.iter().map(|p| p[0]).sum::<f64>() / n,
@@ -877,9 +895,8 @@ impl OblateBellRun {
         ]
     }
 
-    /// Mean distance of the margin nodes from the axis.
-    fn margin_radius(&self, axis: [f64; 2]) -> f64 {
-        let x = self.whole_positions();
+    /// Mean distance of the margin nodes of `x` (the whole bell) from the axis.
+    fn margin_radius(&self, x: &[[f64; 3]], axis: [f64; 2]) -> f64 {
         let m = &self.nodes.margin;
         m.iter()
             .map(|&k| {
@@ -907,18 +924,18 @@ impl OblateBellRun {
 
     /// What the per-step work and cost of transport need: time, margin radius, apex height.
     fn stroke_state(&self) -> [f64; 3] {
-        let radius = self.margin_radius(self.axis());
-        let apex = self.whole_positions()[self.nodes.apex as usize][2];
-        [self.sim.time(), radius, apex]
+        let x = self.whole_positions();
+        let radius = self.margin_radius(&x, Self::axis(&x));
+        [self.sim.time(), radius, x[self.nodes.apex as usize][2]]
     }
 
     /// The bell's state now.
     pub fn sample(&self) -> BellSample {
         let whole = self.whole_positions();
         let x = &whole[..];
-        let axis = self.axis();
+        let axis = Self::axis(x);
         let m = &self.nodes.margin;
-        let radius = self.margin_radius(axis);
+        let radius = self.margin_radius(x, axis);
         let t = self.sim.time();
         let tension = self.margin_tension(t);
         let mz = m.iter().map(|&k| x[k as usize][2]).sum::<f64>() / m.len().max(1) as f64;
