@@ -247,6 +247,152 @@ pub fn taylor_green_mirror(dim: usize, ns: &[usize], advection: Advection) -> Ve
     errors
 }
 
+/// What [`ring_against_full_box`] monitors: the largest relative difference over the run
+/// between the half box (reflected to the whole ring) and the whole box.
+#[derive(Clone, Copy, Debug)]
+pub struct RingAgreement {
+    /// Node positions, relative to the ring's radius.
+    pub positions: f64,
+    /// The ring's top (largest y), relative.
+    pub top: f64,
+    /// The area the inner surface encloses, relative.
+    pub enclosed_area: f64,
+    /// The solid's area (twice the half's), relative.
+    pub solid_area: f64,
+    /// How far the whole ring's nodes moved over the run, at most, in units of γ: the
+    /// comparison is of a moving ring, not of two resting states.
+    pub motion: f64,
+}
+
+impl RingAgreement {
+    /// The largest of the four.
+    pub fn worst(&self) -> f64 {
+        self.positions
+            .max(self.top)
+            .max(self.enclosed_area)
+            .max(self.solid_area)
+    }
+}
+
+/// IBAMR IBFE ex1's stretched thick ring (R = 1/4, w = 1/16, γ = 0.15, `P = F/w`) in fluid
+/// of μ = 0.01 on the periodic unit box (`n × n`, dt = h/4), against its half `x ≥ 1/2`
+/// in a box of `n/2 × n` cells whose x faces are mirror planes through the ring's axis:
+/// the half mesh ([`crate::fe::mesh::half_strip`]) with the nodes on the plane held on it.
+/// The ring has an even number of elements around so that the whole mesh is the half and
+/// its reflection, node positions included (the left half is built by reflecting the
+/// right, so the two boxes start from the same bits).
+pub fn ring_against_full_box(n: usize, steps: u64) -> Result<RingAgreement, String> {
+    use crate::fe::body::FeBody;
+    use crate::fe::material::{Law, LinearFibres};
+    use crate::fe::mesh::{half_strip, periodic_strip};
+    use crate::integrator::{Simulation, StepParams};
+    let (r, w, gamma) = (0.25f64, 0.0625f64, 0.15f64);
+    let h = 1.0 / n as f64;
+    let n_s = ((2.0 * PI * r) / h).ceil() as usize;
+    let n_s = n_s + n_s % 2;
+    let n_w = ((w / h).round() as usize).max(1);
+    let half_cols = n_s / 2;
+    let length = 2.0 * PI * r;
+    // Offset from the axis and height of strip node (i, j), for i in 0..=n_s/2.
+    let ring = |i: usize, j: usize| -> [f64; 2] {
+        let (s0, s1) = (i as f64 * length / n_s as f64, j as f64 * w / n_w as f64);
+        let th = s0 / r;
+        let x = if i == 0 || i == half_cols {
+            0.0
+        } else {
+            (0.5 + (r + s1) * th.sin()) - 0.5
+        };
+        [x, 0.5 + (r + gamma + s1) * th.cos()]
+    };
+    let whole_x0: Vec<[f64; 2]> = (0..=n_w)
+        .flat_map(|j| {
+            (0..n_s).map(move |i| {
+                let (k, side) = if i <= half_cols {
+                    (i, 1.0)
+                } else {
+                    (n_s - i, -1.0)
+                };
+                let p = ring(k, j);
+                [0.5 + side * p[0], p[1]]
+            })
+        })
+        .collect();
+    let half_x0: Vec<[f64; 2]> = (0..=n_w)
+        .flat_map(|j| (0..=half_cols).map(move |i| ring(i, j)))
+        .collect();
+    let law = || -> Vec<Box<dyn Law<2>>> { vec![Box::new(LinearFibres { c: 1.0 / w })] };
+    let (mesh, _) = periodic_strip(length, w, n_s, n_w);
+    let mut whole = FeBody::new(mesh, law());
+    whole.point_density = 2.0;
+    whole.mirror_ties = Some([0.5, 0.5]);
+    let (mesh, _) = half_strip(length, w, n_s, n_w);
+    let mut half = FeBody::new(mesh, law());
+    half.point_density = 2.0;
+    half.mirror_ties = Some([0.0, 0.5]);
+    half.set_plane_nodes(
+        (0..=n_w)
+            .flat_map(|_| (0..=half_cols).map(|i| u8::from(i == 0 || i == half_cols)))
+            .collect(),
+    );
+    let dt = 0.25 * h;
+    let fluid = crate::fluid::FluidParams::new(1.0, 0.01);
+    let grid = Grid::new_2d(n, n, 1.0, 1.0).map_err(|e| e.to_string())?;
+    let mut big = Simulation::new(&grid, fluid.clone(), whole, whole_x0, StepParams::new(dt));
+    let grid = Grid::new_2d(n / 2, n, 0.5, 1.0)
+        .and_then(|g| g.with_mirrors([true, false, false]))
+        .map_err(|e| e.to_string())?;
+    let mut small = Simulation::new(&grid, fluid, half, half_x0, StepParams::new(dt));
+    let rel = |a: f64, b: f64| (a - b).abs() / a.abs().max(b.abs()).max(f64::MIN_POSITIVE);
+    let mut worst = RingAgreement {
+        positions: 0.0,
+        top: 0.0,
+        enclosed_area: 0.0,
+        solid_area: 0.0,
+        motion: 0.0,
+    };
+    let start = big.positions().to_vec();
+    for _ in 0..steps {
+        big.step().map_err(|e| format!("whole box: {e}"))?;
+        small.step().map_err(|e| format!("half box: {e}"))?;
+        let xh = small.positions();
+        let reflected: Vec<[f64; 2]> = (0..=n_w)
+            .flat_map(|j| {
+                (0..n_s).map(move |i| {
+                    let (k, side) = if i <= half_cols {
+                        (i, 1.0)
+                    } else {
+                        (n_s - i, -1.0)
+                    };
+                    let p = xh[k + (half_cols + 1) * j];
+                    [0.5 + side * p[0], p[1]]
+                })
+            })
+            .collect();
+        let xw = big.positions();
+        let dp = max_abs(
+            reflected
+                .iter()
+                .zip(xw)
+                .flat_map(|(a, b)| [a[0] - b[0], a[1] - b[1]]),
+        );
+        worst.positions = worst.positions.max(dp / r);
+        let top = |x: &[[f64; 2]]| x.iter().map(|p| p[1]).fold(f64::MIN, f64::max);
+        worst.top = worst.top.max(rel(top(&reflected), top(xw)));
+        let area = |x: &[[f64; 2]]| crate::observe::enclosed_area(&x[..n_s]).abs();
+        worst.enclosed_area = worst.enclosed_area.max(rel(area(&reflected), area(xw)));
+        let solid = 2.0 * small.structure().volume(xh);
+        worst.solid_area = worst.solid_area.max(rel(solid, big.structure().volume(xw)));
+        let moved = max_abs(
+            start
+                .iter()
+                .zip(xw)
+                .flat_map(|(a, b)| [a[0] - b[0], a[1] - b[1]]),
+        );
+        worst.motion = worst.motion.max(moved / gamma);
+    }
+    Ok(worst)
+}
+
 /// The checks of `jellybatch verify mirror`.
 pub fn mirror_checks() -> Vec<Check> {
     let mut checks = Vec::new();
@@ -298,6 +444,32 @@ pub fn mirror_checks() -> Vec<Check> {
         i,
         1e-14,
     ));
+    match ring_against_full_box(64, 100) {
+        Ok(a) => {
+            for (what, v) in [
+                ("node positions / R", a.positions),
+                ("top", a.top),
+                ("enclosed area", a.enclosed_area),
+                ("solid area", a.solid_area),
+            ] {
+                checks.push(Check::at_most(
+                    &format!("2D IBFE stretched thick ring, N = 64, half box against the whole, 100 steps: {what}, max rel. difference"),
+                    v,
+                    1e-10,
+                ));
+            }
+            checks.push(Check::at_least(
+                "2D IBFE stretched thick ring, N = 64: largest node travel over the run / gamma (a moving ring)",
+                a.motion,
+                0.1,
+            ));
+        }
+        Err(e) => checks.push(Check::at_most(
+            &format!("2D IBFE thick ring in a half box: {e}"),
+            1.0,
+            0.0,
+        )),
+    }
     for (dim, ns) in [(2, &[16usize, 32, 64, 128][..]), (3, &[16, 32, 64][..])] {
         for adv in [Advection::Centred, Advection::Cui] {
             let e = taylor_green_mirror(dim, ns, adv);
@@ -352,6 +524,15 @@ mod tests {
             .unwrap();
         let (s, i) = coupling_against_full_box::<3>(&g, 200);
         assert!(s < 1e-14 && i < 1e-14, "{s} {i}");
+    }
+
+    #[test]
+    fn a_thick_ring_in_a_half_box_is_the_whole_ring() {
+        let a = ring_against_full_box(32, 100).unwrap();
+        assert!(a.worst() < 1e-10, "{a:?}");
+        // The ring moves (its stretch relaxes by a sizeable fraction of γ), so the
+        // comparison is not of two resting states.
+        assert!(a.motion > 0.1, "{a:?}");
     }
 
     #[test]

@@ -287,16 +287,40 @@ impl<const D: usize> Mesh<D> {
 /// `n_s × n_w` quads each split in two: the reference of IBAMR's thick rings. Returns the
 /// mesh and the node coordinates `(s0, s1)` (node `i + n_s j` at `s0 = i·length/n_s`).
 pub fn periodic_strip(length: f64, width: f64, n_s: usize, n_w: usize) -> (Mesh<2>, Vec<[f64; 2]>) {
-    let ds = length / n_s as f64;
-    let dw = width / n_w as f64;
-    let node = |i: usize, j: usize| (i % n_s + n_s * j) as u32;
+    strip_columns(length / n_s as f64, width / n_w as f64, n_s, n_w, true)
+}
+
+/// The first `n_s / 2` columns of [`periodic_strip`] (`n_s` even), not wrapped: the
+/// half `s0 ∈ [0, length/2]` of the ring on one side of the plane through the nodes at
+/// `s0 = 0` and `length/2`. With `n_s` even the alternating diagonals of the whole strip
+/// are symmetric about that plane, so the whole ring is this half and its reflection.
+/// Node `i + (n_s/2 + 1) j` is at `s0 = i·length/n_s`.
+pub fn half_strip(length: f64, width: f64, n_s: usize, n_w: usize) -> (Mesh<2>, Vec<[f64; 2]>) {
+    assert!(
+        n_s.is_multiple_of(2),
+        "a half strip needs an even n_s, got {n_s}"
+    );
+    strip_columns(length / n_s as f64, width / n_w as f64, n_s / 2, n_w, false)
+}
+
+/// `cols × n_w` quads of `ds × dw`, each split in two with alternating diagonals; the
+/// last column wraps onto the first when `wrap`.
+fn strip_columns(
+    ds: f64,
+    dw: f64,
+    cols: usize,
+    n_w: usize,
+    wrap: bool,
+) -> (Mesh<2>, Vec<[f64; 2]>) {
+    let row = if wrap { cols } else { cols + 1 };
+    let node = |i: usize, j: usize| (i % row + row * j) as u32;
     let coords: Vec<[f64; 2]> = (0..=n_w)
-        .flat_map(|j| (0..n_s).map(move |i| [i as f64 * ds, j as f64 * dw]))
+        .flat_map(|j| (0..row).map(move |i| [i as f64 * ds, j as f64 * dw]))
         .collect();
-    let mut cells = Vec::with_capacity(6 * n_s * n_w);
-    let mut reference = Vec::with_capacity(6 * n_s * n_w);
+    let mut cells = Vec::with_capacity(6 * cols * n_w);
+    let mut reference = Vec::with_capacity(6 * cols * n_w);
     for j in 0..n_w {
-        for i in 0..n_s {
+        for i in 0..cols {
             let p = |a: usize, b: usize| [(i + a) as f64 * ds, (j + b) as f64 * dw];
             // Alternate the diagonal so that the mesh has no preferred direction.
             let tris: [[(usize, usize); 3]; 2] = if (i + j) % 2 == 0 {
@@ -312,7 +336,7 @@ pub fn periodic_strip(length: f64, width: f64, n_s: usize, n_w: usize) -> (Mesh<
             }
         }
     }
-    let mesh = Mesh::from_cells(n_s * (n_w + 1), cells, reference).expect("strip cells are valid");
+    let mesh = Mesh::from_cells(row * (n_w + 1), cells, reference).expect("strip cells are valid");
     (mesh, coords)
 }
 
