@@ -213,6 +213,22 @@ impl Grid {
     }
 }
 
+/// `m mod p` in `0 … p − 1`. Stencils reach at most a period past either end, so two
+/// compares nearly always do what the division of `rem_euclid` would (a 64-bit division
+/// per neighbour row was a tenth of the fluid step's sweep).
+#[inline(always)]
+fn wrap(m: i64, p: i64) -> i64 {
+    if (0..p).contains(&m) {
+        m
+    } else if (-p..0).contains(&m) {
+        m + p
+    } else if (p..2 * p).contains(&m) {
+        m - p
+    } else {
+        m.rem_euclid(p)
+    }
+}
+
 /// The stored value standing for lattice point `m` along an axis of `n` cells: its index
 /// and the sign it carries. A periodic axis wraps (sign 1). A mirror axis reflects about
 /// the planes at `0` and `n` (the extended field has period `2n`): the face lattice of the
@@ -222,9 +238,9 @@ impl Grid {
 pub(crate) fn image(m: i64, n: usize, mirror: bool, odd: bool) -> (usize, f64) {
     let n = n as i64;
     if !mirror {
-        return (m.rem_euclid(n) as usize, 1.0);
+        return (wrap(m, n) as usize, 1.0);
     }
-    let r = m.rem_euclid(2 * n);
+    let r = wrap(m, 2 * n);
     if r < n {
         if odd && r == 0 {
             (0, 0.0)

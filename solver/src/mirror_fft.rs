@@ -29,7 +29,6 @@
 //! count, so the result does not depend on it.
 
 use crate::grid::Grid;
-use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 use rustfft::num_complex::Complex64;
 use rustfft::{Fft, FftPlanner};
 use std::ops::Range;
@@ -46,68 +45,77 @@ pub struct MirrorFft {
     /// The spectrum's shape: the last axis halved (plus one), the others as the grid.
     shape: [usize; 3],
     trig: [Option<TrigPlans>; 3],
-    r2c: Arc<dyn RealToComplex<f64>>,
-    c2r: Arc<dyn ComplexToReal<f64>>,
+    /// The complex FFTs along the last axis, which take its real lines in pairs.
+    last_fwd: Arc<dyn Fft<f64>>,
+    last_inv: Arc<dyn Fft<f64>>,
     fwd: [Option<Arc<dyn Fft<f64>>>; 3],
     inv: [Option<Arc<dyn Fft<f64>>>; 3],
     work: Vec<Work>,
-    lens: [usize; 4],
+    lens: [usize; 3],
 }
 
-/// One task's buffers: gathered real and complex lines and the plans' scratch.
+/// One task's buffers: gathered complex lines, the packed pairs of real lines that the
+/// complex FFTs take, and the plans' scratch.
 struct Work {
-    real: Vec<f64>,
     cplx: Vec<Complex64>,
+    pairs: Vec<Complex64>,
+    /// Zeros: the partner of an odd line out.
+    spare: Vec<f64>,
     cplx_scratch: Vec<Complex64>,
-    line: LineWork,
-}
-
-/// The buffers of one cosine or sine transform of a line.
-struct LineWork {
-    real: Vec<f64>,
-    cplx: Vec<Complex64>,
-    scratch: Vec<Complex64>,
 }
 
 impl Work {
-    fn new([real, line, cplx, cplx_scratch]: [usize; 4]) -> Self {
+    fn new([spare, cplx, cplx_scratch]: [usize; 3]) -> Self {
         let zero = Complex64::new(0.0, 0.0);
         Work {
-            real: vec![0.0; real],
             cplx: vec![zero; cplx],
+            pairs: vec![zero; cplx],
+            spare: vec![0.0; spare],
             cplx_scratch: vec![zero; cplx_scratch],
-            line: LineWork {
-                real: vec![0.0; 2 * line],
-                cplx: vec![zero; line + 1],
-                scratch: vec![zero; cplx_scratch],
-            },
         }
     }
 }
 
-/// The cosine and sine transforms along one mirror axis of `n` cells (n even), on real
-/// FFTs: the DCT-II by Makhoul's reordering (one real FFT of length n), its inverse the
-/// same way back, the DST-I of the `n − 1` interior faces from the real FFT of their odd
-/// extension (length 2n). Half the work of `rustdct`'s complex FFTs of length n and 2n
-/// (measured: the quarter box's round trip fell from 6.5 ms to 3.6 ms).
+/// The cosine and sine transforms along one mirror axis of `n` cells (n even), two real
+/// lines at a time on one complex FFT (`z = a + i b`, the two spectra parted by the
+/// symmetry of real transforms), the pre- and post-processing of each folded into the
+/// packing and the unpacking. The DCT-II is Makhoul's: the FFT of length n of the line
+/// reordered (evens up, odds down), twiddled by `e^{−iπk/2n}`; its inverse the same way
+/// back; the DST-I of the `n − 1` interior faces the FFT of length 2n of their odd
+/// extension, which is imaginary. The pairs of a block go to the FFT in one call.
+/// (callgrind, the ch. 4 quarter box at L/32, 40 × 40 × 160: 30 M instructions per
+/// round trip of a velocity component, against 51 M with one real FFT per gathered line
+/// and its own reordering passes.)
 struct TrigPlans {
     n: usize,
-    r2c: Arc<dyn RealToComplex<f64>>,
-    c2r: Arc<dyn ComplexToReal<f64>>,
-    odd: Arc<dyn RealToComplex<f64>>,
-    /// `(cos, sin)` of `π k / 2n`, `k = 0 … n/2`.
+    fwd: Arc<dyn Fft<f64>>,
+    inv: Arc<dyn Fft<f64>>,
+    odd: Arc<dyn Fft<f64>>,
+    /// `(cos, sin)` of `π k / 2n`, `k = 0 … n − 1`.
     twiddle: Vec<(f64, f64)>,
 }
 
+/// Which transform of a mirror axis a block of lines gets.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Kind {
+    /// `X_k = Σ_i x_i cos(π k (i + ½) / n)` (rustdct's unnormalised DCT-II).
+    Dct2,
+    /// Its inverse times `n/2` (rustdct's DCT-III).
+    Dct3,
+    /// `S_k = Σ_{i=1}^{n−1} x_i sin(π k i / n)`, `k = 1 … n − 1` (rustdct's DST-I of
+    /// `x[1..]`); entry 0, on the plane, comes out zero. Its own inverse times n/2.
+    Dst1,
+}
+
 impl TrigPlans {
-    fn new(n: usize, planner: &mut RealFftPlanner<f64>) -> Self {
+    fn new(n: usize, planner: &mut FftPlanner<f64>) -> Self {
         assert!(n.is_multiple_of(2), "mirror axes have an even cell count");
         TrigPlans {
             n,
-            r2c: planner.plan_fft_forward(n),
-            c2r: planner.plan_fft_inverse(n),
+            fwd: planner.plan_fft_forward(n),
+            inv: planner.plan_fft_inverse(n),
             odd: planner.plan_fft_forward(2 * n),
-            twiddle: (0..=n / 2)
+            twiddle: (0..n)
                 .map(|k| {
                     let t = std::f64::consts::PI * k as f64 / (2 * n) as f64;
                     (t.cos(), t.sin())
@@ -117,66 +125,164 @@ impl TrigPlans {
     }
 
     fn scratch_len(&self) -> usize {
-        self.r2c
-            .get_scratch_len()
-            .max(self.c2r.get_scratch_len())
-            .max(self.odd.get_scratch_len())
+        self.fwd
+            .get_inplace_scratch_len()
+            .max(self.inv.get_inplace_scratch_len())
+            .max(self.odd.get_inplace_scratch_len())
     }
 
-    /// `X_k = Σ_i x_i cos(π k (i + ½) / n)` in place (rustdct's unnormalised DCT-II).
-    fn dct2(&self, x: &mut [f64], w: &mut LineWork) {
+    /// Applies `kind` in place to each of `lines`, two at a time; `pairs` holds `n`
+    /// complex values per pair (`2n` for the DST-I), and `spare` (at least `n` values,
+    /// zero on entry and on return) stands in for the partner of an odd last line.
+    ///
+    /// # Safety
+    /// Every line must be valid for reads and writes of its `n` entries, no two lines may
+    /// share an entry, and no one else may touch them during the call.
+    unsafe fn apply(
+        &self,
+        kind: Kind,
+        lines: &[Line],
+        pairs: &mut [Complex64],
+        spare: &mut [f64],
+        scratch: &mut [Complex64],
+    ) {
         let n = self.n;
-        let (v, spec) = (&mut w.real[..n], &mut w.cplx[..n / 2 + 1]);
-        for m in 0..n / 2 {
-            v[m] = x[2 * m];
-            v[n - 1 - m] = x[2 * m + 1];
-        }
-        self.r2c
-            .process_with_scratch(v, spec, &mut w.scratch)
-            .expect("line buffers are sized by the plan");
-        for (k, (&c, &(cs, sn))) in spec.iter().zip(&self.twiddle).enumerate() {
-            x[k] = c.re * cs + c.im * sn;
-            if k > 0 && k < n / 2 {
-                x[n - k] = c.re * sn - c.im * cs;
+        let count = lines.len().div_ceil(2);
+        let len = if kind == Kind::Dst1 { 2 * n } else { n };
+        let pairs = &mut pairs[..count * len];
+        let spare = Line {
+            ptr: spare[..n].as_mut_ptr(),
+            step: 1,
+        };
+        let partner = |p: usize| lines.get(2 * p + 1).copied().unwrap_or(spare);
+        for (p, z) in pairs.chunks_exact_mut(len).enumerate() {
+            let (a, b) = (lines[2 * p], partner(p));
+            match kind {
+                Kind::Dct2 => self.pack_dct2(a, b, z),
+                Kind::Dct3 => self.pack_dct3(a, b, z),
+                Kind::Dst1 => pack_dst1(n, a, b, z),
             }
         }
+        let plan = match kind {
+            Kind::Dct2 => &self.fwd,
+            Kind::Dct3 => &self.inv,
+            Kind::Dst1 => &self.odd,
+        };
+        plan.process_with_scratch(pairs, scratch);
+        for (p, z) in pairs.chunks_exact(len).enumerate() {
+            let (a, b) = (lines[2 * p], partner(p));
+            match kind {
+                Kind::Dct2 => self.unpack_dct2(z, a, b),
+                Kind::Dct3 => unpack_dct3(z, a, b),
+                Kind::Dst1 => unpack_dst1(n, z, a, b),
+            }
+        }
+        for m in 0..n {
+            spare.set(m, 0.0);
+        }
     }
 
-    /// The inverse of [`TrigPlans::dct2`] times `n/2` in place (rustdct's DCT-III).
-    fn dct3(&self, x: &mut [f64], w: &mut LineWork) {
+    /// Makhoul's reordering of two lines (evens up, odds down from the end) into `z`.
+    #[inline(always)]
+    unsafe fn pack_dct2(&self, a: Line, b: Line, z: &mut [Complex64]) {
         let n = self.n;
-        let (v, spec) = (&mut w.real[..n], &mut w.cplx[..n / 2 + 1]);
-        for (k, (c, &(cs, sn))) in spec.iter_mut().zip(&self.twiddle).enumerate() {
-            let (a, b) = (x[k], if k == 0 { 0.0 } else { x[n - k] });
-            *c = Complex64::new(a * cs + b * sn, a * sn - b * cs);
-        }
-        // The imaginary parts of the zero and Nyquist bins are zero up to rounding;
-        // realfft ignores them (and says so).
-        let _ = self.c2r.process_with_scratch(spec, v, &mut w.scratch);
-        for m in 0..n / 2 {
-            x[2 * m] = 0.5 * v[m];
-            x[2 * m + 1] = 0.5 * v[n - 1 - m];
+        let (up, down) = z.split_at_mut(n / 2);
+        for (m, (u, d)) in up.iter_mut().zip(down.iter_mut().rev()).enumerate() {
+            *u = Complex64::new(a.get(2 * m), b.get(2 * m));
+            *d = Complex64::new(a.get(2 * m + 1), b.get(2 * m + 1));
         }
     }
 
-    /// `S_k = Σ_{i=1}^{n−1} x_i sin(π k i / n)` for `k = 1 … n − 1` in place (rustdct's
-    /// DST-I of `x[1..]`); `x[0]`, on the plane, is set to zero. Its own inverse times n/2.
-    fn dst1(&self, x: &mut [f64], w: &mut LineWork) {
+    /// `A_k = (Z_k + conj Z_{n−k})/2`, `B_k = (Z_k − conj Z_{n−k})/2i`, each twiddled by
+    /// `e^{−iπk/2n}`: the real parts are the two lines' coefficients.
+    #[inline(always)]
+    unsafe fn unpack_dct2(&self, z: &[Complex64], a: Line, b: Line) {
         let n = self.n;
-        let (y, spec) = (&mut w.real[..2 * n], &mut w.cplx[..n + 1]);
-        y[0] = 0.0;
-        y[n] = 0.0;
-        for i in 1..n {
-            y[i] = x[i];
-            y[2 * n - i] = -x[i];
-        }
-        self.odd
-            .process_with_scratch(y, spec, &mut w.scratch)
-            .expect("line buffers are sized by the plan");
-        x[0] = 0.0;
+        a.set(0, z[0].re);
+        b.set(0, z[0].im);
         for k in 1..n {
-            x[k] = -0.5 * spec[k].im;
+            let (v, w) = (z[k], z[n - k].conj());
+            let (sum, dif) = (v + w, v - w);
+            let (cs, sn) = self.twiddle[k];
+            a.set(k, 0.5 * (sum.re * cs + sum.im * sn));
+            b.set(k, 0.5 * (dif.im * cs - dif.re * sn));
         }
+    }
+
+    /// `V_k = e^{iπk/2n} (X_k − i X_{n−k})` of each line (`X_n = 0`), packed as `V_a + i V_b`:
+    /// the spectrum whose inverse FFT is the reordered line, times n.
+    #[inline(always)]
+    unsafe fn pack_dct3(&self, a: Line, b: Line, z: &mut [Complex64]) {
+        let n = self.n;
+        z[0] = Complex64::new(a.get(0), b.get(0));
+        for (k, (zk, &(cs, sn))) in z.iter_mut().zip(&self.twiddle).enumerate().skip(1) {
+            let (xa, ya, xb, yb) = (a.get(k), a.get(n - k), b.get(k), b.get(n - k));
+            let va = Complex64::new(xa * cs + ya * sn, xa * sn - ya * cs);
+            let vb = Complex64::new(xb * cs + yb * sn, xb * sn - yb * cs);
+            *zk = Complex64::new(va.re - vb.im, va.im + vb.re);
+        }
+    }
+}
+
+/// A line of a real array: entry `m` at `ptr + m · step`.
+#[derive(Clone, Copy)]
+struct Line {
+    ptr: *mut f64,
+    step: usize,
+}
+
+impl Line {
+    /// # Safety
+    /// Entry `m` must be within the array.
+    #[inline(always)]
+    unsafe fn get(self, m: usize) -> f64 {
+        *self.ptr.add(m * self.step)
+    }
+
+    /// # Safety
+    /// Entry `m` must be within the array, and no one else may touch it.
+    #[inline(always)]
+    unsafe fn set(self, m: usize, v: f64) {
+        *self.ptr.add(m * self.step) = v
+    }
+}
+
+/// The reordered lines back in their order, halved (the DCT-III's scale).
+#[inline(always)]
+unsafe fn unpack_dct3(z: &[Complex64], a: Line, b: Line) {
+    let n = z.len();
+    let (up, down) = z.split_at(n / 2);
+    for (m, (u, d)) in up.iter().zip(down.iter().rev()).enumerate() {
+        a.set(2 * m, 0.5 * u.re);
+        b.set(2 * m, 0.5 * u.im);
+        a.set(2 * m + 1, 0.5 * d.re);
+        b.set(2 * m + 1, 0.5 * d.im);
+    }
+}
+
+/// The odd extensions of two lines' interior faces (`0, x_1 … x_{n−1}, 0, −x_{n−1} … −x_1`)
+/// into `z` of length `2n`.
+#[inline(always)]
+unsafe fn pack_dst1(n: usize, a: Line, b: Line, z: &mut [Complex64]) {
+    let zero = Complex64::new(0.0, 0.0);
+    z[0] = zero;
+    z[n] = zero;
+    let (lo, hi) = z.split_at_mut(n);
+    for i in 1..n {
+        let v = Complex64::new(a.get(i), b.get(i));
+        lo[i] = v;
+        hi[n - i] = -v;
+    }
+}
+
+/// Each line's spectrum is imaginary, `Z = i Im Y_a − Im Y_b`: `S_k = −Im Y_k / 2`.
+#[inline(always)]
+unsafe fn unpack_dst1(n: usize, z: &[Complex64], a: Line, b: Line) {
+    a.set(0, 0.0);
+    b.set(0, 0.0);
+    for (k, zk) in z.iter().enumerate().take(n).skip(1) {
+        a.set(k, -0.5 * zk.im);
+        b.set(k, 0.5 * zk.re);
     }
 }
 
@@ -238,30 +344,11 @@ impl Lines {
     }
 }
 
-/// A transform of one gathered line.
-#[derive(Clone, Copy)]
-enum RealOp<'a> {
-    Dct2(&'a TrigPlans),
-    Dct3(&'a TrigPlans),
-    /// A DST-I of the line's entries `1 ..` (entry 0, on the plane, is set to zero).
-    Dst1(&'a TrigPlans),
-}
-
-impl RealOp<'_> {
-    #[inline]
-    fn apply(self, line: &mut [f64], w: &mut LineWork) {
-        match self {
-            RealOp::Dct2(p) => p.dct2(line, w),
-            RealOp::Dct3(p) => p.dct3(line, w),
-            RealOp::Dst1(p) => p.dst1(line, w),
-        }
-    }
-}
-
 /// Gathers the lines `(o, i)`, `o ∈ outer`, `i ∈ inner`, of an array a block of
 /// neighbouring columns at a time into `buf` (`b` lines of `g.len`, one after another),
-/// applies `op` to the block and scatters it back. Lines along x are contiguous and
-/// handed to `op` in place, one at a time.
+/// applies `op` to the block and scatters it back. Lines along x are contiguous, and a
+/// run of them is such a block already: `op` gets up to `BLOCK` of them in place.
+/// (The periodic passes of a box with mirror axes.)
 ///
 /// # Safety
 /// Every line addressed must lie within the array behind `data`, and no other thread
@@ -275,12 +362,20 @@ unsafe fn gathered_lines<T: Copy>(
     mut op: impl FnMut(&mut [T]),
 ) {
     let len = g.len;
+    if g.stride == 1 {
+        let mut o = outer.start;
+        while o < outer.end {
+            let b = BLOCK.min(outer.end - o);
+            op(std::slice::from_raw_parts_mut(
+                data.add(o * g.outer_stride),
+                b * len,
+            ));
+            o += b;
+        }
+        return;
+    }
     for o in outer {
         let base = o * g.outer_stride;
-        if g.stride == 1 {
-            op(std::slice::from_raw_parts_mut(data.add(base), len));
-            continue;
-        }
         let mut i0 = inner.start;
         while i0 < inner.end {
             let b = BLOCK.min(inner.end - i0);
@@ -303,7 +398,10 @@ unsafe fn gathered_lines<T: Copy>(
     }
 }
 
-/// Applies `op` to lines of a real array (see [`gathered_lines`]).
+/// Applies `plans`' transform `kind` in place to the lines `(o, i)`, `o ∈ outer`, `i ∈
+/// inner`, of a real array, up to `BLOCK` at a time: along x a run of rows, along
+/// another axis neighbouring columns (read where they lie: two neighbouring entries of
+/// a row are one complex value of a pair).
 ///
 /// # Safety
 /// As for [`gathered_lines`].
@@ -313,14 +411,46 @@ unsafe fn real_lines(
     outer: Range<usize>,
     inner: Range<usize>,
     work: &mut Work,
-    op: RealOp<'_>,
+    plans: &TrigPlans,
+    kind: Kind,
 ) {
-    let Work { real, line: w, .. } = work;
-    gathered_lines(data, g, outer, inner, real, |lines| {
-        for line in lines.chunks_exact_mut(g.len) {
-            op.apply(line, w);
+    let Work {
+        pairs,
+        spare,
+        cplx_scratch,
+        ..
+    } = work;
+    let mut block = [Line { ptr: data, step: 1 }; BLOCK];
+    if g.stride == 1 {
+        let mut o = outer.start;
+        while o < outer.end {
+            let b = BLOCK.min(outer.end - o);
+            for (c, line) in block[..b].iter_mut().enumerate() {
+                *line = Line {
+                    ptr: data.add((o + c) * g.outer_stride),
+                    step: 1,
+                };
+            }
+            plans.apply(kind, &block[..b], pairs, spare, cplx_scratch);
+            o += b;
         }
-    });
+        return;
+    }
+    for o in outer {
+        let base = o * g.outer_stride;
+        let mut i0 = inner.start;
+        while i0 < inner.end {
+            let b = BLOCK.min(inner.end - i0);
+            for (c, line) in block[..b].iter_mut().enumerate() {
+                *line = Line {
+                    ptr: data.add(base + i0 + c),
+                    step: g.stride,
+                };
+            }
+            plans.apply(kind, &block[..b], pairs, spare, cplx_scratch);
+            i0 += b;
+        }
+    }
 }
 
 /// Applies the complex transform `plan` to lines of a complex array (see
@@ -346,7 +476,10 @@ unsafe fn complex_lines(
 
 /// The real ↔ complex pass along the last axis, columns `inner` (the last axis is the
 /// outermost, so there is one outer index). `forward`: `real` → `spec`; else `spec` →
-/// `real`, times `scale`.
+/// `real`, times `scale`. Two columns go through one complex FFT of length n (`z = a +
+/// i b`; forward, `A_k = (Z_k + conj Z_{n−k})/2` and `B_k = (Z_k − conj Z_{n−k})/2i`;
+/// back, `Z_k = A_k + i B_k` over the whole circle), the pairs of a block in one call,
+/// read from and written to the arrays where the values lie.
 ///
 /// # Safety
 /// `real` and `spec` must hold `stride · n` and `stride · (n/2 + 1)` values, and no other
@@ -359,51 +492,76 @@ unsafe fn real_complex_lines(
     stride: usize,
     inner: Range<usize>,
     work: &mut Work,
-    plans: (&dyn RealToComplex<f64>, &dyn ComplexToReal<f64>),
+    plans: (&dyn Fft<f64>, &dyn Fft<f64>),
     forward: bool,
     scale: f64,
 ) {
     let nh = n / 2 + 1;
+    let zero = Complex64::new(0.0, 0.0);
     let mut i0 = inner.start;
     while i0 < inner.end {
         let b = BLOCK.min(inner.end - i0);
-        let rbuf = &mut work.real[..b * n];
-        let cbuf = &mut work.cplx[..b * nh];
+        let count = b.div_ceil(2);
+        let zbuf = &mut work.pairs[..count * n];
         if forward {
-            for m in 0..n {
-                let src = real.add(m * stride + i0);
-                for c in 0..b {
-                    rbuf[c * n + m] = *src.add(c);
+            for (p, z) in zbuf.chunks_exact_mut(n).enumerate() {
+                let (ca, cb) = (i0 + 2 * p, i0 + 2 * p + 1);
+                let has_b = 2 * p + 1 < b;
+                for (m, zm) in z.iter_mut().enumerate() {
+                    let row = real.add(m * stride);
+                    let im = if has_b { *row.add(cb) } else { 0.0 };
+                    *zm = Complex64::new(*row.add(ca), im);
                 }
             }
-            for (r, s) in rbuf.chunks_exact_mut(n).zip(cbuf.chunks_exact_mut(nh)) {
-                plans
-                    .0
-                    .process_with_scratch(r, s, &mut work.cplx_scratch)
-                    .expect("line buffers are sized by the plan");
-            }
-            for m in 0..nh {
-                let dst = spec.add(m * stride + i0);
-                for c in 0..b {
-                    *dst.add(c) = cbuf[c * nh + m];
+            plans.0.process_with_scratch(zbuf, &mut work.cplx_scratch);
+            for (p, z) in zbuf.chunks_exact(n).enumerate() {
+                let (ca, cb) = (i0 + 2 * p, i0 + 2 * p + 1);
+                let has_b = 2 * p + 1 < b;
+                for k in 0..nh {
+                    let (v, w) = (z[k], z[(n - k) % n].conj());
+                    let (sum, dif) = (v + w, v - w);
+                    let row = spec.add(k * stride);
+                    *row.add(ca) = 0.5 * sum;
+                    if has_b {
+                        *row.add(cb) = Complex64::new(0.5 * dif.im, -0.5 * dif.re);
+                    }
                 }
             }
         } else {
-            for m in 0..nh {
-                let src = spec.add(m * stride + i0);
-                for c in 0..b {
-                    cbuf[c * nh + m] = *src.add(c);
+            for (p, z) in zbuf.chunks_exact_mut(n).enumerate() {
+                let (ca, cb) = (i0 + 2 * p, i0 + 2 * p + 1);
+                let has_b = 2 * p + 1 < b;
+                // The half spectrum of a real column, over the whole circle; as a real
+                // inverse FFT does, the imaginary parts of the zero and Nyquist bins are
+                // left out.
+                let half = |c: usize, k: usize| -> Complex64 {
+                    let v = *spec.add(k * stride + c);
+                    if k == 0 || 2 * k == n {
+                        Complex64::new(v.re, 0.0)
+                    } else {
+                        v
+                    }
+                };
+                for k in 0..nh {
+                    let va = half(ca, k);
+                    let vb = if has_b { half(cb, k) } else { zero };
+                    z[k] = Complex64::new(va.re - vb.im, va.im + vb.re);
+                    if k > 0 && 2 * k < n {
+                        // conj(va) + i conj(vb) at n − k.
+                        z[n - k] = Complex64::new(va.re + vb.im, vb.re - va.im);
+                    }
                 }
             }
-            for (r, s) in rbuf.chunks_exact_mut(n).zip(cbuf.chunks_exact_mut(nh)) {
-                // The imaginary parts of the zero and Nyquist bins are not exactly zero
-                // after the other passes; realfft ignores them (and says so).
-                let _ = plans.1.process_with_scratch(s, r, &mut work.cplx_scratch);
-            }
-            for m in 0..n {
-                let dst = real.add(m * stride + i0);
-                for c in 0..b {
-                    *dst.add(c) = rbuf[c * n + m] * scale;
+            plans.1.process_with_scratch(zbuf, &mut work.cplx_scratch);
+            for (p, z) in zbuf.chunks_exact(n).enumerate() {
+                let (ca, cb) = (i0 + 2 * p, i0 + 2 * p + 1);
+                let has_b = 2 * p + 1 < b;
+                for (m, zm) in z.iter().enumerate() {
+                    let row = real.add(m * stride);
+                    *row.add(ca) = zm.re * scale;
+                    if has_b {
+                        *row.add(cb) = zm.im * scale;
+                    }
                 }
             }
         }
@@ -440,7 +598,6 @@ impl MirrorFft {
         assert!(!mirror[last], "the last axis stays periodic");
         let mut shape = n;
         shape[last] = n[last] / 2 + 1;
-        let mut rplan = RealFftPlanner::<f64>::new();
         let mut fft_planner = FftPlanner::<f64>::new();
         let mut trig: [Option<TrigPlans>; 3] = [None, None, None];
         let mut fwd: [Option<Arc<dyn Fft<f64>>>; 3] = [None, None, None];
@@ -448,7 +605,7 @@ impl MirrorFft {
         let mut cplx_scratch = 0;
         for a in 0..last {
             if mirror[a] {
-                let t = TrigPlans::new(n[a], &mut rplan);
+                let t = TrigPlans::new(n[a], &mut fft_planner);
                 cplx_scratch = cplx_scratch.max(t.scratch_len());
                 trig[a] = Some(t);
             } else {
@@ -461,21 +618,21 @@ impl MirrorFft {
                 inv[a] = Some(i);
             }
         }
-        let r2c = rplan.plan_fft_forward(n[last]);
-        let c2r = rplan.plan_fft_inverse(n[last]);
+        let last_fwd = fft_planner.plan_fft_forward(n[last]);
+        let last_inv = fft_planner.plan_fft_inverse(n[last]);
         cplx_scratch = cplx_scratch
-            .max(r2c.get_scratch_len())
-            .max(c2r.get_scratch_len());
+            .max(last_fwd.get_inplace_scratch_len())
+            .max(last_inv.get_inplace_scratch_len());
         let longest = n[..dim].iter().copied().max().unwrap_or(1);
-        let lens = [BLOCK * longest, longest, BLOCK * longest, cplx_scratch];
+        let lens = [longest, BLOCK * longest, cplx_scratch];
         MirrorFft {
             dim,
             n,
             mirror,
             shape,
             trig,
-            r2c,
-            c2r,
+            last_fwd,
+            last_inv,
             fwd,
             inv,
             work: vec![Work::new(lens)],
@@ -520,16 +677,16 @@ impl MirrorFft {
         let odd = comp == Some(a);
         let t = self.tasks(g.count_to_share());
         let trig = self.trig[a].as_ref().expect("a mirror axis has its plans");
-        let op = match (odd, forward) {
-            (true, _) => RealOp::Dst1(trig),
-            (false, true) => RealOp::Dct2(trig),
-            (false, false) => RealOp::Dct3(trig),
+        let kind = match (odd, forward) {
+            (true, _) => Kind::Dst1,
+            (false, true) => Kind::Dct2,
+            (false, false) => Kind::Dct3,
         };
         let ptr = Shared(real.as_mut_ptr());
         run_tasks(&mut self.work, g, t, |outer, inner, work| {
             // SAFETY: the tasks' ranges are disjoint, and every line lies within `real`
             // (its length is checked above).
-            unsafe { real_lines(ptr.get(), g, outer, inner, work, op) }
+            unsafe { real_lines(ptr.get(), g, outer, inner, work, trig, kind) }
         });
     }
 
@@ -558,7 +715,7 @@ impl MirrorFft {
         assert_eq!(spec.len(), self.spectrum_len());
         let t = self.tasks(stride);
         let (r, s) = (Shared(real.as_mut_ptr()), Shared(spec.as_mut_ptr()));
-        let plans = (self.r2c.as_ref(), self.c2r.as_ref());
+        let plans = (self.last_fwd.as_ref(), self.last_inv.as_ref());
         if t == 1 {
             // SAFETY: lengths checked above; this call owns both arrays.
             unsafe {
@@ -730,39 +887,51 @@ mod tests {
     }
 
     #[test]
-    fn the_real_fft_transforms_are_rustdcts() {
+    fn the_paired_transforms_are_rustdcts() {
         use rustdct::DctPlanner;
         let mut planner = DctPlanner::<f64>::new();
-        let mut rplan = RealFftPlanner::<f64>::new();
+        let mut fplan = FftPlanner::<f64>::new();
+        let zero = Complex64::new(0.0, 0.0);
+        let close = |a: &[f64], b: &[f64]| {
+            a.iter()
+                .zip(b)
+                .all(|(p, q)| (p - q).abs() < 1e-13 * (1.0 + q.abs()))
+        };
         for n in [4usize, 6, 10, 30, 40, 64] {
-            let t = TrigPlans::new(n, &mut rplan);
-            let zero = Complex64::new(0.0, 0.0);
-            let mut w = LineWork {
-                real: vec![0.0; 2 * n],
-                cplx: vec![zero; n + 1],
-                scratch: vec![zero; t.scratch_len()],
-            };
-            let x = pseudo_random(n, n as u64);
+            let t = TrigPlans::new(n, &mut fplan);
+            let mut pairs = vec![zero; BLOCK * n];
+            let mut spare = vec![0.0; n];
+            let mut scratch = vec![zero; t.scratch_len()];
             let dct = planner.plan_dct2(n);
-            let (mut a, mut b) = (x.clone(), x.clone());
-            t.dct2(&mut a, &mut w);
-            dct.process_dct2(&mut b);
-            let close = |a: &[f64], b: &[f64]| {
-                a.iter()
-                    .zip(b)
-                    .all(|(p, q)| (p - q).abs() < 1e-13 * (1.0 + q.abs()))
-            };
-            assert!(close(&a, &b), "DCT-II n = {n}");
-            let (mut a, mut b) = (x.clone(), x.clone());
-            t.dct3(&mut a, &mut w);
-            dct.process_dct3(&mut b);
-            assert!(close(&a, &b), "DCT-III n = {n}");
             let dst = planner.plan_dst1(n - 1);
-            let (mut a, mut b) = (x.clone(), x[1..].to_vec());
-            t.dst1(&mut a, &mut w);
-            dst.process_dst1(&mut b);
-            assert_eq!(a[0], 0.0);
-            assert!(close(&a[1..], &b), "DST-I n = {n}");
+            // One, two and three lines: either half of a pair, and a line paired with zeros.
+            for count in 1..=3 {
+                let x = pseudo_random(count * n, (n + count) as u64);
+                for kind in [Kind::Dct2, Kind::Dct3, Kind::Dst1] {
+                    let mut got = x.clone();
+                    let lines: Vec<Line> = (0..count)
+                        .map(|l| Line {
+                            ptr: got[l * n..].as_mut_ptr(),
+                            step: 1,
+                        })
+                        .collect();
+                    // SAFETY: the lines are the disjoint rows of `got`.
+                    unsafe { t.apply(kind, &lines, &mut pairs, &mut spare, &mut scratch) };
+                    assert!(spare.iter().all(|&v| v == 0.0));
+                    for (l, (got, x)) in got.chunks_exact(n).zip(x.chunks_exact(n)).enumerate() {
+                        let mut want = x.to_vec();
+                        match kind {
+                            Kind::Dct2 => dct.process_dct2(&mut want),
+                            Kind::Dct3 => dct.process_dct3(&mut want),
+                            Kind::Dst1 => {
+                                dst.process_dst1(&mut want[1..]);
+                                want[0] = 0.0;
+                            }
+                        }
+                        assert!(close(got, &want), "{kind:?} n = {n}, line {l} of {count}");
+                    }
+                }
+            }
         }
     }
 
