@@ -119,6 +119,26 @@ fn measure(n: usize, density: f64, symmetry: Option<Symmetry>, turning: bool) ->
     one
 }
 
+/// The one-thread steps of the whole box and of the `part` box (mirrored mesh both),
+/// taken in turns, so that both see the same load on a shared machine: the fastest of 9
+/// each.
+fn alternating(n: usize, density: f64, part: Symmetry, turning: bool) -> (f64, f64) {
+    let mut whole = bell(n, density, Some(Symmetry::None), turning);
+    let mut reduced = bell(n, density, Some(part), turning);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("a thread pool");
+    pool.install(|| {
+        let (mut w, mut p) = (f64::MAX, f64::MAX);
+        for _ in 0..9 {
+            w = w.min(min_ms(|| whole.sim.step().unwrap(), 1));
+            p = p.min(min_ms(|| reduced.sim.step().unwrap(), 1));
+        }
+        (w, p)
+    })
+}
+
 /// One FFT round trip of a velocity component on `grid` (mirror axes or not).
 enum RoundTrip {
     Periodic(PeriodicFft),
@@ -310,10 +330,15 @@ fn main() {
                 .collect();
             if let Some(&(_, whole)) = steps.iter().find(|s| s.0 == Some(Symmetry::None)) {
                 for (s, step) in steps.iter().filter(|s| s.0.is_some_and(|s| !s.is_none())) {
+                    let s = s.expect("filtered");
                     println!(
-                        "\nL/{n}, density {d}: the {:?} box's step is {:.2}× faster than the whole box's (1 thread, same run)",
-                        s.unwrap(),
+                        "\nL/{n}, density {d}: the {s:?} box's step is {:.2}× faster than the whole box's (1 thread, same run)",
                         whole / step
+                    );
+                    let (w, p) = alternating(n, d, s, turning);
+                    println!(
+                        "L/{n}, density {d}, steps taken in turns: whole {w:.1} ms, {s:?} {p:.1} ms: {:.2}× faster",
+                        w / p
                     );
                 }
             }
