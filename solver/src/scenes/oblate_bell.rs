@@ -1702,6 +1702,57 @@ mod tests {
         }
     }
 
+    /// A one-cycle quarter-box job at the adaptive step, run in a pool of `threads`,
+    /// checkpointed after `stop` steps and resumed in a new job when `stop` is given.
+    fn quarter_job_report(threads: usize, stop: Option<u64>) -> String {
+        let p = OblateBell {
+            dt: 0.0,
+            adaptive_dt: true,
+            dt_fraction: 0.8,
+            ..mirrored_bell(Symmetry::Quarter, 0.0)
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut job = OblateJob::new(&p, 1).unwrap();
+            if let Some(stop) = stop {
+                assert!(!job.advance(stop), "the job ends after the checkpoint");
+                let dir = std::env::temp_dir().join(format!(
+                    "jellybatch-quarter-resume-{}-{threads}",
+                    std::process::id()
+                ));
+                std::fs::create_dir_all(&dir).unwrap();
+                let path = dir.join("checkpoint.bin");
+                job.save_checkpoint(&path).unwrap();
+                drop(job);
+                job = OblateJob::new(&p, 1).unwrap();
+                job.resume(&path).unwrap();
+                std::fs::remove_dir_all(&dir).unwrap();
+            }
+            while !job.advance(u64::MAX) {}
+            let mut report = job.report();
+            assert!(report.diverged.is_none(), "{:?}", report.diverged);
+            assert!(report.cycles[0].contraction > 0.1, "the bell contracts");
+            report.wall_seconds = 0.0;
+            serde_json::to_string(&report).unwrap()
+        })
+    }
+
+    #[test]
+    fn a_quarter_box_job_resumes_and_ignores_the_thread_count() {
+        let straight = quarter_job_report(1, None);
+        // Mid-segment, between two re-estimates of the step.
+        assert_eq!(quarter_job_report(1, Some(37)), straight, "resumed");
+        assert_eq!(quarter_job_report(2, None), straight, "two threads");
+        assert_eq!(
+            quarter_job_report(2, Some(37)),
+            straight,
+            "two threads, resumed"
+        );
+    }
+
     #[test]
     fn a_box_that_would_break_the_scene_symmetry_is_refused() {
         let turning_quarter = mirrored_bell(Symmetry::Quarter, 1.0)
