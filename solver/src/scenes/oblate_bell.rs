@@ -1702,35 +1702,44 @@ mod tests {
         }
     }
 
-    /// A one-cycle quarter-box job at the adaptive step, run in a pool of `threads`,
-    /// checkpointed after `stop` steps and resumed in a new job when `stop` is given.
-    fn quarter_job_report(threads: usize, stop: Option<u64>) -> String {
+    /// A one-cycle quarter-box job at the adaptive step, run in a pool of `threads[0]`;
+    /// with `stop`, checkpointed after that many steps and resumed in a new job in a pool
+    /// of `threads[1]`.
+    fn quarter_job_report(threads: [usize; 2], stop: Option<u64>) -> String {
         let p = OblateBell {
             dt: 0.0,
             adaptive_dt: true,
             dt_fraction: 0.8,
             ..mirrored_bell(Symmetry::Quarter, 0.0)
         };
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        let pool = |t: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .unwrap()
+        };
+        let mut job = pool(threads[0]).install(|| {
             let mut job = OblateJob::new(&p, 1).unwrap();
             if let Some(stop) = stop {
                 assert!(!job.advance(stop), "the job ends after the checkpoint");
-                let dir = std::env::temp_dir().join(format!(
-                    "jellybatch-quarter-resume-{}-{threads}",
-                    std::process::id()
-                ));
-                std::fs::create_dir_all(&dir).unwrap();
-                let path = dir.join("checkpoint.bin");
-                job.save_checkpoint(&path).unwrap();
-                drop(job);
-                job = OblateJob::new(&p, 1).unwrap();
-                job.resume(&path).unwrap();
-                std::fs::remove_dir_all(&dir).unwrap();
             }
+            job
+        });
+        if stop.is_some() {
+            let dir = std::env::temp_dir().join(format!(
+                "jellybatch-quarter-resume-{}-{}-{}",
+                std::process::id(),
+                threads[0],
+                threads[1]
+            ));
+            std::fs::create_dir_all(&dir).unwrap();
+            let path = dir.join("checkpoint.bin");
+            job.save_checkpoint(&path).unwrap();
+            job = OblateJob::new(&p, 1).unwrap();
+            job.resume(&path).unwrap();
+            std::fs::remove_dir_all(&dir).unwrap();
+        }
+        pool(threads[1]).install(|| {
             while !job.advance(u64::MAX) {}
             let mut report = job.report();
             assert!(report.diverged.is_none(), "{:?}", report.diverged);
@@ -1742,14 +1751,19 @@ mod tests {
 
     #[test]
     fn a_quarter_box_job_resumes_and_ignores_the_thread_count() {
-        let straight = quarter_job_report(1, None);
+        let straight = quarter_job_report([1, 1], None);
         // Mid-segment, between two re-estimates of the step.
-        assert_eq!(quarter_job_report(1, Some(37)), straight, "resumed");
-        assert_eq!(quarter_job_report(2, None), straight, "two threads");
+        assert_eq!(quarter_job_report([1, 1], Some(37)), straight, "resumed");
+        assert_eq!(quarter_job_report([2, 2], None), straight, "two threads");
         assert_eq!(
-            quarter_job_report(2, Some(37)),
+            quarter_job_report([2, 1], Some(37)),
             straight,
-            "two threads, resumed"
+            "checkpointed on two threads, resumed on one"
+        );
+        assert_eq!(
+            quarter_job_report([1, 2], Some(37)),
+            straight,
+            "checkpointed on one thread, resumed on two"
         );
     }
 
