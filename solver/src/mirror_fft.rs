@@ -344,6 +344,35 @@ impl Lines {
     }
 }
 
+/// The lines `(o, i)`, `o ∈ outer`, `i ∈ inner`, up to `BLOCK` neighbours at a time:
+/// `each(first, count)` gets the offset of a block's first line and how many it holds.
+/// Along x (stride 1) the neighbours are consecutive rows (offsets `outer_stride` apart),
+/// along another axis consecutive columns (offsets 1 apart).
+fn line_blocks(
+    g: Lines,
+    outer: Range<usize>,
+    inner: Range<usize>,
+    mut each: impl FnMut(usize, usize),
+) {
+    if g.stride == 1 {
+        let mut o = outer.start;
+        while o < outer.end {
+            let b = BLOCK.min(outer.end - o);
+            each(o * g.outer_stride, b);
+            o += b;
+        }
+        return;
+    }
+    for o in outer {
+        let mut i0 = inner.start;
+        while i0 < inner.end {
+            let b = BLOCK.min(inner.end - i0);
+            each(o * g.outer_stride + i0, b);
+            i0 += b;
+        }
+    }
+}
+
 /// Gathers the lines `(o, i)`, `o ∈ outer`, `i ∈ inner`, of an array a block of
 /// neighbouring columns at a time into `buf` (`b` lines of `g.len`, one after another),
 /// applies `op` to the block and scatters it back. Lines along x are contiguous, and a
@@ -362,40 +391,26 @@ unsafe fn gathered_lines<T: Copy>(
     mut op: impl FnMut(&mut [T]),
 ) {
     let len = g.len;
-    if g.stride == 1 {
-        let mut o = outer.start;
-        while o < outer.end {
-            let b = BLOCK.min(outer.end - o);
-            op(std::slice::from_raw_parts_mut(
-                data.add(o * g.outer_stride),
-                b * len,
-            ));
-            o += b;
+    line_blocks(g, outer, inner, |first, b| {
+        if g.stride == 1 {
+            op(std::slice::from_raw_parts_mut(data.add(first), b * len));
+            return;
         }
-        return;
-    }
-    for o in outer {
-        let base = o * g.outer_stride;
-        let mut i0 = inner.start;
-        while i0 < inner.end {
-            let b = BLOCK.min(inner.end - i0);
-            let buf = &mut buf[..b * len];
-            for m in 0..len {
-                let src = data.add(base + m * g.stride + i0);
-                for c in 0..b {
-                    buf[c * len + m] = *src.add(c);
-                }
+        let buf = &mut buf[..b * len];
+        for m in 0..len {
+            let src = data.add(first + m * g.stride);
+            for c in 0..b {
+                buf[c * len + m] = *src.add(c);
             }
-            op(buf);
-            for m in 0..len {
-                let dst = data.add(base + m * g.stride + i0);
-                for c in 0..b {
-                    *dst.add(c) = buf[c * len + m];
-                }
-            }
-            i0 += b;
         }
-    }
+        op(buf);
+        for m in 0..len {
+            let dst = data.add(first + m * g.stride);
+            for c in 0..b {
+                *dst.add(c) = buf[c * len + m];
+            }
+        }
+    });
 }
 
 /// Applies `plans`' transform `kind` in place to the lines `(o, i)`, `o ∈ outer`, `i ∈
@@ -421,36 +436,21 @@ unsafe fn real_lines(
         ..
     } = work;
     let mut block = [Line { ptr: data, step: 1 }; BLOCK];
-    if g.stride == 1 {
-        let mut o = outer.start;
-        while o < outer.end {
-            let b = BLOCK.min(outer.end - o);
-            for (c, line) in block[..b].iter_mut().enumerate() {
-                *line = Line {
-                    ptr: data.add((o + c) * g.outer_stride),
-                    step: 1,
-                };
-            }
-            plans.apply(kind, &block[..b], pairs, spare, cplx_scratch);
-            o += b;
+    // Neighbouring lines along x are rows `outer_stride` apart, elsewhere columns 1 apart.
+    let (apart, step) = if g.stride == 1 {
+        (g.outer_stride, 1)
+    } else {
+        (1, g.stride)
+    };
+    line_blocks(g, outer, inner, |first, b| {
+        for (c, line) in block[..b].iter_mut().enumerate() {
+            *line = Line {
+                ptr: data.add(first + c * apart),
+                step,
+            };
         }
-        return;
-    }
-    for o in outer {
-        let base = o * g.outer_stride;
-        let mut i0 = inner.start;
-        while i0 < inner.end {
-            let b = BLOCK.min(inner.end - i0);
-            for (c, line) in block[..b].iter_mut().enumerate() {
-                *line = Line {
-                    ptr: data.add(base + i0 + c),
-                    step: g.stride,
-                };
-            }
-            plans.apply(kind, &block[..b], pairs, spare, cplx_scratch);
-            i0 += b;
-        }
-    }
+        plans.apply(kind, &block[..b], pairs, spare, cplx_scratch);
+    });
 }
 
 /// Applies the complex transform `plan` to lines of a complex array (see

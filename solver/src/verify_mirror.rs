@@ -304,22 +304,27 @@ pub fn ring_against_full_box(n: usize, steps: u64) -> Result<RingAgreement, Stri
         };
         [x, 0.5 + (r + gamma + s1) * th.cos()]
     };
-    let whole_x0: Vec<[f64; 2]> = (0..=n_w)
-        .flat_map(|j| {
-            (0..n_s).map(move |i| {
-                let (k, side) = if i <= half_cols {
-                    (i, 1.0)
-                } else {
-                    (n_s - i, -1.0)
-                };
-                let p = ring(k, j);
-                [0.5 + side * p[0], p[1]]
+    // The whole ring's nodes from the half's (offsets from the axis x = 1/2): column i of
+    // the whole strip is column i of the half, or the mirror image of column n_s − i.
+    let reflect = |xh: &[[f64; 2]]| -> Vec<[f64; 2]> {
+        (0..=n_w)
+            .flat_map(|j| {
+                (0..n_s).map(move |i| {
+                    let (k, side) = if i <= half_cols {
+                        (i, 1.0)
+                    } else {
+                        (n_s - i, -1.0)
+                    };
+                    let p = xh[k + (half_cols + 1) * j];
+                    [0.5 + side * p[0], p[1]]
+                })
             })
-        })
-        .collect();
+            .collect()
+    };
     let half_x0: Vec<[f64; 2]> = (0..=n_w)
         .flat_map(|j| (0..=half_cols).map(move |i| ring(i, j)))
         .collect();
+    let whole_x0 = reflect(&half_x0);
     let law = || -> Vec<Box<dyn Law<2>>> { vec![Box::new(LinearFibres { c: 1.0 / w })] };
     let (mesh, _) = periodic_strip(length, w, n_s, n_w);
     let mut whole = FeBody::new(mesh, law());
@@ -355,19 +360,7 @@ pub fn ring_against_full_box(n: usize, steps: u64) -> Result<RingAgreement, Stri
         big.step().map_err(|e| format!("whole box: {e}"))?;
         small.step().map_err(|e| format!("half box: {e}"))?;
         let xh = small.positions();
-        let reflected: Vec<[f64; 2]> = (0..=n_w)
-            .flat_map(|j| {
-                (0..n_s).map(move |i| {
-                    let (k, side) = if i <= half_cols {
-                        (i, 1.0)
-                    } else {
-                        (n_s - i, -1.0)
-                    };
-                    let p = xh[k + (half_cols + 1) * j];
-                    [0.5 + side * p[0], p[1]]
-                })
-            })
-            .collect();
+        let reflected = reflect(xh);
         let xw = big.positions();
         let dp = max_abs(
             reflected
