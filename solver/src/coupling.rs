@@ -92,6 +92,36 @@ fn wrapped_run(first: i64, n: i64) -> [usize; 4] {
     })
 }
 
+/// The six 1D stencils of a 3D marker (two lattices × three axes) side by side in
+/// lanes `l = 3 · lattice + axis` (lanes 6 and 7 are padding): the floor `m[l]` of the
+/// marker's lattice coordinate and the four weights `w[b][l]`, computed lane by lane so
+/// that the roots and weights vectorise. The arithmetic is [`stencil`]'s, with
+/// `x · (1/h)` for `x / h` (the 2D path keeps the division, and with it the fibre runs'
+/// bits).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // lanes index several arrays alike
+fn lanes_3d(lat: &Lattice, x: &[f64; 3]) -> ([f64; 8], [[f64; 8]; 4]) {
+    let mut g = [0.0f64; 8];
+    for a in 0..3 {
+        g[a] = x[a] * lat.inv_h[a];
+        g[a + 3] = g[a] - 0.5;
+    }
+    let mut m = [0.0f64; 8];
+    let mut w = [[0.0f64; 8]; 4];
+    for l in 0..8 {
+        // floor through a truncation to i32 (which vectorises where i64 does not).
+        let t0 = (g[l] as i32) as f64;
+        m[l] = if t0 > g[l] { t0 - 1.0 } else { t0 };
+        let t = g[l] - m[l];
+        let q = (1.0 + 4.0 * t - 4.0 * t * t).sqrt();
+        w[0][l] = (3.0 - 2.0 * t - q) * 0.125;
+        w[1][l] = (3.0 - 2.0 * t + q) * 0.125;
+        w[2][l] = (1.0 + 2.0 * t + q) * 0.125;
+        w[3][l] = (1.0 + 2.0 * t - q) * 0.125;
+    }
+    (m, w)
+}
+
 /// Indices and weights of the 4 lattice points per axis that a marker touches, for the
 /// face lattice (offset 0) and the centre lattice (offset ½) of every axis.
 struct MarkerStencil {
@@ -127,27 +157,17 @@ impl MarkerStencil {
     /// by side, so that roots and weights are computed lane by lane and vectorise. The
     /// arithmetic is [`stencil`]'s, with `x · (1/h)` for `x / h` (the 2D path keeps the
     /// division, and with it the fibre runs' bits).
+    #[cfg(test)]
+    fn new_3d(lat: &Lattice, x: &[f64; 3]) -> Self {
+        let (m, w) = lanes_3d(lat, x);
+        Self::from_lanes(lat, &m, &w)
+    }
+
+    /// The stencil from the lanes of [`lanes_3d`]: indices wrapped into the box, runs
+    /// that cross a mirror plane folded.
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
-    fn new_3d(lat: &Lattice, x: &[f64; 3]) -> Self {
-        let mut g = [0.0f64; 8];
-        for a in 0..3 {
-            g[a] = x[a] * lat.inv_h[a];
-            g[a + 3] = g[a] - 0.5;
-        }
-        let mut m = [0.0f64; 8];
-        let mut w = [[0.0f64; 8]; 4];
-        for l in 0..8 {
-            // floor through a truncation to i32 (which vectorises where i64 does not).
-            let t0 = (g[l] as i32) as f64;
-            m[l] = if t0 > g[l] { t0 - 1.0 } else { t0 };
-            let t = g[l] - m[l];
-            let q = (1.0 + 4.0 * t - 4.0 * t * t).sqrt();
-            w[0][l] = (3.0 - 2.0 * t - q) * 0.125;
-            w[1][l] = (3.0 - 2.0 * t + q) * 0.125;
-            w[2][l] = (1.0 + 2.0 * t + q) * 0.125;
-            w[3][l] = (1.0 + 2.0 * t - q) * 0.125;
-        }
+    fn from_lanes(lat: &Lattice, m: &[f64; 8], w: &[[f64; 8]; 4]) -> Self {
         let mut s = MarkerStencil {
             idx: [[[0; 4]; 3]; 2],
             w: [[[0.0; 4]; 3]; 2],
@@ -203,7 +223,7 @@ pub fn spread<const D: usize>(
         unsafe {
             let forces =
                 std::slice::from_raw_parts(forces.as_ptr() as *const [f64; 3], forces.len());
-            spread_markers(&lat, grid.n(), points, forces, None, inv_vol, out)
+            spread_markers(&lat, points, forces, None, inv_vol, out)
         };
         return;
     }
@@ -238,107 +258,159 @@ fn field_pointers(grid: &Grid, f: &mut [Vec<f64>]) -> [*mut f64; 3] {
     })
 }
 
-/// Spreads one marker's force in 3D. The x run of a stencil row is contiguous except at
-/// the periodic seam, and written as one 4-wide update there so that it vectorises; the
-/// arithmetic is the same on either path.
+/// A 3D marker's stencil as memory offsets: per lattice (faces, centres), the x indices
+/// of the run and whether they are contiguous, the rows' offsets `iy · n_x` and the
+/// planes' offsets `iz · n_x n_y`, with the weights. The loops below then add three
+/// offsets per row and nothing else (the multiplications, the checks and the choice of
+/// path are made once per marker, not once per row).
+struct Offsets3 {
+    x: [[usize; 4]; 2],
+    contiguous: [bool; 2],
+    y: [[usize; 4]; 2],
+    z: [[usize; 4]; 2],
+    w: [[[f64; 4]; 3]; 2],
+}
+
+impl Offsets3 {
+    #[inline(always)]
+    fn new(lat: &Lattice, x: &[f64; 3]) -> Self {
+        let (m, w) = lanes_3d(lat, x);
+        let nx = lat.n[0] as usize;
+        let plane = nx * lat.n[1] as usize;
+        let s = MarkerStencil::from_lanes(lat, &m, &w);
+        Offsets3 {
+            x: s.idx.map(|l| l[0]),
+            contiguous: s.idx.map(|l| l[0][3] == l[0][0] + 3),
+            y: s.idx.map(|l| l[1].map(|i| i * nx)),
+            z: s.idx.map(|l| l[2].map(|i| i * plane)),
+            w: s.w,
+        }
+    }
+}
+
+/// Spreads `c · wz[e] wy[b] wx[a]` into the 4 × 4 × 4 lattice points of one component,
+/// in the order `e, b, a` (the x run as one 4-wide update where it is contiguous; the
+/// arithmetic is the same on either path).
 ///
 /// # Safety
-/// `out[d]` must point to `n[0]·n[1]·n[2]` values that no other thread reads or writes
-/// within this marker's support.
+/// `out` plus every offset must lie in one component's array, which no other thread
+/// touches at these points.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
-unsafe fn spread_point_3d(
-    n: [usize; 3],
-    s: &MarkerStencil,
-    force: &[f64],
-    inv_vol: f64,
-    out: [*mut f64; 3],
+unsafe fn spread_component(
+    out: *mut f64,
+    fd: f64,
+    x: &[usize; 4],
+    contiguous: bool,
+    y: &[usize; 4],
+    z: &[usize; 4],
+    w: [&[f64; 4]; 3],
 ) {
-    let [nx, ny, _] = n;
-    for d in 0..3 {
-        let fd = force[d] * inv_vol;
-        let (ix, wx) = (
-            &s.idx[MarkerStencil::lattice(d, 0)][0],
-            &s.w[MarkerStencil::lattice(d, 0)][0],
-        );
-        let (iy, wy) = (
-            &s.idx[MarkerStencil::lattice(d, 1)][1],
-            &s.w[MarkerStencil::lattice(d, 1)][1],
-        );
-        let (iz, wz) = (
-            &s.idx[MarkerStencil::lattice(d, 2)][2],
-            &s.w[MarkerStencil::lattice(d, 2)][2],
-        );
-        let o = out[d];
-        let contiguous = ix[3] == ix[0] + 3;
-        for e in 0..4 {
-            let cz = fd * wz[e];
-            let slab = iz[e] * ny;
-            for b in 0..4 {
-                let row = (slab + iy[b]) * nx;
-                let c = cz * wy[b];
-                if contiguous {
-                    let p = o.add(row + ix[0]);
-                    for a in 0..4 {
-                        *p.add(a) += c * wx[a];
-                    }
-                } else {
-                    for a in 0..4 {
-                        *o.add(row + ix[a]) += c * wx[a];
-                    }
+    // By value: the stores below go through raw pointers, which the compiler must
+    // otherwise assume may alias the weights (it then reloads them after every store
+    // and keeps the x run scalar).
+    let ([wx, wy, wz], x, y, z) = ([*w[0], *w[1], *w[2]], *x, *y, *z);
+    for e in 0..4 {
+        let cz = fd * wz[e];
+        let slab = out.add(z[e]);
+        for b in 0..4 {
+            let row = slab.add(y[b]);
+            let c = cz * wy[b];
+            let add: [f64; 4] = std::array::from_fn(|a| c * wx[a]);
+            if contiguous {
+                let p = row.add(x[0]) as *mut [f64; 4];
+                let old = std::ptr::read_unaligned(p);
+                std::ptr::write_unaligned(p, std::array::from_fn(|a| old[a] + add[a]));
+            } else {
+                for a in 0..4 {
+                    *row.add(x[a]) += add[a];
                 }
             }
         }
     }
 }
 
-/// Interpolates one marker's velocity in 3D: the x run of each row is summed lane by lane
-/// (four independent sums, which vectorise), the lanes are weighted last. The order is
-/// the same whether the run is contiguous or wraps.
+/// Spreads one marker's force in 3D, component by component (see [`spread_component`]).
+///
+/// # Safety
+/// `out[d]` must point to `n[0]·n[1]·n[2]` values that no other thread reads or writes
+/// within this marker's support.
+#[inline(always)]
+unsafe fn spread_point_3d(s: &Offsets3, force: &[f64], inv_vol: f64, out: [*mut f64; 3]) {
+    for d in 0..3 {
+        let l = |a: usize| MarkerStencil::lattice(d, a);
+        spread_component(
+            out[d],
+            force[d] * inv_vol,
+            &s.x[l(0)],
+            s.contiguous[l(0)],
+            &s.y[l(1)],
+            &s.z[l(2)],
+            [&s.w[l(0)][0], &s.w[l(1)][1], &s.w[l(2)][2]],
+        );
+    }
+}
+
+/// The delta-weighted value of one component at a marker: the x run of each row is
+/// summed lane by lane (four independent sums, which vectorise), the lanes are weighted
+/// last. The order is the same whether the run is contiguous or wraps.
+///
+/// # Safety
+/// `field` plus every offset must lie in one component's array.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
-fn interpolate_point_3d(n: [usize; 3], s: &MarkerStencil, u: &[Vec<f64>], v: &mut [f64]) {
-    let [nx, ny, _] = n;
-    for d in 0..3 {
-        let (ix, wx) = (
-            &s.idx[MarkerStencil::lattice(d, 0)][0],
-            &s.w[MarkerStencil::lattice(d, 0)][0],
-        );
-        let (iy, wy) = (
-            &s.idx[MarkerStencil::lattice(d, 1)][1],
-            &s.w[MarkerStencil::lattice(d, 1)][1],
-        );
-        let (iz, wz) = (
-            &s.idx[MarkerStencil::lattice(d, 2)][2],
-            &s.w[MarkerStencil::lattice(d, 2)][2],
-        );
-        let field = &u[d];
-        let contiguous = ix[3] == ix[0] + 3;
-        let mut q = [0.0f64; 4];
-        for e in 0..4 {
-            let slab = iz[e] * ny;
-            let mut p = [0.0f64; 4];
-            for b in 0..4 {
-                let row = (slab + iy[b]) * nx;
-                let wyb = wy[b];
-                if contiguous {
-                    let run: &[f64; 4] = field[row + ix[0]..row + ix[0] + 4]
-                        .try_into()
-                        .expect("a run of four");
-                    for a in 0..4 {
-                        p[a] += run[a] * wyb;
-                    }
-                } else {
-                    for a in 0..4 {
-                        p[a] += field[row + ix[a]] * wyb;
-                    }
-                }
-            }
+unsafe fn interpolate_component(
+    field: *const f64,
+    x: &[usize; 4],
+    contiguous: bool,
+    y: &[usize; 4],
+    z: &[usize; 4],
+    w: [&[f64; 4]; 3],
+) -> f64 {
+    let ([wx, wy, wz], x, y, z) = ([*w[0], *w[1], *w[2]], *x, *y, *z);
+    let mut q = [0.0f64; 4];
+    for e in 0..4 {
+        let slab = field.add(z[e]);
+        let mut p = [0.0f64; 4];
+        for b in 0..4 {
+            let row = slab.add(y[b]);
+            let run: [f64; 4] = if contiguous {
+                std::ptr::read_unaligned(row.add(x[0]) as *const [f64; 4])
+            } else {
+                [
+                    *row.add(x[0]),
+                    *row.add(x[1]),
+                    *row.add(x[2]),
+                    *row.add(x[3]),
+                ]
+            };
             for a in 0..4 {
-                q[a] += p[a] * wz[e];
+                p[a] += run[a] * wy[b];
             }
         }
-        v[d] = (q[0] * wx[0] + q[1] * wx[1]) + (q[2] * wx[2] + q[3] * wx[3]);
+        for a in 0..4 {
+            q[a] += p[a] * wz[e];
+        }
+    }
+    (q[0] * wx[0] + q[1] * wx[1]) + (q[2] * wx[2] + q[3] * wx[3])
+}
+
+/// Interpolates one marker's velocity in 3D (see [`interpolate_component`]).
+///
+/// # Safety
+/// `u[d]` must point to `n[0]·n[1]·n[2]` values.
+#[inline(always)]
+unsafe fn interpolate_point_3d(s: &Offsets3, u: [*const f64; 3], v: &mut [f64; 3]) {
+    for d in 0..3 {
+        let l = |a: usize| MarkerStencil::lattice(d, a);
+        v[d] = interpolate_component(
+            u[d],
+            &s.x[l(0)],
+            s.contiguous[l(0)],
+            &s.y[l(1)],
+            &s.z[l(2)],
+            [&s.w[l(0)][0], &s.w[l(1)][1], &s.w[l(2)][2]],
+        );
     }
 }
 
@@ -365,7 +437,6 @@ fn has_avx2() -> bool {
 #[inline(always)]
 unsafe fn spread_markers_body(
     lat: &Lattice,
-    n: [usize; 3],
     points: &[[f64; 3]],
     forces: &[[f64; 3]],
     order: Option<&[u32]>,
@@ -375,15 +446,13 @@ unsafe fn spread_markers_body(
     match order {
         None => {
             for (x, force) in points.iter().zip(forces) {
-                let s = MarkerStencil::new_3d(lat, x);
-                spread_point_3d(n, &s, force, inv_vol, out);
+                spread_point_3d(&Offsets3::new(lat, x), force, inv_vol, out);
             }
         }
         Some(order) => {
             for &q in order {
                 let q = q as usize;
-                let s = MarkerStencil::new_3d(lat, &points[q]);
-                spread_point_3d(n, &s, &forces[q], inv_vol, out);
+                spread_point_3d(&Offsets3::new(lat, &points[q]), &forces[q], inv_vol, out);
             }
         }
     }
@@ -397,14 +466,13 @@ unsafe fn spread_markers_body(
 #[target_feature(enable = "avx2")]
 unsafe fn spread_markers_avx2(
     lat: &Lattice,
-    n: [usize; 3],
     points: &[[f64; 3]],
     forces: &[[f64; 3]],
     order: Option<&[u32]>,
     inv_vol: f64,
     out: [*mut f64; 3],
 ) {
-    spread_markers_body(lat, n, points, forces, order, inv_vol, out)
+    spread_markers_body(lat, points, forces, order, inv_vol, out)
 }
 
 /// Spreads the 3D markers `order` (see [`spread_markers_body`]), on AVX2 where it exists.
@@ -413,7 +481,6 @@ unsafe fn spread_markers_avx2(
 /// As [`spread_point_3d`], for every marker in `order`.
 unsafe fn spread_markers(
     lat: &Lattice,
-    n: [usize; 3],
     points: &[[f64; 3]],
     forces: &[[f64; 3]],
     order: Option<&[u32]>,
@@ -422,9 +489,9 @@ unsafe fn spread_markers(
 ) {
     #[cfg(target_arch = "x86_64")]
     if has_avx2() {
-        return spread_markers_avx2(lat, n, points, forces, order, inv_vol, out);
+        return spread_markers_avx2(lat, points, forces, order, inv_vol, out);
     }
-    spread_markers_body(lat, n, points, forces, order, inv_vol, out)
+    spread_markers_body(lat, points, forces, order, inv_vol, out)
 }
 
 /// Interpolates `u` at the 3D markers `points` into `out`. Inlined into
@@ -437,9 +504,13 @@ fn interpolate_markers_body(
     points: &[[f64; 3]],
     out: &mut [[f64; 3]],
 ) {
+    let cells = n[0] * n[1] * n[2];
+    assert!(u.len() == 3 && u.iter().all(|c| c.len() == cells));
+    let u: [*const f64; 3] = std::array::from_fn(|d| u[d].as_ptr());
     for (x, v) in points.iter().zip(out.iter_mut()) {
-        let s = MarkerStencil::new_3d(lat, x);
-        interpolate_point_3d(n, &s, u, v);
+        // SAFETY: every component holds the grid (checked above), and the stencil's
+        // indices are reduced modulo the grid.
+        unsafe { interpolate_point_3d(&Offsets3::new(lat, x), u, v) };
     }
 }
 
@@ -605,7 +676,7 @@ impl Spreader {
         let inv_vol = 1.0 / grid.cell_volume();
         if slabs < 2 {
             // SAFETY: as in `spread`.
-            unsafe { spread_markers(&lat, n, points, forces, None, inv_vol, planes.0) };
+            unsafe { spread_markers(&lat, points, forces, None, inv_vol, planes.0) };
             return;
         }
         let hz = grid.h()[2];
@@ -639,29 +710,58 @@ impl Spreader {
                 // to n_z − 1) write planes kS − 2 … (k + 1)S + 1 (mod n_z); the other
                 // slabs of this colour begin S − 3 > 0 planes beyond, so no two tasks
                 // touch one value.
-                unsafe { spread_markers(&lat, n, points, forces, slab, inv_vol, planes.get()) };
+                unsafe { spread_markers(&lat, points, forces, slab, inv_vol, planes.get()) };
             });
         }
     }
 }
 
-/// The kernel weights and indices of every marker, and nothing else: the part of
-/// spreading and interpolation that does not touch the grid (the benchmarks report it).
-/// Returns a checksum so that the work cannot be optimised away.
+/// The kernel weights and offsets of every marker, and nothing else: the part of
+/// spreading and interpolation that does not touch the grid (the benchmarks report it;
+/// in 3D compiled as the marker loops are, for AVX2 where it exists). Returns a checksum
+/// so that the work cannot be optimised away.
 #[doc(hidden)]
 pub fn stencils_only<const D: usize>(grid: &Grid, points: &[[f64; D]]) -> f64 {
     let lat = Lattice::of(grid);
+    if D == 3 {
+        // SAFETY: D == 3, so `[f64; D]` is `[f64; 3]`.
+        let points =
+            unsafe { std::slice::from_raw_parts(points.as_ptr() as *const [f64; 3], points.len()) };
+        #[cfg(target_arch = "x86_64")]
+        if has_avx2() {
+            // SAFETY: the processor has AVX2.
+            return unsafe { stencils_3d_avx2(&lat, points) };
+        }
+        return stencils_3d(&lat, points);
+    }
     points
         .iter()
         .map(|x| {
-            let s = if D == 3 {
-                MarkerStencil::new_3d(&lat, &std::array::from_fn(|a| x[a]))
-            } else {
-                MarkerStencil::new(&lat, x)
-            };
+            let s = MarkerStencil::new(&lat, x);
             s.w[0][0][1] + s.w[1][D - 1][2] + s.idx[0][0][0] as f64 + s.idx[1][D - 1][3] as f64
         })
         .sum()
+}
+
+#[inline(always)]
+fn stencils_3d(lat: &Lattice, points: &[[f64; 3]]) -> f64 {
+    points
+        .iter()
+        .map(|x| {
+            let s = Offsets3::new(lat, x);
+            s.w[0][0][1] + s.w[1][2][2] + (s.x[0][0] + s.y[1][3] + s.z[1][2]) as f64
+        })
+        .sum()
+}
+
+/// [`stencils_3d`] compiled for AVX2.
+///
+/// # Safety
+/// The processor must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn stencils_3d_avx2(lat: &Lattice, points: &[[f64; 3]]) -> f64 {
+    stencils_3d(lat, points)
 }
 
 /// A permutation that visits `points` cell by cell (z slowest, x fastest), for structures
@@ -852,6 +952,90 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// The 3D kernels written plainly, from the index and weight arrays, in the order the
+    /// fast loops use.
+    fn plain_3d(
+        grid: &Grid,
+        pts: &[[f64; 3]],
+        forces: &[[f64; 3]],
+        u: &[Vec<f64>],
+    ) -> (Vec<Vec<f64>>, Vec<[f64; 3]>) {
+        let lat = Lattice::of(grid);
+        let [nx, ny, _] = grid.n();
+        let at = |i: usize, j: usize, k: usize| (k * ny + j) * nx + i;
+        let mut f = grid.zeros_vector();
+        let mut v = vec![[0.0; 3]; pts.len()];
+        let inv_vol = 1.0 / grid.cell_volume();
+        for (q, x) in pts.iter().enumerate() {
+            let s = MarkerStencil::new_3d(&lat, x);
+            for d in 0..3 {
+                let l = |a: usize| MarkerStencil::lattice(d, a);
+                let (ix, iy, iz) = (&s.idx[l(0)][0], &s.idx[l(1)][1], &s.idx[l(2)][2]);
+                let (wx, wy, wz) = (&s.w[l(0)][0], &s.w[l(1)][1], &s.w[l(2)][2]);
+                let fd = forces[q][d] * inv_vol;
+                let mut acc = [0.0f64; 4];
+                for e in 0..4 {
+                    let mut p = [0.0f64; 4];
+                    for b in 0..4 {
+                        let c = fd * wz[e] * wy[b];
+                        for a in 0..4 {
+                            f[d][at(ix[a], iy[b], iz[e])] += c * wx[a];
+                            p[a] += u[d][at(ix[a], iy[b], iz[e])] * wy[b];
+                        }
+                    }
+                    for a in 0..4 {
+                        acc[a] += p[a] * wz[e];
+                    }
+                }
+                v[q][d] = (acc[0] * wx[0] + acc[1] * wx[1]) + (acc[2] * wx[2] + acc[3] * wx[3]);
+            }
+        }
+        (f, v)
+    }
+
+    #[test]
+    fn the_3d_kernels_are_the_plain_loops_bit_for_bit() {
+        let periodic = Grid::new_3d([12, 10, 40], [1.2, 1.0, 4.0]).unwrap();
+        let quarter = periodic.clone().with_mirrors([true, true, false]).unwrap();
+        for grid in [periodic, quarter] {
+            // The sheet crosses the periodic seams and, in the mirror box, both planes.
+            let (pts, forces) = sheet(&grid, 5000);
+            let u: Vec<Vec<f64>> = (0..3)
+                .map(|d| {
+                    grid.sample(Some(d), |x| {
+                        (x[0] * 5.0 + d as f64).sin() * (x[1] * 3.0).cos() + x[2]
+                    })
+                })
+                .collect();
+            let (f_plain, v_plain) = plain_3d(&grid, &pts, &forces, &u);
+            let mut f = grid.zeros_vector();
+            spread(&grid, &pts, &forces, &mut f);
+            let mut v = vec![[0.0; 3]; pts.len()];
+            interpolate(&grid, &u, &pts, &mut v);
+            for d in 0..3 {
+                assert!(f[d]
+                    .iter()
+                    .zip(&f_plain[d])
+                    .all(|(a, b)| a.to_bits() == b.to_bits()));
+            }
+            assert!(v
+                .iter()
+                .flatten()
+                .zip(v_plain.iter().flatten())
+                .all(|(a, b)| a.to_bits() == b.to_bits()));
+            // The mirror box folds stencils: the test must have reached some.
+            let lat = Lattice::of(&grid);
+            let crossing = pts
+                .iter()
+                .filter(|x| {
+                    let s = MarkerStencil::new_3d(&lat, x);
+                    (0..2).any(|l| s.idx[l][0][3] != s.idx[l][0][0] + 3)
+                })
+                .count();
+            assert!(crossing > 100, "{crossing} markers off the fast x path");
         }
     }
 
