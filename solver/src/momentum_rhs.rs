@@ -36,6 +36,7 @@
 
 use crate::grid::image;
 use crate::planes::PlaneSlices;
+use std::ops::{Add, Mul, Sub};
 
 /// Coefficients of one step.
 pub(crate) struct RhsCoeffs {
@@ -52,40 +53,84 @@ pub(crate) struct RhsCoeffs {
     pub mirror: [bool; 3],
 }
 
-/// Laplacian and convection term at one point, through `g(component, ox, oy, oz)`.
+/// What the point formula computes with: one value, or four neighbouring points of a row
+/// side by side ([`F4`]). The formula is the same expression tree either way, so the four
+/// lanes get the bits one value would.
+trait Lane: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> {
+    fn splat(v: f64) -> Self;
+}
+
+impl Lane for f64 {
+    #[inline(always)]
+    fn splat(v: f64) -> Self {
+        v
+    }
+}
+
+/// Four neighbouring points of a row: lane-wise IEEE arithmetic, which the compiler turns
+/// into vector instructions (it does not vectorise the point loop itself: the row
+/// pointers it reads may, as far as it can tell, alias the outputs).
+#[derive(Clone, Copy)]
+struct F4([f64; 4]);
+
+impl Lane for F4 {
+    #[inline(always)]
+    fn splat(v: f64) -> Self {
+        F4([v; 4])
+    }
+}
+
+macro_rules! lane_op {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl $tr for F4 {
+            type Output = F4;
+            #[inline(always)]
+            fn $f(self, o: F4) -> F4 {
+                F4(std::array::from_fn(|l| self.0[l] $op o.0[l]))
+            }
+        }
+    };
+}
+lane_op!(Add, add, +);
+lane_op!(Sub, sub, -);
+lane_op!(Mul, mul, *);
+
+/// Laplacian and convection term at one point (or four, see [`Lane`]), through
+/// `g(component, ox, oy, oz)`.
 #[inline(always)]
-fn point<const DIM: usize, const D: usize>(
-    g: impl Fn(usize, isize, isize, isize) -> f64,
+fn point<const DIM: usize, const D: usize, T: Lane>(
+    g: impl Fn(usize, isize, isize, isize) -> T,
     c: &RhsCoeffs,
-) -> (f64, f64, f64) {
+) -> (T, T, T) {
     let e = |a: usize| -> [isize; 3] {
         let mut v = [0isize; 3];
         v[a] = 1;
         v
     };
+    let k = T::splat;
     let at = |comp: usize, o: [isize; 3]| g(comp, o[0], o[1], o[2]);
     let sub = |a: [isize; 3], b: [isize; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
     let neg = |a: [isize; 3]| [-a[0], -a[1], -a[2]];
     let zero = [0isize; 3];
     let uc = at(D, zero);
-    let mut lap = 0.0;
+    let mut lap = k(0.0);
     for a in 0..DIM {
-        lap += (at(D, e(a)) - 2.0 * uc + at(D, neg(e(a)))) * c.inv_h2[a];
+        lap = lap + (at(D, e(a)) - k(2.0) * uc + at(D, neg(e(a)))) * k(c.inv_h2[a]);
     }
-    let mut conv = 0.0;
+    let mut conv = k(0.0);
     if c.convection {
         let ed = e(D);
-        let up = 0.5 * (uc + at(D, ed));
-        let um = 0.5 * (uc + at(D, neg(ed)));
-        conv += (up * up - um * um) * c.inv_h[D];
+        let up = k(0.5) * (uc + at(D, ed));
+        let um = k(0.5) * (uc + at(D, neg(ed)));
+        conv = conv + (up * up - um * um) * k(c.inv_h[D]);
         for a in 0..DIM {
             if a == D {
                 continue;
             }
             let ea = e(a);
-            let hi = 0.25 * (at(D, ea) + uc) * (at(a, ea) + at(a, sub(ea, ed)));
-            let lo = 0.25 * (uc + at(D, neg(ea))) * (at(a, zero) + at(a, neg(ed)));
-            conv += (hi - lo) * c.inv_h[a];
+            let hi = k(0.25) * (at(D, ea) + uc) * (at(a, ea) + at(a, sub(ea, ed)));
+            let lo = k(0.25) * (uc + at(D, neg(ea))) * (at(a, zero) + at(a, neg(ed)));
+            conv = conv + (hi - lo) * k(c.inv_h[a]);
         }
     }
     (uc, lap, conv)
@@ -195,44 +240,82 @@ fn row<const DIM: usize, const D: usize>(
     r: &mut [f64],
     c: &RhsCoeffs,
 ) {
-    let mut finish = |i: usize, (uc, lap, conv): (f64, f64, f64)| {
+    let (f, p, r) = (&mut f[..nx], &mut p[..nx], &mut r[..nx]);
+    let rows: Rows<'_> = rows.map(|a| a.map(|b| b.map(|s| &s[..nx])));
+    let rows = &rows;
+    let finish = |f: &mut [f64],
+                  p: &mut [f64],
+                  r: &mut [f64],
+                  i: usize,
+                  (uc, lap, conv): (f64, f64, f64)| {
         let n_half = c.w_now * conv + c.w_prev * p[i];
         p[i] = conv;
         r[i] = uc + c.dt_rho * (f[i] - c.rho * n_half) + c.half_nu_dt * lap;
         f[i] = 0.0;
     };
+    // The two seam points: their x neighbours (index and sign per lattice) found once.
     for i in [0, nx - 1] {
-        let v = point::<DIM, D>(
+        let side = |odd: bool| -> [(usize, f64); 3] {
+            std::array::from_fn(|o| image(i as i64 + o as i64 - 1, nx, c.mirror[0], odd))
+        };
+        let xs = [side(true), side(false)];
+        let v = point::<DIM, D, f64>(
             |comp, ox, oy, oz| {
-                let (x, sx) = image(i as i64 + ox as i64, nx, c.mirror[0], comp == 0);
+                let (x, sx) = xs[usize::from(comp != 0)][(ox + 1) as usize];
                 let (oy, oz) = ((oy + 1) as usize, (oz + 1) as usize);
                 sx * signs[comp][oy][oz] * rows[comp][oy][oz][x]
             },
             c,
         );
-        finish(i, v);
+        finish(f, p, r, i, v);
     }
-    if is_reflected(signs) {
-        for i in 1..nx - 1 {
-            let v = point::<DIM, D>(
-                |comp, ox, oy, oz| {
-                    let (oy, oz) = ((oy + 1) as usize, (oz + 1) as usize);
-                    signs[comp][oy][oz] * rows[comp][oy][oz][(i as isize + ox) as usize]
-                },
-                c,
-            );
-            finish(i, v);
-        }
-        return;
-    }
-    for i in 1..nx - 1 {
-        let v = point::<DIM, D>(
+    let signed = is_reflected(signs);
+    let sign =
+        |comp: usize, oy: isize, oz: isize| signs[comp][(oy + 1) as usize][(oz + 1) as usize];
+    let row_at =
+        |comp: usize, oy: isize, oz: isize| rows[comp][(oy + 1) as usize][(oz + 1) as usize];
+    // The interior four points at a time; the rest one at a time.
+    let mut i = 1;
+    while i + 4 < nx {
+        let v = point::<DIM, D, F4>(
             |comp, ox, oy, oz| {
-                rows[comp][(oy + 1) as usize][(oz + 1) as usize][(i as isize + ox) as usize]
+                let row = row_at(comp, oy, oz);
+                // SAFETY: 1 ≤ i and i + 4 ≤ nx − 1 with |ox| ≤ 1, and every row holds nx
+                // values: the four values i + ox … i + ox + 3 are in the row.
+                let v = F4(unsafe {
+                    std::ptr::read_unaligned(
+                        row.as_ptr().add(i.wrapping_add_signed(ox)) as *const [f64; 4]
+                    )
+                });
+                if signed {
+                    F4::splat(sign(comp, oy, oz)) * v
+                } else {
+                    v
+                }
             },
             c,
         );
-        finish(i, v);
+        let (uc, lap, conv) = (v.0 .0, v.1 .0, v.2 .0);
+        for l in 0..4 {
+            finish(f, p, r, i + l, (uc[l], lap[l], conv[l]));
+        }
+        i += 4;
+    }
+    for i in i..nx - 1 {
+        let v = point::<DIM, D, f64>(
+            |comp, ox, oy, oz| {
+                let row = row_at(comp, oy, oz);
+                // SAFETY: 1 ≤ i ≤ nx − 2 and |ox| ≤ 1, and every row holds nx values.
+                let v = unsafe { *row.get_unchecked(i.wrapping_add_signed(ox)) };
+                if signed {
+                    sign(comp, oy, oz) * v
+                } else {
+                    v
+                }
+            },
+            c,
+        );
+        finish(f, p, r, i, v);
     }
 }
 
