@@ -22,6 +22,7 @@ use crate::grid::{image, Grid};
 #[derive(Clone, Copy)]
 struct Lattice {
     n: [i64; 3],
+    n_f64: [f64; 3],
     h: [f64; 3],
     inv_h: [f64; 3],
     mirror: [bool; 3],
@@ -33,6 +34,7 @@ impl Lattice {
         let n = grid.n();
         Lattice {
             n: n.map(|v| v as i64),
+            n_f64: n.map(|v| v as f64),
             h: grid.h(),
             inv_h: grid.h().map(|h| 1.0 / h),
             mirror: grid.mirror(),
@@ -109,9 +111,10 @@ fn lanes_3d(lat: &Lattice, x: &[f64; 3]) -> ([f64; 8], [[f64; 8]; 4]) {
     let mut m = [0.0f64; 8];
     let mut w = [[0.0f64; 8]; 4];
     for l in 0..8 {
-        // floor through a truncation to i32 (which vectorises where i64 does not).
-        let t0 = (g[l] as i32) as f64;
-        m[l] = if t0 > g[l] { t0 - 1.0 } else { t0 };
+        // `floor` is one vector instruction where the loops are compiled for AVX2 (which
+        // implies SSE4.1's rounding); a truncation through an integer, as the baseline
+        // target would need, has saturating conversions that stay scalar.
+        m[l] = g[l].floor();
         let t = g[l] - m[l];
         let q = (1.0 + 4.0 * t - 4.0 * t * t).sqrt();
         w[0][l] = (3.0 - 2.0 * t - q) * 0.125;
@@ -277,6 +280,23 @@ impl Offsets3 {
         let (m, w) = lanes_3d(lat, x);
         let nx = lat.n[0] as usize;
         let plane = nx * lat.n[1] as usize;
+        // Almost every marker's six runs lie inside the box, clear of a seam and of a
+        // mirror plane (`1 ≤ m − 1` and `m + 2 < n`): their indices are then the runs
+        // themselves, with no wrap and no fold (the general path below gives the same).
+        if (0..6).all(|l| m[l] >= 2.0 && m[l] + 3.0 <= lat.n_f64[l % 3]) {
+            let run = |l: usize| -> [usize; 4] {
+                let first = m[l] as usize - 1;
+                std::array::from_fn(|b| first + b)
+            };
+            let weights = |l: usize| -> [f64; 4] { std::array::from_fn(|b| w[b][l]) };
+            return Offsets3 {
+                x: [run(0), run(3)],
+                contiguous: [true, true],
+                y: [run(1).map(|i| i * nx), run(4).map(|i| i * nx)],
+                z: [run(2).map(|i| i * plane), run(5).map(|i| i * plane)],
+                w: std::array::from_fn(|lattice| std::array::from_fn(|a| weights(3 * lattice + a))),
+            };
+        }
         let s = MarkerStencil::from_lanes(lat, &m, &w);
         Offsets3 {
             x: s.idx.map(|l| l[0]),
