@@ -118,26 +118,30 @@ enum Inner {
     Oblate(Box<OblateJob>),
 }
 
-/// Seconds per step of the bell's Lagrangian work at L/32 (see `Scene::estimate_seconds`):
-/// 0.38 s with two jobs at once before issue 20, times 0.384, the ratio of the coupling's
-/// parts (placement, spreading, interpolation, forces, check) after and before it in one
-/// `cargo bench --bench oblate_bell` run (193 against 502 ms on one core).
-const OBLATE_STRUCTURE_S: f64 = 0.146;
+/// Seconds per step of the bell's Lagrangian work at L/32, whole box (see
+/// `Scene::estimate_seconds`), with two jobs at once: 75.0 ms on one idle core in `cargo
+/// bench --bench oblate_bell` (placement ×2, spreading in slab order, interpolation ×2, FE
+/// forces, check; 2026-12-21, after issue 20's third pass), times 1.8, the slow-down of a
+/// job beside another that the ch4-ladder quarter rungs showed (L/32: 481 s of CPU for
+/// 6321 steps and 160 re-estimates, against 477 s from this model).
+const OBLATE_STRUCTURE_S: f64 = 0.135;
 /// How the bell's quadrature points grow with the point density: 322 045 points at
 /// density 2 and 1 302 613 at 3 for the ch. 4 bell at L/32 (a ratio of 4.04 = 1.5^3.44;
 /// the rule bisects tets in three dimensions).
 const OBLATE_POINTS_EXPONENT: f64 = 3.44;
-/// Seconds per grid cell per step of the bell scenes' fluid solve.
-const OBLATE_CELL_S: f64 = 3e-7;
+/// Seconds per grid cell per step of the bell scenes' fluid solve, two jobs at once: the
+/// L/32 whole box's fluid step, 57.3 ms for 1 024 000 cells on one idle core, times 1.8 as
+/// above.
+const OBLATE_CELL_S: f64 = 1.0e-7;
 /// Cost per quadrature point of a mirror box's Lagrangian work over the whole box's (the
-/// stencils that cross a plane are folded): 37.6 against 138.4 ms for a quarter of the
-/// points (ch. 4 bell, L/32) and 82 against 152 ms for half of them (ch. 6), `cargo bench
-/// --bench oblate_bell`, one run each, mirrored mesh in both boxes.
-const MIRROR_STRUCTURE_FACTOR: f64 = 1.09;
+/// stencils that cross a plane are folded): 20.7 against 75.0 ms for a quarter of the
+/// points (ch. 4 bell, L/32, the run above), mirrored mesh in both boxes.
+const MIRROR_STRUCTURE_FACTOR: f64 = 1.10;
 /// Cost per grid cell of a mirror box's fluid step over the whole box's (its cosine and
 /// sine transforms cost more per value than the periodic FFT), quarter and half box: fluid
-/// step 29.7 against 78.5 ms (ch. 4, L/32) and 74.8 against 122.8 ms (ch. 6), as above.
-const MIRROR_CELL_FACTOR: [f64; 2] = [1.51, 1.22];
+/// step 18.5 against 57.3 ms (ch. 4, L/32, the run above) and 74.8 against 122.8 ms (ch. 6,
+/// before the transforms' second pass; no study runs in a half box).
+const MIRROR_CELL_FACTOR: [f64; 2] = [1.29, 1.22];
 /// Mean step of an adaptive bell run over `dt_fraction` × the step model below:
 /// measured 0.82 for the ch. 4 bell at L/32, 0.75 at L/24 and 0.70 for the ch. 6 bell
 /// at L/32 (docs/model-notes.md, "Adaptive step"); the deforming bell is stiffer than the
@@ -291,10 +295,8 @@ impl Scene {
                 let cells_grid: f64 = p.domain.iter().map(|l| l * n).product();
                 // Measured with two jobs at once (each slows the other through memory
                 // bandwidth): the Lagrangian work (placement, spreading, interpolation)
-                // grows as n², not n³, because the shell keeps its element layers through
-                // the thickness while its surface is refined (209, 387 and 697 ms/step at
-                // L/18, 24, 32 in ch4-ladder before issue 20's faster coupling); the fluid
-                // ~3e-7 s per cell.
+                // costs OBLATE_STRUCTURE_S per step at L/32, the fluid OBLATE_CELL_S per
+                // cell.
                 // The quadrature points, and with them the Lagrangian work, grow as the
                 // point density to the power OBLATE_POINTS_EXPONENT.
                 let points = (p.point_density / 2.0).powf(OBLATE_POINTS_EXPONENT);
@@ -306,7 +308,12 @@ impl Scene {
                     Symmetry::Quarter => (MIRROR_STRUCTURE_FACTOR, MIRROR_CELL_FACTOR[0]),
                     Symmetry::Half => (MIRROR_STRUCTURE_FACTOR, MIRROR_CELL_FACTOR[1]),
                 };
-                let per_step = (OBLATE_STRUCTURE_S * points * (n / 32.0).powi(2) * fold
+                // The quadrature points fill the shell's volume at a spacing ∝ h, so they
+                // grow about as n³ (the mesh gains layers through the thickness and the
+                // bisection adapts): 172 032, 318 680 and 1 306 932 points at L/24, 32, 48
+                // (the ch. 4 bell), against 0.42, 1 and 3.4 × L/32's from n³ (n² gave 0.56
+                // and 2.25: L/48 rungs ran at about twice their estimate).
+                let per_step = (OBLATE_STRUCTURE_S * points * (n / 32.0).powi(3) * fold
                     + OBLATE_CELL_S * cells_grid * transform)
                     / copies;
                 // The stable step scales as h: 7.8e-3 at L/16 for every bell we ran.
