@@ -28,9 +28,9 @@
 //! path is left exactly as it was.
 //!
 //! The sweep runs row by row (x fastest). Every point is computed by the same inlined
-//! formula through an accessor; interior points address their x neighbours directly and
-//! only the two seam points of each row wrap, which lets the compiler keep the inner loop
-//! tight. Dimension and component are const parameters, so the neighbour offsets are
+//! formula through an accessor; interior points address their x neighbours directly, four
+//! of them at a time (the formula generic over a lane type, so the same bits), and only
+//! the two seam points of each row wrap. Dimension and component are const parameters, so the neighbour offsets are
 //! constants. A sweep covers a run of z planes ([`crate::planes`]), so that several
 //! threads can share one.
 
