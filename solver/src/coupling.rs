@@ -308,6 +308,34 @@ impl Offsets3 {
     }
 }
 
+/// The stencil of one velocity component at a marker, by value: the kernels below write
+/// through raw pointers, which the compiler must otherwise assume may alias the weights
+/// (it then reloads them after every store and keeps the x run scalar).
+#[derive(Clone, Copy)]
+struct ComponentStencil {
+    x: [usize; 4],
+    contiguous: bool,
+    y: [usize; 4],
+    z: [usize; 4],
+    /// Weights along x, y, z.
+    w: [[f64; 4]; 3],
+}
+
+impl Offsets3 {
+    /// Component `d`'s stencil: faces along `d`, centres along the other axes.
+    #[inline(always)]
+    fn component(&self, d: usize) -> ComponentStencil {
+        let l = |a: usize| MarkerStencil::lattice(d, a);
+        ComponentStencil {
+            x: self.x[l(0)],
+            contiguous: self.contiguous[l(0)],
+            y: self.y[l(1)],
+            z: self.z[l(2)],
+            w: [self.w[l(0)][0], self.w[l(1)][1], self.w[l(2)][2]],
+        }
+    }
+}
+
 /// Spreads `c · wz[e] wy[b] wx[a]` into the 4 × 4 × 4 lattice points of one component,
 /// in the order `e, b, a` (the x run as one 4-wide update where it is contiguous; the
 /// arithmetic is the same on either path).
@@ -317,19 +345,14 @@ impl Offsets3 {
 /// touches at these points.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
-unsafe fn spread_component(
-    out: *mut f64,
-    fd: f64,
-    x: &[usize; 4],
-    contiguous: bool,
-    y: &[usize; 4],
-    z: &[usize; 4],
-    w: [&[f64; 4]; 3],
-) {
-    // By value: the stores below go through raw pointers, which the compiler must
-    // otherwise assume may alias the weights (it then reloads them after every store
-    // and keeps the x run scalar).
-    let ([wx, wy, wz], x, y, z) = ([*w[0], *w[1], *w[2]], *x, *y, *z);
+unsafe fn spread_component(out: *mut f64, fd: f64, s: ComponentStencil) {
+    let ComponentStencil {
+        x,
+        contiguous,
+        y,
+        z,
+        w: [wx, wy, wz],
+    } = s;
     for e in 0..4 {
         let cz = fd * wz[e];
         let slab = out.add(z[e]);
@@ -358,16 +381,7 @@ unsafe fn spread_component(
 #[inline(always)]
 unsafe fn spread_point_3d(s: &Offsets3, force: &[f64], inv_vol: f64, out: [*mut f64; 3]) {
     for d in 0..3 {
-        let l = |a: usize| MarkerStencil::lattice(d, a);
-        spread_component(
-            out[d],
-            force[d] * inv_vol,
-            &s.x[l(0)],
-            s.contiguous[l(0)],
-            &s.y[l(1)],
-            &s.z[l(2)],
-            [&s.w[l(0)][0], &s.w[l(1)][1], &s.w[l(2)][2]],
-        );
+        spread_component(out[d], force[d] * inv_vol, s.component(d));
     }
 }
 
@@ -379,15 +393,14 @@ unsafe fn spread_point_3d(s: &Offsets3, force: &[f64], inv_vol: f64, out: [*mut 
 /// `field` plus every offset must lie in one component's array.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
-unsafe fn interpolate_component(
-    field: *const f64,
-    x: &[usize; 4],
-    contiguous: bool,
-    y: &[usize; 4],
-    z: &[usize; 4],
-    w: [&[f64; 4]; 3],
-) -> f64 {
-    let ([wx, wy, wz], x, y, z) = ([*w[0], *w[1], *w[2]], *x, *y, *z);
+unsafe fn interpolate_component(field: *const f64, s: ComponentStencil) -> f64 {
+    let ComponentStencil {
+        x,
+        contiguous,
+        y,
+        z,
+        w: [wx, wy, wz],
+    } = s;
     let mut q = [0.0f64; 4];
     for e in 0..4 {
         let slab = field.add(z[e]);
@@ -422,15 +435,7 @@ unsafe fn interpolate_component(
 #[inline(always)]
 unsafe fn interpolate_point_3d(s: &Offsets3, u: [*const f64; 3], v: &mut [f64; 3]) {
     for d in 0..3 {
-        let l = |a: usize| MarkerStencil::lattice(d, a);
-        v[d] = interpolate_component(
-            u[d],
-            &s.x[l(0)],
-            s.contiguous[l(0)],
-            &s.y[l(1)],
-            &s.z[l(2)],
-            [&s.w[l(0)][0], &s.w[l(1)][1], &s.w[l(2)][2]],
-        );
+        v[d] = interpolate_component(u[d], s.component(d));
     }
 }
 
