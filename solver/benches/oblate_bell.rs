@@ -222,6 +222,13 @@ fn measure_parts(n: usize, run: &mut OblateBellRun, setup: f64, threads: usize) 
         || spreader.spread(&grid, &points, &forces, &mut field),
         reps,
     );
+    // Slabs across z, the order before the axis was chosen, as a baseline in the run.
+    let mut z_spreader = solver::coupling::Spreader::new();
+    z_spreader.force_axis(Some(2));
+    let z_slabs_ms = min_ms(
+        || z_spreader.spread(&grid, &points, &forces, &mut field),
+        reps,
+    );
     let mut values = vec![[0.0; 3]; points.len()];
     let interp_ms = min_ms(|| interpolate(&grid, &u, &points, &mut values), reps);
     let limits = GuardLimits::default();
@@ -270,9 +277,11 @@ fn measure_parts(n: usize, run: &mut OblateBellRun, setup: f64, threads: usize) 
         per_point(parts.spread)
     );
     println!(
-        "      in slab order    {:9.1} ms   ({:.1} ns per point and component)",
+        "      in slab order    {:9.1} ms   ({:.1} ns per point and component; slabs across {}, {:.2}× faster than across z)",
         spreader_ms,
-        per_point(spreader_ms)
+        per_point(spreader_ms),
+        ["x", "y", "z"][spreader.axis()],
+        z_slabs_ms / spreader_ms
     );
     println!(
         "      weights alone    {:9.1} ms   ({:.1} ns per point)",

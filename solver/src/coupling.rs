@@ -641,25 +641,33 @@ fn interpolate_serial<const D: usize>(
 }
 
 /// Thickness of a spreading slab in cells: a marker's support spans 5 planes of the two
-/// lattices (`⌊z/h⌋ − 2 … ⌊z/h⌋ + 2`), so markers of slabs two apart never share a plane
-/// once a slab is at least 4 thick. Four gives the most slabs, so the few that a bell
-/// crosses still share out over the threads.
+/// lattices (`⌊x_a/h⌋ − 2 … ⌊x_a/h⌋ + 2` along the slab axis `a`), so markers of slabs two
+/// apart never share a plane once a slab is at least 4 thick. Four gives the most slabs,
+/// so the few that a bell crosses still share out over the threads.
 const SLAB: usize = 4;
 
 /// Parallel spreading in 3D with a result that does not depend on the number of threads.
 ///
-/// Markers are bucketed by z slab ([`SLAB`] planes; the slab count is even, the last slab
-/// taking the remainder). The even slabs are spread first, each by one task, then the odd
-/// ones: within a colour no two slabs touch a common plane, and every grid value receives
-/// its sums in the same order — its even slab's markers in list order, then its odd
-/// slab's — whether one thread runs them or many. The buckets are work space kept between
-/// calls, so a step allocates nothing.
+/// Markers are bucketed into slabs of [`SLAB`] planes across one axis (the slab count is
+/// even, the last slab taking the remainder). The even slabs are spread first, each by
+/// one task, then the odd ones: within a colour no two slabs touch a common plane, and
+/// every grid value receives its sums in the same order — its even slab's markers in list
+/// order, then its odd slab's — whether one thread runs them or many.
+///
+/// The axis is the one whose fullest slab holds the fewest markers, chosen from the
+/// markers alone (never from the thread count, which would change the sums' order). A
+/// colour can go no faster than its fullest slab: across z a bell's dome piles 110k of
+/// its 319k L/32 points into two slabs, across x they spread over ten. The buckets are
+/// work space kept between calls, so a step allocates nothing.
 #[derive(Debug, Default)]
 pub struct Spreader {
-    slab_of: Vec<u32>,
+    slab_of: Vec<u16>,
     order: Vec<u32>,
     starts: Vec<usize>,
     cursor: Vec<usize>,
+    counts: [Vec<usize>; 3],
+    axis: usize,
+    forced_axis: Option<usize>,
 }
 
 /// A pointer that may cross threads: the slabs of one colour write disjoint planes.
@@ -677,10 +685,60 @@ impl Planes {
     }
 }
 
+/// Slots of the slab order that the chunks of the counting sort fill in parallel.
+#[derive(Clone, Copy)]
+struct OrderSlots(*mut u32);
+// SAFETY: see `Spreader::spread`; the chunks write disjoint slots.
+unsafe impl Send for OrderSlots {}
+unsafe impl Sync for OrderSlots {}
+
+impl OrderSlots {
+    /// The pointer (a method, so that closures capture the whole `OrderSlots`).
+    fn get(self) -> *mut u32 {
+        self.0
+    }
+}
+
+/// The slab of lattice coordinate `g = x / h` (computed as the stencils compute it, so
+/// that a marker's slab and its stencil's planes agree to the bit) along an axis of `n`
+/// planes. Across a mirror plane a marker is clamped into the box, not wrapped: one a
+/// round-off outside the plane at 0 folds its stencil onto planes 0 … 2, which slab 0
+/// owns, not the last.
+#[inline(always)]
+fn slab_index(g: f64, n: usize, mirror: bool, slabs: usize) -> u16 {
+    let plane = if (0.0..n as f64).contains(&g) {
+        g as usize
+    } else if mirror {
+        g.floor().clamp(0.0, (n - 1) as f64) as usize
+    } else {
+        g.floor().rem_euclid(n as f64) as usize
+    };
+    (plane / SLAB).min(slabs - 1) as u16
+}
+
+/// Markers per task of the slab bucketing: a fixed size, so that the work does not
+/// depend on the thread count.
+const BUCKET_CHUNK: usize = 8192;
+
+/// The slab axis is chosen from every `AXIS_SAMPLE`-th marker: a fixed sample, a sixteenth
+/// of the bucketing's cost, which tells a dome's pile-up from an even spread as well.
+const AXIS_SAMPLE: usize = 16;
+
 impl Spreader {
     /// Empty work space.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// The axis of the last [`Spreader::spread`] (0 = x, 1 = y, 2 = z).
+    pub fn axis(&self) -> usize {
+        self.axis
+    }
+
+    /// Slabs across `axis` whatever the markers (for benchmarks that compare the axes).
+    #[doc(hidden)]
+    pub fn force_axis(&mut self, axis: Option<usize>) {
+        self.forced_axis = axis;
     }
 
     /// Adds `S F` to `f` as [`spread`] does, in the slab order described above.
@@ -696,45 +754,97 @@ impl Spreader {
         assert_eq!(grid.dim(), 3);
         assert_eq!(points.len(), forces.len());
         let n = grid.n();
-        let slabs = (n[2] / SLAB) & !1;
+        let mirror = grid.mirror();
+        let slabs3 = n.map(|n| (n / SLAB) & !1);
         let planes = Planes(field_pointers(grid, f));
         let inv_vol = 1.0 / grid.cell_volume();
-        if slabs < 2 {
+        if slabs3.iter().all(|&k| k < 2) || slabs3.iter().any(|&k| k > u16::MAX as usize) {
             // SAFETY: as in `spread`.
             unsafe { spread_markers(&lat, points, forces, None, inv_vol, planes.0) };
             return;
         }
-        let hz = grid.h()[2];
-        self.slab_of.clear();
+        // The axis from every `AXIS_SAMPLE`-th marker (a fixed sample: the choice depends on the
+        // markers alone), then the slabs of all of them across it.
+        let slab = |x: &[f64; 3], a: usize| {
+            slab_index(x[a] * lat.inv_h[a], n[a], mirror[a], slabs3[a]) as usize
+        };
+        for (a, counts) in self.counts.iter_mut().enumerate() {
+            counts.clear();
+            counts.resize(slabs3[a].max(1), 0);
+            if slabs3[a] >= 2 && a > 0 {
+                for x in points.iter().step_by(AXIS_SAMPLE) {
+                    counts[slab(x, a)] += 1;
+                }
+            }
+        }
+        // z or y (ties to z): slabs across x write a few cells of every row, and their
+        // edges share cache lines, which measured slower on the bell than y's at equal
+        // balance. Only a box too thin in y and z for two slabs takes x.
+        let fullest = |a: usize| self.counts[a].iter().copied().max().unwrap_or(0);
+        let usable = |a: usize| slabs3[a] >= 2 && self.forced_axis.is_none_or(|f| f == a);
+        let axis = [2, 1]
+            .into_iter()
+            .filter(|&a| usable(a))
+            .min_by_key(|&a| fullest(a))
+            .or_else(|| [2, 1, 0].into_iter().find(|&a| usable(a)))
+            .expect("an axis of at least two slabs");
+        self.axis = axis;
+        let slabs = slabs3[axis];
+        // A stable counting sort by slab, in chunks of a fixed size (so the same for any
+        // thread count; its results are integers): each chunk's slabs and counts, then
+        // each chunk's place in every slab, then each chunk's scatter into `order`.
+        let chunks = points.len().div_ceil(BUCKET_CHUNK);
+        self.slab_of.resize(points.len(), 0);
+        self.cursor.clear();
+        self.cursor.resize(chunks * slabs, 0);
+        points
+            .par_chunks(BUCKET_CHUNK)
+            .zip(self.slab_of.par_chunks_mut(BUCKET_CHUNK))
+            .zip(self.cursor.par_chunks_mut(slabs))
+            .for_each(|((x, k), count)| {
+                for (x, k) in x.iter().zip(k) {
+                    let s = slab(x, axis);
+                    *k = s as u16;
+                    count[s] += 1;
+                }
+            });
         self.starts.clear();
         self.starts.resize(slabs + 1, 0);
-        for x in points {
-            let plane = (x[2] / hz).floor().rem_euclid(n[2] as f64) as usize;
-            let k = (plane / SLAB).min(slabs - 1);
-            self.slab_of.push(k as u32);
-            self.starts[k + 1] += 1;
-        }
         for k in 0..slabs {
-            self.starts[k + 1] += self.starts[k];
+            let mut at = self.starts[k];
+            for c in 0..chunks {
+                let count = self.cursor[c * slabs + k];
+                self.cursor[c * slabs + k] = at;
+                at += count;
+            }
+            self.starts[k + 1] = at;
         }
-        self.order.clear();
         self.order.resize(points.len(), 0);
-        self.cursor.clear();
-        self.cursor.extend_from_slice(&self.starts[..slabs]);
-        for (q, &k) in self.slab_of.iter().enumerate() {
-            self.order[self.cursor[k as usize]] = q as u32;
-            self.cursor[k as usize] += 1;
-        }
+        let order = OrderSlots(self.order.as_mut_ptr());
+        self.slab_of
+            .par_chunks(BUCKET_CHUNK)
+            .zip(self.cursor.par_chunks_mut(slabs))
+            .enumerate()
+            .for_each(|(c, (k, cursor))| {
+                for (i, &k) in k.iter().enumerate() {
+                    let slot = &mut cursor[k as usize];
+                    // SAFETY: the cursors of all chunks and slabs run over disjoint
+                    // ranges of `order` (the prefix sums above), inside its length.
+                    unsafe { *order.get().add(*slot) = (c * BUCKET_CHUNK + i) as u32 };
+                    *slot += 1;
+                }
+            });
         let order = &self.order;
         let starts = &self.starts;
         for colour in 0..2 {
             (0..slabs / 2).into_par_iter().for_each(|j| {
                 let k = 2 * j + colour;
                 let slab = Some(&order[starts[k]..starts[k + 1]]);
-                // SAFETY: the markers of slab k (planes kS … (k + 1)S − 1, the last slab
-                // to n_z − 1) write planes kS − 2 … (k + 1)S + 1 (mod n_z); the other
-                // slabs of this colour begin S − 3 > 0 planes beyond, so no two tasks
-                // touch one value.
+                // SAFETY: the markers of slab k (planes kS … (k + 1)S − 1 across the axis,
+                // the last slab to n − 1) write planes kS − 2 … (k + 1)S + 1 (mod n, or
+                // folded back inside the box across a mirror plane); the other slabs of
+                // this colour begin S − 3 > 0 planes beyond, so no two tasks touch one
+                // value.
                 unsafe { spread_markers(&lat, points, forces, slab, inv_vol, planes.get()) };
             });
         }
@@ -913,6 +1023,53 @@ mod tests {
                 (total - exact).abs() < 1e-11,
                 "component {d}: {total} vs {exact}"
             );
+        }
+    }
+
+    #[test]
+    fn slabs_go_across_the_axis_whose_fullest_slab_is_smallest() {
+        // A thin disc (a bell's dome, in the large) piles its markers into one z slab but
+        // spreads them across y; in a mirror box, markers a round-off outside the planes
+        // must fall in the slab whose planes their folded stencils reach. Slabs across x,
+        // never chosen here, are forced once to check them too.
+        let base = Grid::new_3d([40, 36, 32], [4.0, 3.6, 3.2]).unwrap();
+        for grid in [
+            base.clone(),
+            base.with_mirrors([true, true, false]).unwrap(),
+        ] {
+            let (mut pts, forces) = sheet(&grid, 8000);
+            for (q, p) in pts.iter_mut().enumerate() {
+                p[2] = 1.55 + 0.05 * (q as f64 * 0.37).sin();
+                let off = -1e-15 * (q % 3) as f64;
+                match q % 7 {
+                    0 => p[0] = off,
+                    1 => p[1] = off,
+                    2 => p[0] = 4.0 + off,
+                    3 => p[1] = 3.6 + off,
+                    _ => {}
+                }
+            }
+            let mut plain = grid.zeros_vector();
+            spread(&grid, &pts, &forces, &mut plain);
+            let scale = plain.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+            for forced in [None, Some(0)] {
+                let by_slab = |threads| {
+                    let mut f = grid.zeros_vector();
+                    let mut spreader = Spreader::new();
+                    spreader.force_axis(forced);
+                    pool(threads).install(|| spreader.spread(&grid, &pts, &forces, &mut f));
+                    (f, spreader.axis())
+                };
+                let ((one, axis_one), (two, axis_two)) = (by_slab(1), by_slab(2));
+                let expected = forced.unwrap_or(1);
+                assert_eq!((axis_one, axis_two), (expected, expected));
+                for d in 0..3 {
+                    for (a, (b, c)) in plain[d].iter().zip(one[d].iter().zip(&two[d])) {
+                        assert_eq!(b.to_bits(), c.to_bits(), "1 and 2 threads differ");
+                        assert!((a - b).abs() <= 1e-13 * scale, "{a} vs {b}");
+                    }
+                }
+            }
         }
     }
 

@@ -506,7 +506,7 @@ impl<const D: usize> FeBody<D> {
         });
     }
 
-    /// Spreads the point forces `qp_v` from `qp_x`: in 3D by z slabs over the threads
+    /// Spreads the point forces `qp_v` from `qp_x`: in 3D by slabs over the threads
     /// ([`Spreader`]), with the same sums for any number of them.
     fn spread_points(&mut self, grid: &Grid, f: &mut [Vec<f64>]) {
         if D == 3 {
