@@ -894,3 +894,119 @@ x = "kb_scale"
     let png = plot.split_whitespace().next().unwrap();
     assert!(Path::new(png).exists(), "{plot}");
 }
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let target = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &target);
+        } else {
+            std::fs::copy(e.path(), target).unwrap();
+        }
+    }
+}
+
+/// Each exported job's physics (the metrics, not `cost.*`), by key.
+fn physics_by_key(csv_text: &str) -> std::collections::BTreeMap<String, Vec<(String, String)>> {
+    let mut r = csv::Reader::from_reader(csv_text.as_bytes());
+    let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    let metric = |h: &str| h.contains('.') && !h.starts_with("cost.");
+    r.records()
+        .map(|rec| {
+            let rec = rec.unwrap();
+            let key = rec[header.iter().position(|h| h == "key").unwrap()].to_string();
+            let values = header
+                .iter()
+                .zip(rec.iter())
+                .filter(|(h, _)| metric(h))
+                .map(|(h, v)| (h.clone(), v.to_string()))
+                .collect();
+            (key, values)
+        })
+        .collect()
+}
+
+/// A database written before the orchestrator's layout change (issue 22) by the binary of
+/// 98a3bf2 (`tests/fixtures/pre-layout`): of its two jobs one succeeded and the other was
+/// killed with `kill -9` after its first checkpoint (step 650), leaving the attempt
+/// open and SQLite's write-ahead log unmerged. Today's binary must find the study, resume
+/// the job from that checkpoint, end with an uninterrupted run's numbers, and report.
+#[test]
+fn a_database_from_before_the_layout_change_is_found_resumed_and_reported() {
+    let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/pre-layout");
+    // The database records its run directories by absolute path, so the fixture is
+    // opened where it was written.
+    let root = Path::new("/tmp/jb-fixture-pre-layout");
+    let _ = std::fs::remove_dir_all(root);
+    copy_dir(&fixture, root);
+    let old = Scratch(root.to_path_buf());
+    let db = root.join("jb.db");
+    let jb = |args: &[&str]| -> String {
+        let out = Command::new(BIN)
+            .arg("--db")
+            .arg(&db)
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let status = jb(&["status"]);
+    assert!(
+        status.contains("pre-layout (ch3): 2 jobs: 1 running, 1 succeeded"),
+        "{status}"
+    );
+    let killed = "03a0a6dac7f639d502f3c117116c2cdb49078d76814f5f1ce59731bf2eac2738";
+    let log_path = root.join("runs/03").join(killed).join("log.txt");
+    // The step of the checkpoint the killed attempt left (its log's last one).
+    let before = std::fs::read_to_string(&log_path).unwrap();
+    let step = before
+        .lines()
+        .filter_map(|l| l.split("checkpoint at step ").nth(1))
+        .last()
+        .expect("the killed attempt logged a checkpoint")
+        .to_string();
+    jb(&["run", "--jobs", "1"]);
+    let log = std::fs::read_to_string(&log_path).unwrap();
+    assert!(log.contains(&format!("resumed at step {step} ")), "{log}");
+    assert!(jb(&["status"]).contains("2 jobs: 2 succeeded"));
+    let resumed = physics_by_key(&jb(&["export", "--csv"]));
+    assert_eq!(resumed.len(), 2);
+    let charts = root.join("reports");
+    let report = jb(&["report", "pre-layout", "--out", charts.to_str().unwrap()]);
+    assert!(report.contains("pre-layout"), "{report}");
+    let pngs = std::fs::read_dir(&charts)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "png")
+        })
+        .count();
+    assert!(pngs >= 1, "no chart in {}", charts.display());
+
+    // The same study, submitted and run afresh by today's binary: the same keys, and the
+    // resumed job's numbers to the last digit.
+    let fresh = Scratch::new("pre-layout-fresh");
+    fresh.ok(&["submit", root.join("study.toml").to_str().unwrap()]);
+    fresh.ok(&["run", "--jobs", "2"]);
+    let straight = physics_by_key(&fresh.ok(&["export", "--csv"]));
+    assert_eq!(
+        straight.keys().collect::<Vec<_>>(),
+        resumed.keys().collect::<Vec<_>>()
+    );
+    let values = &resumed[killed];
+    assert!(values
+        .iter()
+        .any(|(h, v)| h == "vibration.natural_frequency" && !v.is_empty()));
+    assert_eq!(values, &straight[killed]);
+    drop(old);
+}

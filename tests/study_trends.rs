@@ -3,7 +3,7 @@
 //! would, runs its jobs (two at once, in this process) and checks the trend the chapter
 //! reports. These are the trends the quick grids are fine enough to show.
 
-use orchestrator::report::power_law_exponent;
+use orchestrator::output::report::power_law_exponent;
 use orchestrator::scene::Scene;
 use orchestrator::study::{load_profile, PlannedJob};
 use std::path::PathBuf;

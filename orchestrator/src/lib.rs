@@ -1,24 +1,25 @@
 //! jellybatch: parameter studies of swimming jellyfish on a small machine.
 //!
-//! Data flow: a study file ([`study`]) expands into jobs ([`jobspec`]) that [`db`] keeps;
-//! [`supervisor`] claims them and runs each attempt as a child ([`runone`]) that writes
-//! only to its run directory ([`rundir`]); results come back into the database, and
-//! [`status`], [`export`] and [`report`] read them.
+//! The modules are the stages of the data flow, each importing only from the ones above
+//! it in this list (`tests/layout.rs` checks that the import graph has no circle):
+//!
+//! 1. [`model`] (plain data: a job's spec, numbers for people) and [`platform`] (a
+//!    process's identity); [`scene`] (the solver's scenes behind one interface) and
+//!    [`chart`] (figures from plain series) stand beside them.
+//! 2. [`study`]: a study file, parsed and checked, expands into job specs.
+//! 3. [`db`]: the SQLite job database keeps studies and jobs, hands out claims and takes
+//!    results back, all in transactions.
+//! 4. [`exec`]: the supervisor claims jobs and runs each attempt as a child process that
+//!    writes only to its run directory. [`analysis`] judges finished jobs (ladders,
+//!    stability maps).
+//! 5. [`output`]: status, plan, report and export read the database and the analyses.
 
+pub mod analysis;
 pub mod chart;
 pub mod db;
-pub mod export;
-pub mod fields;
-pub mod jobspec;
-pub mod ladder;
-pub mod plan;
-pub mod proc;
-pub mod progress;
-pub mod report;
-pub mod rundir;
-pub mod runone;
+pub mod exec;
+pub mod model;
+pub mod output;
+pub mod platform;
 pub mod scene;
-pub mod stability;
-pub mod status;
 pub mod study;
-pub mod supervisor;

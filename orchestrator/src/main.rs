@@ -10,7 +10,10 @@ use std::process::ExitCode;
 mod example;
 mod simulate;
 
-use orchestrator::{db, export, fields, plan, report, rundir, runone, status, study, supervisor};
+use orchestrator::db;
+use orchestrator::exec::{fields, rundir, runone, supervisor};
+use orchestrator::output::{export, plan, report, status};
+use orchestrator::study;
 use std::path::{Path, PathBuf};
 
 const EXAMPLES: &str = "Examples:
@@ -251,7 +254,7 @@ fn main() -> ExitCode {
         } => with_reader(&db, |d| {
             let text = export::csv_text(d, &studies)?;
             match &output {
-                Some(p) => rundir::write_atomic(p, text.as_bytes())
+                Some(p) => solver::checkpoint::write_atomically(p, text.as_bytes())
                     .map_err(|e| format!("{}: {e}", p.display())),
                 None => {
                     print!("{text}");
@@ -312,7 +315,7 @@ fn main() -> ExitCode {
             if threads == 0 {
                 return bad_input("--threads must be at least 1");
             }
-            match orchestrator::runone::job_pool(threads) {
+            match orchestrator::exec::runone::job_pool(threads) {
                 Ok(pool) => pool.install(|| {
                     simulate::run(simulate::SimulateArgs {
                         scene,

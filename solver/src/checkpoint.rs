@@ -131,13 +131,21 @@ pub fn save_with_extra<S: Immersed<D>, const D: usize>(
     Ok(())
 }
 
-/// Writes `bytes` to `path` via a synced temporary file and a rename.
+/// Writes `bytes` to `path` atomically and durably: a temporary file beside it (named by
+/// the process, so two writers of one path never share it), fsync, rename, fsync of the
+/// directory; the directory is created if missing. A crash leaves the old file or the new
+/// one, never a mix. The one atomic writer of both crates (checkpoints, results, series,
+/// progress, field snapshots).
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let tmp = path.with_extension(format!(
-        "{}tmp",
-        path.extension()
-            .map(|e| format!("{}.", e.to_string_lossy()))
-            .unwrap_or_default()
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    std::fs::create_dir_all(dir)?;
+    let tmp = dir.join(format!(
+        ".{}.tmp{}",
+        path.file_name().and_then(|n| n.to_str()).unwrap_or("file"),
+        std::process::id()
     ));
     {
         let mut f = std::fs::File::create(&tmp)?;
@@ -145,14 +153,8 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         f.sync_all()?;
     }
     std::fs::rename(&tmp, path)?;
-    if let Some(dir) = path.parent() {
-        if let Ok(d) = std::fs::File::open(if dir.as_os_str().is_empty() {
-            Path::new(".")
-        } else {
-            dir
-        }) {
-            let _ = d.sync_all();
-        }
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
     }
     Ok(())
 }

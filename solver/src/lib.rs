@@ -41,10 +41,6 @@ mod planes;
 pub mod scenes;
 pub mod structure;
 pub mod verify;
-pub mod verify_fe;
-pub mod verify_implicit;
-pub mod verify_mirror;
-pub mod verify_shear;
 pub mod vorticity;
 
 pub use fluid::{Advection, FluidParams, FluidSolver};

@@ -166,10 +166,12 @@ fn damaged_or_foreign_checkpoints_are_refused() {
     let mut sim = new_sim();
     sim.run(3, &mut []).unwrap();
     save(&sim, &path, "cfg-a").unwrap();
-    assert!(
-        !dir.join("state.ckpt.tmp").exists(),
-        "temporary file left behind"
-    );
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .filter(|n| n != "state.ckpt")
+        .collect();
+    assert!(left.is_empty(), "temporary files left behind: {left:?}");
 
     let mut other = new_sim();
     assert!(matches!(

@@ -4,8 +4,8 @@
 
 use solver::scenes::oblate_bell::OblateBell;
 use solver::scenes::prolate_bell::ProlateBell;
+use solver::verify::shear::shear_layer_run;
 use solver::verify::{self, taylor_green_field};
-use solver::verify_shear::shear_layer_run;
 use solver::{Advection, FluidParams, FluidSolver, Grid};
 use std::f64::consts::PI;
 

@@ -99,7 +99,7 @@ fn four_times_the_stable_dt_diverges_with_a_reason() {
 
 #[test]
 fn fe_forces_match_energies_rigid_motions_stresses_and_power() {
-    let checks = solver::verify_fe::fe_forces();
+    let checks = solver::verify::fe::fe_forces();
     assert_eq!(checks.len(), 14);
     assert_all_pass(&checks);
 }
@@ -111,7 +111,7 @@ fn thick_shell_is_a_steady_state_with_the_exact_pressure_jump() {
 
 #[test]
 fn stretched_thick_shell_conserves_its_area_and_its_period_converges() {
-    let (checks, periods) = solver::verify_fe::shell_relax(&[32, 64, 128], 1.5);
+    let (checks, periods) = solver::verify::fe::shell_relax(&[32, 64, 128], 1.5);
     assert_all_pass(&checks);
     assert!(periods.windows(2).all(|w| w[1] > w[0]), "{periods:?}");
 }
@@ -119,7 +119,7 @@ fn stretched_thick_shell_conserves_its_area_and_its_period_converges() {
 #[test]
 fn implicit_coupling_keeps_the_ellipse_period_decay_and_energy() {
     // N = 96 and the largest steps the advective CFL lets this non-stiff ellipse take.
-    assert_all_pass(&solver::verify_implicit::implicit_ellipse(
+    assert_all_pass(&solver::verify::implicit::implicit_ellipse(
         96,
         1.5,
         &[1.0, 3.0],
@@ -128,7 +128,7 @@ fn implicit_coupling_keeps_the_ellipse_period_decay_and_energy() {
 
 #[test]
 fn implicit_schemes_converge_at_their_orders_in_time() {
-    assert_all_pass(&solver::verify_implicit::implicit_order(
+    assert_all_pass(&solver::verify::implicit::implicit_order(
         32,
         0.2,
         [&[16, 32, 64], &[16, 32, 64], &[64, 128, 256]],

@@ -48,8 +48,9 @@
 //! Each block is factorised with partial pivoting in work space of its own, made at
 //! construction.
 
-use super::Simulation;
 use crate::coupling::{interpolate, spread};
+use crate::fluid::FluidSolver;
+use crate::grid::Grid;
 use crate::guard::Divergence;
 use crate::krylov::Gmres;
 use crate::mobility::{LatticeMobility, NodeStencil};
@@ -359,20 +360,21 @@ pub struct ImplicitCoupling<const D: usize> {
 
 impl<const D: usize> ImplicitCoupling<D> {
     /// Work space for `nodes` nodes of a structure whose stiffness pattern `visit` shows.
-    fn new<S: Immersed<D>>(
+    pub(super) fn new<S: Immersed<D>>(
         coupling: Coupling,
         settings: ImplicitSettings,
-        sim: &mut Simulation<S, D>,
+        x: &[[f64; D]],
+        structure: &mut S,
+        grid: &Grid,
     ) -> Result<Self, String> {
         let theta = coupling
             .theta()
             .ok_or_else(|| "the explicit rule needs no implicit solver".to_string())?;
-        let nodes = sim.x.len();
-        let x = sim.x.clone();
-        let forces = sim.structure.implicit_forces().ok_or_else(|| {
+        let nodes = x.len();
+        let forces = structure.implicit_forces().ok_or_else(|| {
             "this structure offers no stiffness: the implicit coupling needs fibres".to_string()
         })?;
-        let stiffness = Stiffness::new(&|v| forces.visit_stiffness(&x, v), nodes);
+        let stiffness = Stiffness::new(&|v| forces.visit_stiffness(x, v), nodes);
         let n = D * nodes;
         // The stiff modes reach further along a finer fibre (in nodes): blocks grow as
         // √nodes past 320 (measured on the ch. 3 bell: 96 nodes took 12 Krylov
@@ -396,7 +398,6 @@ impl<const D: usize> ImplicitCoupling<D> {
             });
             s = e;
         }
-        let grid = sim.fluid.grid();
         Ok(ImplicitCoupling {
             coupling,
             theta,
@@ -433,8 +434,13 @@ impl<const D: usize> ImplicitCoupling<D> {
         self.stats
     }
 
+    /// Replaces the work counters (restoring a checkpoint).
+    pub(super) fn set_stats(&mut self, stats: ImplicitStats) {
+        self.stats = stats;
+    }
+
     /// Forgets cached state derived from the positions (after a restore).
-    fn invalidate(&mut self) {
+    pub(super) fn invalidate(&mut self) {
         self.force_now_valid = false;
     }
 
@@ -479,141 +485,108 @@ fn mobility_apply(m: &DMatrix<f64>, v: &[f64], out: &mut [f64], c: f64) {
     o.gemv(c, m, &v, 0.0);
 }
 
-impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
-    /// Chooses how the structure's force is coupled to the fluid. An implicit coupling
-    /// needs a structure that offers its stiffness ([`Immersed::implicit_forces`]).
-    pub fn set_coupling(
+/// What an implicit step reads and moves: the parts of a simulation, borrowed, so that the
+/// coupling does not depend on the simulation type that holds it.
+pub(super) struct StepParts<'a, S, const D: usize> {
+    pub fluid: &'a mut FluidSolver,
+    pub structure: &'a mut S,
+    pub x: &'a mut [[f64; D]],
+    pub x_half: &'a mut [[f64; D]],
+    pub vel: &'a mut [[f64; D]],
+    pub vel_half: &'a mut [[f64; D]],
+    pub u_mean: &'a mut [Vec<f64>],
+    pub time: f64,
+    pub step: u64,
+    pub dt: f64,
+}
+
+impl<const D: usize> ImplicitCoupling<D> {
+    /// One step of the implicit coupling (see the module documentation) on the parts of
+    /// a simulation it reads and moves.
+    pub(super) fn step<S: Immersed<D>>(
         &mut self,
-        coupling: Coupling,
-        settings: ImplicitSettings,
-    ) -> Result<(), String> {
-        self.implicit = match coupling {
-            Coupling::Explicit => None,
-            _ => Some(Box::new(ImplicitCoupling::new(coupling, settings, self)?)),
-        };
-        Ok(())
-    }
-
-    /// The coupling in use.
-    pub fn coupling(&self) -> Coupling {
-        self.implicit
-            .as_ref()
-            .map_or(Coupling::Explicit, |c| c.coupling())
-    }
-
-    /// The implicit solver's work so far, if the coupling is implicit.
-    pub fn implicit_stats(&self) -> Option<ImplicitStats> {
-        self.implicit.as_ref().map(|c| c.stats())
-    }
-
-    /// Replaces the implicit solver's work counters (restoring a checkpoint, so that a
-    /// resumed run reports what an uninterrupted one would).
-    pub fn set_implicit_stats(&mut self, stats: ImplicitStats) {
-        if let Some(c) = self.implicit.as_mut() {
-            c.stats = stats;
-        }
-    }
-
-    pub(super) fn invalidate_implicit(&mut self) {
-        if let Some(c) = self.implicit.as_mut() {
-            c.invalidate();
-        }
-    }
-
-    /// One step of the implicit coupling (see the module documentation).
-    pub(super) fn step_implicit(&mut self) -> Result<(), Divergence> {
-        let mut ic = self.implicit.take().expect("implicit coupling set");
-        let out = self.step_implicit_with(&mut ic);
-        self.implicit = Some(ic);
-        out
-    }
-
-    fn step_implicit_with(&mut self, ic: &mut ImplicitCoupling<D>) -> Result<(), Divergence> {
-        let dt = self.params.dt;
-        let theta = if self.step < ic.settings.startup_euler_steps {
+        st: StepParts<'_, S, D>,
+    ) -> Result<(), Divergence> {
+        let dt = st.dt;
+        let theta = if st.step < self.settings.startup_euler_steps {
             1.0
         } else {
-            ic.theta
+            self.theta
         };
         let c = theta * theta * dt;
-        let nodes = self.x.len();
-        let grid = self.fluid.grid().clone();
-        if ic.lattice.as_ref().is_none_or(|l| l.dt() != dt) {
-            ic.lattice = Some(LatticeMobility::new(&mut self.fluid, dt));
+        let nodes = st.x.len();
+        let grid = st.fluid.grid().clone();
+        if self.lattice.as_ref().is_none_or(|l| l.dt() != dt) {
+            self.lattice = Some(LatticeMobility::new(st.fluid, dt));
         }
-        for ((xh, x), v) in self.x_half.iter_mut().zip(&self.x).zip(&self.vel) {
+        for ((xh, x), v) in st.x_half.iter_mut().zip(st.x.iter()).zip(st.vel.iter()) {
             for d in 0..D {
                 xh[d] = x[d] + 0.5 * dt * v[d];
             }
         }
-        let t_half = self.time + 0.5 * dt;
-        let forces = self
+        let t_half = st.time + 0.5 * dt;
+        let forces = st
             .structure
             .implicit_forces()
             .expect("checked when the coupling was set");
-        if !ic.force_now_valid {
-            forces.elastic_forces(&self.x, &mut ic.force_now);
-            ic.force_now_valid = true;
+        if !self.force_now_valid {
+            forces.elastic_forces(st.x, &mut self.force_now);
+            self.force_now_valid = true;
         }
         // The known part of the force: (1 − θ) F(X^n) + F_ext(X*, t^{n+1/2}).
-        for (s, f) in ic.force_spread.iter_mut().zip(&ic.force_now) {
+        for (s, f) in self.force_spread.iter_mut().zip(&self.force_now) {
             for d in 0..D {
                 s[d] = (1.0 - theta) * f[d];
             }
         }
-        forces.add_external_forces(t_half, &self.x_half, &mut ic.force_spread);
-        spread(
-            &grid,
-            &self.x_half,
-            &ic.force_spread,
-            self.fluid.force_mut(),
-        );
-        for (o, u) in ic.u_old.iter_mut().zip(self.fluid.velocity()) {
+        forces.add_external_forces(t_half, st.x_half, &mut self.force_spread);
+        spread(&grid, st.x_half, &self.force_spread, st.fluid.force_mut());
+        for (o, u) in self.u_old.iter_mut().zip(st.fluid.velocity()) {
             o.copy_from_slice(u);
         }
-        self.fluid.step(dt);
+        st.fluid.step(dt);
         // b = X^n + Δt J[(1 − θ) u^n + θ u_a].
-        for (m, (o, u)) in self
+        for (m, (o, u)) in st
             .u_mean
             .iter_mut()
-            .zip(ic.u_old.iter().zip(self.fluid.velocity()))
+            .zip(self.u_old.iter().zip(st.fluid.velocity()))
         {
             for (a, (p, q)) in m.iter_mut().zip(o.iter().zip(u)) {
                 *a = (1.0 - theta) * p + theta * q;
             }
         }
-        interpolate(&grid, &self.u_mean, &self.x_half, &mut self.vel_half);
+        interpolate(&grid, st.u_mean, st.x_half, st.vel_half);
         for q in 0..nodes {
             for d in 0..D {
-                ic.b[D * q + d] = self.x[q][d] + dt * self.vel_half[q][d];
+                self.b[D * q + d] = st.x[q][d] + dt * st.vel_half[q][d];
                 // Newton starts from the explicit extrapolation.
-                ic.xk[D * q + d] = self.x[q][d] + dt * self.vel[q][d];
+                self.xk[D * q + d] = st.x[q][d] + dt * st.vel[q][d];
             }
         }
-        ic.lattice.as_ref().expect("made above").assemble(
-            &self.x_half,
-            &mut ic.stencils,
-            &mut ic.mobility,
+        self.lattice.as_ref().expect("made above").assemble(
+            st.x_half,
+            &mut self.stencils,
+            &mut self.mobility,
         );
-        let tol = ic.settings.tolerance * grid.h_min();
+        let tol = self.settings.tolerance * grid.h_min();
         let mut newton = 0;
         let mut krylov = 0;
         let mut last_worst = f64::INFINITY;
         let residual = loop {
             for q in 0..nodes {
                 for d in 0..D {
-                    ic.nodes_k[q][d] = ic.xk[D * q + d];
+                    self.nodes_k[q][d] = self.xk[D * q + d];
                 }
             }
-            forces.elastic_forces(&ic.nodes_k, &mut ic.force_iter);
-            for (w, f) in ic.work.chunks_exact_mut(D).zip(&ic.force_iter) {
+            forces.elastic_forces(&self.nodes_k, &mut self.force_iter);
+            for (w, f) in self.work.chunks_exact_mut(D).zip(&self.force_iter) {
                 w.copy_from_slice(f);
             }
-            mobility_apply(&ic.mobility, &ic.work, &mut ic.work2, c);
+            mobility_apply(&self.mobility, &self.work, &mut self.work2, c);
             let mut worst = 0.0f64;
             for i in 0..D * nodes {
-                ic.residual[i] = -(ic.xk[i] - ic.b[i] - ic.work2[i]);
-                worst = worst.max(ic.residual[i].abs());
+                self.residual[i] = -(self.xk[i] - self.b[i] - self.work2[i]);
+                worst = worst.max(self.residual[i].abs());
             }
             if !worst.is_finite() {
                 return Err(Divergence::ImplicitSolveFailed {
@@ -628,19 +601,19 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
                 break worst;
             }
             last_worst = worst;
-            if newton == ic.settings.max_newton {
+            if newton == self.settings.max_newton {
                 return Err(Divergence::ImplicitSolveFailed {
                     iterations: newton,
                     residual: worst / grid.h_min(),
                 });
             }
-            ic.stiffness.load(&*forces, &ic.nodes_k);
+            self.stiffness.load(&*forces, &self.nodes_k);
             if newton == 0 {
-                ic.build_preconditioner(c);
+                self.build_preconditioner(c);
             }
-            ic.delta.iter_mut().for_each(|v| *v = 0.0);
-            let (mobility, stiffness, blocks) = (&ic.mobility, &ic.stiffness, &mut ic.blocks);
-            let kv = &mut ic.work;
+            self.delta.iter_mut().for_each(|v| *v = 0.0);
+            let (mobility, stiffness, blocks) = (&self.mobility, &self.stiffness, &mut self.blocks);
+            let kv = &mut self.work;
             let mut op = |v: &[f64], out: &mut [f64]| {
                 stiffness.apply(v, kv);
                 mobility_apply(mobility, kv, out, c);
@@ -660,64 +633,59 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
             };
             // Each Newton step solves to a fraction of its residual, and never below
             // what the Newton tolerance needs.
-            let rnorm = ic.residual.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let rnorm = self.residual.iter().map(|v| v * v).sum::<f64>().sqrt();
             let ktol = (1e-4 * rnorm).max(0.1 * tol);
-            let out = ic.gmres.solve(
+            let out = self.gmres.solve(
                 &mut op,
                 &mut prec,
-                &ic.residual,
-                &mut ic.delta,
+                &self.residual,
+                &mut self.delta,
                 ktol,
-                ic.settings.max_krylov,
+                self.settings.max_krylov,
             );
             krylov += out.iterations;
             if !out.residual.is_finite()
-                || (!out.converged && out.iterations >= ic.settings.max_krylov)
+                || (!out.converged && out.iterations >= self.settings.max_krylov)
             {
                 return Err(Divergence::ImplicitSolveFailed {
                     iterations: krylov,
                     residual: out.residual / grid.h_min(),
                 });
             }
-            for (x, d) in ic.xk.iter_mut().zip(&ic.delta) {
+            for (x, d) in self.xk.iter_mut().zip(&self.delta) {
                 *x += d;
             }
             newton += 1;
         };
         // The fluid's share of θ F(X^{n+1}).
-        for (s, f) in ic.force_spread.iter_mut().zip(&ic.force_iter) {
+        for (s, f) in self.force_spread.iter_mut().zip(&self.force_iter) {
             for d in 0..D {
                 s[d] = theta * f[d];
             }
         }
-        spread(
-            &grid,
-            &self.x_half,
-            &ic.force_spread,
-            self.fluid.force_mut(),
-        );
-        self.fluid.add_force_response(dt);
+        spread(&grid, st.x_half, &self.force_spread, st.fluid.force_mut());
+        st.fluid.add_force_response(dt);
         // The total force of the step, for observers: (1 − θ) F^n + θ F^{n+1} + F_ext.
-        for (s, f) in ic.force_spread.iter_mut().zip(&ic.force_now) {
+        for (s, f) in self.force_spread.iter_mut().zip(&self.force_now) {
             for d in 0..D {
                 s[d] += (1.0 - theta) * f[d];
             }
         }
-        forces.add_external_forces(t_half, &self.x_half, &mut ic.force_spread);
-        forces.record_forces(&ic.force_spread);
+        forces.add_external_forces(t_half, st.x_half, &mut self.force_spread);
+        forces.record_forces(&self.force_spread);
         for q in 0..nodes {
             for d in 0..D {
-                self.vel[q][d] = (ic.xk[D * q + d] - self.x[q][d]) / dt;
-                self.x[q][d] = ic.xk[D * q + d];
+                st.vel[q][d] = (self.xk[D * q + d] - st.x[q][d]) / dt;
+                st.x[q][d] = self.xk[D * q + d];
             }
         }
-        std::mem::swap(&mut ic.force_now, &mut ic.force_iter);
-        ic.stats.steps += 1;
-        ic.stats.newton += newton as u64;
-        ic.stats.krylov += krylov as u64;
-        ic.stats.last_newton = newton;
-        ic.stats.last_krylov = krylov;
-        ic.stats.last_residual = residual / grid.h_min();
+        std::mem::swap(&mut self.force_now, &mut self.force_iter);
+        self.stats.steps += 1;
+        self.stats.newton += newton as u64;
+        self.stats.krylov += krylov as u64;
+        self.stats.last_newton = newton;
+        self.stats.last_krylov = krylov;
+        self.stats.last_residual = residual / grid.h_min();
         Ok(())
     }
 }

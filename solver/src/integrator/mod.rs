@@ -16,6 +16,7 @@ use crate::guard::{Diverged, Divergence, GuardLimits};
 use crate::structure::Immersed;
 
 mod implicit;
+use implicit::StepParts;
 pub use implicit::{Coupling, ImplicitCoupling, ImplicitSettings, ImplicitStats, OFF_CENTRING};
 
 /// Numerical parameters of a run.
@@ -488,5 +489,70 @@ impl<const D: usize> PowerIteration<D> {
             std::mem::swap(&mut self.v, &mut self.av);
         }
         omega2.sqrt()
+    }
+}
+
+impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
+    /// Chooses how the structure's force is coupled to the fluid. An implicit coupling
+    /// needs a structure that offers its stiffness ([`Immersed::implicit_forces`]).
+    pub fn set_coupling(
+        &mut self,
+        coupling: Coupling,
+        settings: ImplicitSettings,
+    ) -> Result<(), String> {
+        self.implicit = match coupling {
+            Coupling::Explicit => None,
+            _ => Some(Box::new(ImplicitCoupling::new(
+                coupling,
+                settings,
+                &self.x,
+                &mut self.structure,
+                self.fluid.grid(),
+            )?)),
+        };
+        Ok(())
+    }
+
+    /// The coupling in use.
+    pub fn coupling(&self) -> Coupling {
+        self.implicit
+            .as_ref()
+            .map_or(Coupling::Explicit, |c| c.coupling())
+    }
+
+    /// The implicit solver's work so far, if the coupling is implicit.
+    pub fn implicit_stats(&self) -> Option<ImplicitStats> {
+        self.implicit.as_ref().map(|c| c.stats())
+    }
+
+    /// Replaces the implicit solver's work counters (restoring a checkpoint, so that a
+    /// resumed run reports what an uninterrupted one would).
+    pub fn set_implicit_stats(&mut self, stats: ImplicitStats) {
+        if let Some(c) = self.implicit.as_mut() {
+            c.set_stats(stats);
+        }
+    }
+
+    pub(super) fn invalidate_implicit(&mut self) {
+        if let Some(c) = self.implicit.as_mut() {
+            c.invalidate();
+        }
+    }
+
+    /// One step of the implicit coupling (see the module documentation).
+    pub(super) fn step_implicit(&mut self) -> Result<(), Divergence> {
+        let ic = self.implicit.as_mut().expect("implicit coupling set");
+        ic.step(StepParts {
+            fluid: &mut self.fluid,
+            structure: &mut self.structure,
+            x: &mut self.x,
+            x_half: &mut self.x_half,
+            vel: &mut self.vel,
+            vel_half: &mut self.vel_half,
+            u_mean: &mut self.u_mean,
+            time: self.time,
+            step: self.step,
+            dt: self.params.dt,
+        })
     }
 }

@@ -1,0 +1,187 @@
+//! What `jellybatch run` shows while it works: a bar per running job and one for the
+//! session on a terminal, plain timestamped lines otherwise (logs stay clean).
+
+use crate::db::{Claim, Finish};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::collections::HashMap;
+use std::io::IsTerminal;
+use std::time::Duration;
+
+/// The progress display.
+pub struct Display {
+    bars: Option<(MultiProgress, ProgressBar)>,
+    jobs: HashMap<i64, ProgressBar>,
+    done: u64,
+    started: u64,
+    last_line: std::time::Instant,
+    /// Measured over estimated wall time of the attempts finished so far.
+    actual: f64,
+    estimated: f64,
+}
+
+fn short(claim: &Claim) -> String {
+    let spec = &claim.spec;
+    format!("{} {} {}", &claim.key[..10], spec.scene, spec.mode)
+}
+
+impl Display {
+    /// Bars on a terminal, lines otherwise.
+    pub fn new() -> Display {
+        let bars = std::io::stderr().is_terminal().then(|| {
+            let mp = MultiProgress::with_draw_target(ProgressDrawTarget::stderr());
+            let total = mp.add(ProgressBar::new(0));
+            total.set_style(
+                ProgressStyle::with_template(
+                    "{prefix:>12} {wide_bar} {pos}/{len} attempts done {msg}",
+                )
+                .expect("template is valid"),
+            );
+            total.set_prefix("session");
+            (mp, total)
+        });
+        Display {
+            bars,
+            jobs: HashMap::new(),
+            done: 0,
+            started: 0,
+            last_line: std::time::Instant::now(),
+            actual: 0.0,
+            estimated: 0.0,
+        }
+    }
+
+    /// A message above the bars.
+    pub fn line(&mut self, msg: &str) {
+        let stamp = chrono_free_stamp();
+        match &self.bars {
+            Some((mp, _)) => {
+                let _ = mp.println(format!("{stamp} {msg}"));
+            }
+            None => eprintln!("{stamp} {msg}"),
+        }
+    }
+
+    /// An attempt started.
+    pub fn started(&mut self, claim: &Claim, threads: usize) {
+        self.started += 1;
+        let on = if threads > 1 {
+            format!(", {threads} threads")
+        } else {
+            String::new()
+        };
+        let msg = format!(
+            "start  {} (attempt {}, ~{:.0} s{on})",
+            short(claim),
+            claim.attempt_no,
+            claim.cost_estimate
+        );
+        if let Some((mp, total)) = &self.bars {
+            let bar = mp.add(ProgressBar::new(1000));
+            bar.set_style(
+                ProgressStyle::with_template(
+                    "{prefix:>12} {bar:40} {percent:>3}% {elapsed_precise} eta {eta}",
+                )
+                .expect("template is valid"),
+            );
+            bar.set_prefix(claim.key[..10].to_string());
+            bar.enable_steady_tick(Duration::from_millis(500));
+            self.jobs.insert(claim.attempt_id, bar);
+            total.set_length(self.started);
+        }
+        self.line(&msg);
+    }
+
+    /// An attempt ended, having run the fraction `ran` of its job: a resumed or diverged
+    /// attempt is compared with the estimate of the part it ran, not of the whole job.
+    pub fn finished(
+        &mut self,
+        claim: &Claim,
+        label: &str,
+        finish: &Finish,
+        took: Duration,
+        ran: f64,
+    ) {
+        self.done += 1;
+        let share = ran.clamp(0.0, 1.0);
+        if matches!(finish, Finish::Result(_)) && claim.cost_estimate > 0.0 && share > 0.0 {
+            self.actual += took.as_secs_f64();
+            self.estimated += claim.cost_estimate * share;
+        }
+        if let Some(bar) = self.jobs.remove(&claim.attempt_id) {
+            bar.finish_and_clear();
+        }
+        if let Some((_, total)) = &self.bars {
+            total.set_position(self.done);
+        }
+        let why = match finish {
+            Finish::Result(r) => r
+                .reason
+                .clone()
+                .map(|r| format!(": {r}"))
+                .unwrap_or_default(),
+            Finish::Failed(w) => format!(": {}", w.lines().next().unwrap_or("")),
+            _ => String::new(),
+        };
+        self.line(&format!(
+            "{label:<6} {} after {:.1} s{why}",
+            short(claim),
+            took.as_secs_f64()
+        ));
+    }
+
+    /// Periodic update with each running attempt's progress, and the jobs left with their
+    /// expected wall seconds at the current parallelism (corrected by how the finished
+    /// attempts compared with their estimates).
+    pub fn tick(&mut self, running: &[(&Claim, f64)], left: i64, wall_left: f64) {
+        let scale = if self.estimated > 0.0 {
+            self.actual / self.estimated
+        } else {
+            1.0
+        };
+        let eta = format!(
+            "{left} jobs left, about {}",
+            crate::model::number::human(wall_left * scale)
+        );
+        match &self.bars {
+            Some((_, total)) => {
+                total.set_message(eta);
+                for (c, p) in running {
+                    if let Some(bar) = self.jobs.get(&c.attempt_id) {
+                        bar.set_position((p * 1000.0) as u64);
+                    }
+                }
+            }
+            None => {
+                // Logs get a progress line every half minute, not every heartbeat.
+                if !running.is_empty() && self.last_line.elapsed() >= Duration::from_secs(30) {
+                    self.last_line = std::time::Instant::now();
+                    let parts: Vec<String> = running
+                        .iter()
+                        .map(|(c, p)| format!("{} {:.0}%", &c.key[..10], p * 100.0))
+                        .collect();
+                    self.line(&format!("running {}; {eta}", parts.join(", ")));
+                }
+            }
+        }
+    }
+
+    /// Clears the bars.
+    pub fn done(&mut self) {
+        if let Some((_, total)) = &self.bars {
+            total.finish_and_clear();
+        }
+    }
+}
+
+impl Default for Display {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// UTC `HH:MM:SS`, without a date-time crate.
+fn chrono_free_stamp() -> String {
+    let t = crate::db::now() as u64;
+    let s = t % 86_400;
+    format!("{:02}:{:02}:{:02}", s / 3600, (s / 60) % 60, s % 60)
+}

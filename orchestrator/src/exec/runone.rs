@@ -1,0 +1,248 @@
+//! `jellybatch run-one DIR`: one attempt of one job, the same entry point on this machine
+//! and on a cluster. It reads `spec.json`, resumes from `checkpoint.bin` if there is one,
+//! checkpoints every few minutes of wall time, and ends by writing `result.json`.
+//!
+//! Exit codes: 0 done (`result.json` written: succeeded or diverged), 75 interrupted by
+//! SIGINT/SIGTERM/SIGUSR1 after a checkpoint (resumable), 2 bad run directory, 1 other error.
+
+use crate::exec::rundir::{RunDir, RunSpec};
+use crate::scene::{Progress, Scene};
+use solver::checkpoint::write_atomically;
+use std::io::Write;
+use std::path::Path;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// Exit code of an attempt that checkpointed and stopped on a signal.
+pub const EXIT_INTERRUPTED: u8 = 75;
+
+static STOP: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    STOP.store(true, Ordering::SeqCst);
+}
+
+fn install_handlers() {
+    for sig in [libc::SIGINT, libc::SIGTERM, libc::SIGUSR1] {
+        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+        unsafe {
+            libc::signal(
+                sig,
+                on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t,
+            );
+        }
+    }
+}
+
+struct Log(std::fs::File);
+
+impl Log {
+    fn line(&mut self, msg: &str) {
+        let _ = writeln!(self.0, "[{:.3}] {msg}", crate::db::now());
+        let _ = self.0.flush();
+    }
+}
+
+/// CPU seconds and peak resident KiB of this process.
+fn own_usage() -> (f64, f64) {
+    // SAFETY: getrusage writes into the zeroed struct we own.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
+    let cpu = ru.ru_utime.tv_sec as f64
+        + ru.ru_utime.tv_usec as f64 * 1e-6
+        + ru.ru_stime.tv_sec as f64
+        + ru.ru_stime.tv_usec as f64 * 1e-6;
+    (cpu, ru.ru_maxrss as f64)
+}
+
+/// The thread pool a job runs in. Its work is spawned from inside the pool, so rayon's
+/// calls queue on the workers' own deques and a step allocates nothing.
+pub fn job_pool(threads: usize) -> Result<rayon::ThreadPool, String> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .thread_name(|i| format!("jellybatch-job-{i}"))
+        .build()
+        .map_err(|e| format!("cannot start {threads} threads: {e}"))
+}
+
+/// Runs the attempt in `dir` on `threads` threads.
+pub fn run_one(dir: &Path, threads: usize) -> ExitCode {
+    install_handlers();
+    let rd = RunDir(dir.to_path_buf());
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(rd.log());
+    let mut log = match log {
+        Ok(f) => Log(f),
+        Err(e) => {
+            eprintln!(
+                "jellybatch run-one: cannot open {}: {e}",
+                rd.log().display()
+            );
+            return ExitCode::from(2);
+        }
+    };
+    let spec: RunSpec = match std::fs::read(rd.spec())
+        .map_err(|e| e.to_string())
+        .and_then(|b| serde_json::from_slice(&b).map_err(|e| e.to_string()))
+    {
+        Ok(s) => s,
+        Err(e) => {
+            let msg = format!("cannot read {}: {e}", rd.spec().display());
+            log.line(&msg);
+            eprintln!("jellybatch run-one: {msg}");
+            return ExitCode::from(2);
+        }
+    };
+    if rd.result().exists() {
+        log.line("result.json already present: nothing to do");
+        return ExitCode::SUCCESS;
+    }
+    let pool = match job_pool(threads) {
+        Ok(p) => p,
+        Err(e) => {
+            log.line(&e);
+            return ExitCode::FAILURE;
+        }
+    };
+    if threads > 1 {
+        log.line(&format!("{threads} threads"));
+    }
+    match pool.install(|| attempt(&rd, &spec, &mut log)) {
+        Ok(code) => code,
+        Err(e) => {
+            log.line(&format!("error: {e}"));
+            eprintln!("jellybatch run-one: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, String> {
+    let job = &spec.job;
+    let scene = Scene::by_name(&job.scene).map_err(|e| e.to_string())?;
+    let mut run = scene
+        .start(&job.params, &job.mode, job.cycles)
+        .map_err(|e| e.to_string())?;
+    let (_, total) = run.steps();
+    log.line(&format!(
+        "attempt {} of job {}: {} {} for {} cycles, {total} steps",
+        spec.attempt, spec.key, job.scene, job.mode, job.cycles
+    ));
+    // CPU of earlier attempts up to the checkpoint; None when a checkpoint came without
+    // a carry file (written by a version that did not keep one): the total is unknown.
+    let mut carried = Some(0.0);
+    if rd.checkpoint().exists() {
+        match run.resume(&rd.checkpoint()) {
+            Ok(()) => {
+                carried = rd.read_cpu_carry();
+                log.line(&format!(
+                    "resumed at step {} ({} CPU s carried)",
+                    run.steps().0,
+                    carried.map_or("unknown".into(), |c| format!("{c:.0}"))
+                ))
+            }
+            Err(e) => {
+                // A checkpoint of other numerics (a retry at a smaller dt) cannot be used.
+                log.line(&format!(
+                    "checkpoint not usable ({e}); starting from the beginning"
+                ));
+                run = scene
+                    .start(&job.params, &job.mode, job.cycles)
+                    .map_err(|e| e.to_string())?;
+                rd.clear_for_fresh_start();
+            }
+        }
+    }
+    // The checkpoint first, then the CPU it took: a crash between the two undercounts by
+    // one checkpoint interval at most, never counts work that was lost.
+    let save = |run: &crate::scene::SceneRun| -> Result<(), String> {
+        run.save(&rd.checkpoint())?;
+        match carried {
+            Some(c) => {
+                write_atomically(&rd.cpu_carry(), format!("{}", c + own_usage().0).as_bytes())
+                    .map_err(|e| e.to_string())
+            }
+            None => Ok(()),
+        }
+    };
+    // The fraction this attempt starts from, so the supervisor can tell the work an
+    // attempt did from the work its checkpoint carried (its ETA correction needs it).
+    let fraction = |run: &crate::scene::SceneRun| {
+        let (done, total) = run.steps();
+        (done, total, done as f64 / total.max(1) as f64)
+    };
+    let start = fraction(&run).2;
+    let report = |run: &crate::scene::SceneRun| -> Result<(), String> {
+        let (done, total, f) = fraction(run);
+        let text =
+            serde_json::json!({"fraction": f, "steps": done, "total": total, "start": start});
+        write_atomically(&rd.progress(), text.to_string().as_bytes()).map_err(|e| e.to_string())
+    };
+    report(&run)?;
+    let checkpoint_every = Duration::from_secs_f64(spec.checkpoint_seconds.max(0.01));
+    let mut last_checkpoint = Instant::now();
+    let mut last_progress = Instant::now() - Duration::from_secs(10);
+    let chunk = run.chunk();
+    let snap_every = run.snapshot_interval();
+    let snapshot = |run: &crate::scene::SceneRun| -> Result<(), String> {
+        let done = run.steps().0;
+        if done.is_multiple_of(snap_every) {
+            crate::exec::fields::write(&rd.0, done, &run.field_slice())
+                .map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    };
+    snapshot(&run)?;
+    loop {
+        if STOP.load(Ordering::SeqCst) {
+            save(&run)?;
+            log.line(&format!(
+                "stopped by a signal; checkpoint at step {}",
+                run.steps().0
+            ));
+            return Ok(ExitCode::from(EXIT_INTERRUPTED));
+        }
+        let to_snapshot = snap_every - run.steps().0 % snap_every;
+        let state = run.advance(chunk.min(to_snapshot));
+        snapshot(&run)?;
+        if last_progress.elapsed() >= Duration::from_secs(1) || matches!(state, Progress::Done) {
+            report(&run)?;
+            last_progress = Instant::now();
+        }
+        match state {
+            Progress::Done => break,
+            Progress::Running(_) => {
+                if last_checkpoint.elapsed() >= checkpoint_every {
+                    save(&run)?;
+                    log.line(&format!("checkpoint at step {}", run.steps().0));
+                    last_checkpoint = Instant::now();
+                }
+            }
+        }
+    }
+    let mut result = run.result();
+    let (cpu, rss) = own_usage();
+    result.cost.push(("cpu_seconds".into(), cpu));
+    if let Some(c) = carried {
+        result.cost.push(("cpu_seconds_total".into(), c + cpu));
+    }
+    result.cost.push(("peak_rss_kb".into(), rss));
+    write_atomically(&rd.series(), run.series_csv().as_bytes()).map_err(|e| e.to_string())?;
+    let text = serde_json::to_vec_pretty(&result).map_err(|e| e.to_string())?;
+    write_atomically(&rd.result(), &text).map_err(|e| e.to_string())?;
+    let _ = std::fs::remove_file(rd.checkpoint());
+    let _ = std::fs::remove_file(rd.cpu_carry());
+    log.line(&format!(
+        "{}{}",
+        result.outcome,
+        result
+            .reason
+            .as_deref()
+            .map(|r| format!(": {r}"))
+            .unwrap_or_default()
+    ));
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,6 @@
+//! The ground floor: plain data every stage shares, with no knowledge of files, the
+//! database or the solver's runs. A job's spec ([`jobspec`]) is what a study expands into
+//! and the database keeps; [`number`] writes figures for people.
+
+pub mod jobspec;
+pub mod number;

@@ -1,0 +1,889 @@
+//! `jellybatch report [STUDY]`: per sub-study, a table in the terminal and charts (PNG and
+//! SVG) of its metrics against its swept parameters, one curve per combination of the
+//! other swept parameters, e.g. amplitude, speed, St⁻¹ and COT against driving frequency per
+//! force magnitude (seed Figs. 3.6–3.8), or natural frequency against k_b with the fitted
+//! power-law exponent (Fig. 3.3).
+
+use crate::chart::{render, Chart, Figure, Series, Style};
+use crate::db::{Db, JobRow};
+use crate::model::number::fmt;
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// A metric drawn in a report: its name in the database, axis label, and whether it is
+/// the reciprocal of the stored value.
+struct Plotted {
+    name: &'static str,
+    label: &'static str,
+    inverse: bool,
+}
+
+const fn pl(name: &'static str, label: &'static str, inverse: bool) -> Plotted {
+    Plotted {
+        name,
+        label,
+        inverse,
+    }
+}
+
+const FREE_VIBRATION: [Plotted; 2] = [
+    pl("vibration.natural_frequency", "natural frequency", false),
+    pl(
+        "vibration.amplitude_ratio",
+        "amplitude ratio (2nd/1st swing)",
+        false,
+    ),
+];
+const SWIM: [Plotted; 5] = [
+    pl("cycle{last}.mean_speed", "speed U, last cycle", false),
+    pl("cycle{last}.cot", "COT (eq. 5.2.2), last cycle", false),
+    pl("cycle{last}.work", "work W (eq. 5.2.3), last cycle", false),
+    pl(
+        "cycle{last}.strouhal",
+        "inverse Strouhal 1/St, last cycle",
+        true,
+    ),
+    pl(
+        "cycle{last}.contraction",
+        "radial contraction, last cycle",
+        false,
+    ),
+];
+const TURN: [Plotted; 6] = [
+    pl("turn_rate_deg", "turn per cycle (offset, deg)", false),
+    pl(
+        "turn_rate_mean_deg",
+        "turn per cycle (cycle-mean offset, deg)",
+        false,
+    ),
+    pl("tilt_rate_deg", "axis tilt per cycle (deg)", false),
+    pl(
+        "tilt_rate_mean_deg",
+        "axis tilt per cycle (cycle-mean, deg)",
+        false,
+    ),
+    pl(
+        "cycle{last}.offset_end_deg",
+        "offset angle at the end (deg)",
+        false,
+    ),
+    pl("cycle{last}.mean_speed", "speed U, last cycle", false),
+];
+const DRIVEN: [Plotted; 6] = [
+    pl("window.amplitude", "max amplitude D_s", false),
+    pl("window.mean_speed", "mean forward speed U", false),
+    pl("window.strouhal", "inverse Strouhal 1/St", true),
+    pl("window.distance_per_pulse", "distance per pulse D", false),
+    pl("window.power", "power input P_in", false),
+    pl("window.cot", "cost of transport", false),
+];
+
+/// What a report draws per mode. `{last}` stands for a job's last cycle (ch. 5 reads COT,
+/// W and St over the 8th).
+fn plotted(mode: &str) -> &'static [Plotted] {
+    match mode {
+        "free-vibration" => &FREE_VIBRATION,
+        "swim" => &SWIM,
+        "turn" => &TURN,
+        _ => &DRIVEN,
+    }
+}
+
+/// `name` with `{last}` replaced by the job's last cycle.
+fn metric_name(j: &JobRow, name: &str) -> String {
+    name.replace("{last}", &format!("{}", j.spec.cycles.round() as u64))
+}
+
+/// A physics metric of the job's accepted attempt. The cycle-mean turning rates of jobs
+/// that ran before the solver reported them come from the stored series, through the
+/// solver's own function.
+fn metric(j: &JobRow, name: &str) -> Option<f64> {
+    let name = metric_name(j, name);
+    j.metric(&name, "physics")
+        .or_else(|| series_metric(j, &name))
+}
+
+fn series_metric(j: &JobRow, name: &str) -> Option<f64> {
+    let column = match name {
+        "turn_rate_mean_deg" => "offset_deg",
+        "tilt_rate_mean_deg" => "tilt_deg",
+        _ => return None,
+    };
+    if j.state != "succeeded" {
+        return None;
+    }
+    let cols = read_series(j.series.as_deref()?)?;
+    let samples: Vec<(f64, f64)> = cols
+        .get("t")?
+        .iter()
+        .copied()
+        .zip(cols.get(column)?.iter().copied())
+        .collect();
+    solver::scenes::oblate_bell::cycle_mean_rate(
+        &samples,
+        j.spec.cycles.round() as usize,
+        param(j, "frequency")?,
+    )
+}
+
+fn param(j: &JobRow, key: &str) -> Option<f64> {
+    j.param(key)
+}
+
+/// Whether an axis reads best on a log scale: a geometric ladder, or positive values that
+/// span more than two decades (Re = 1 … 5000).
+fn log_axis(xs: &[f64]) -> bool {
+    let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = xs.iter().copied().fold(0.0, f64::max);
+    geometric(xs) || (lo > 0.0 && hi / lo >= 100.0)
+}
+
+fn geometric(xs: &[f64]) -> bool {
+    let mut v: Vec<f64> = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    v.dedup();
+    if v.len() < 3 || v[0] <= 0.0 {
+        return false;
+    }
+    let r = v[1] / v[0];
+    r > 1.0 && v.windows(2).all(|w| ((w[1] / w[0]) / r - 1.0).abs() < 1e-6)
+}
+
+/// Least-squares slope of ln y against ln x.
+pub fn power_law_exponent(points: &[(f64, f64)]) -> Option<f64> {
+    let pts: Vec<(f64, f64)> = points
+        .iter()
+        .filter(|(x, y)| *x > 0.0 && *y > 0.0 && x.is_finite() && y.is_finite())
+        .map(|(x, y)| (x.ln(), y.ln()))
+        .collect();
+    if pts.len() < 2 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let mx = pts.iter().map(|p| p.0).sum::<f64>() / n;
+    let my = pts.iter().map(|p| p.1).sum::<f64>() / n;
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    (sxx > 0.0).then(|| sxy / sxx)
+}
+
+/// The swept keys of a sub-study and, for each, its distinct numeric values.
+fn axes(jobs: &[&JobRow]) -> Vec<(String, Vec<f64>)> {
+    let mut keys: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    for j in jobs {
+        for k in j.labels.keys() {
+            if let Some(x) = param(j, k) {
+                let e = keys.entry(k.clone()).or_default();
+                if !e.contains(&x) {
+                    e.push(x);
+                }
+            }
+        }
+    }
+    let mut v: Vec<(String, Vec<f64>)> = keys.into_iter().collect();
+    // The axis with the most values goes on x; the rest name the curves.
+    v.sort_by(|a, b| b.1.len().cmp(&a.1.len()).then(a.0.cmp(&b.0)));
+    v
+}
+
+/// The swept keys that name a sub-study's curves: all but x and the keys swept together
+/// with it (`combine = "zip"`), which take one value per x and so would split one curve
+/// into points of their own.
+fn curve_keys(jobs: &[&JobRow], xkey: &str, rest: &[(String, Vec<f64>)]) -> Vec<String> {
+    rest.iter()
+        .map(|a| a.0.clone())
+        .filter(|k| !follows(jobs, xkey, k))
+        .collect()
+}
+
+/// Whether `key` takes a single value (absent, at its default, counting as one) for each
+/// value of `x` among the jobs.
+fn follows(jobs: &[&JobRow], x: &str, key: &str) -> bool {
+    let mut seen: Vec<(f64, Option<f64>)> = Vec::new();
+    for j in jobs {
+        let Some(xv) = param(j, x) else { continue };
+        let kv = param(j, key);
+        match seen.iter().find(|(a, _)| *a == xv) {
+            Some((_, b)) if *b != kv => return false,
+            Some(_) => {}
+            None => seen.push((xv, kv)),
+        }
+    }
+    true
+}
+
+/// Builds the figure of one sub-study (None if it has nothing to draw).
+fn sub_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> {
+    let mode = jobs.first()?.spec.mode.clone();
+    let axes = axes(jobs);
+    let (xkey, xs) = axes.first().filter(|a| a.1.len() >= 2)?.clone();
+    let log_x = log_axis(&xs);
+    let others = curve_keys(jobs, &xkey, &axes[1..]);
+    // A dependent value on the x axis (e.g. the measured natural frequency) gets a marker.
+    let mut vlines = Vec::new();
+    for j in jobs {
+        if let Some(Value::String(s)) = j.labels.get(&xkey) {
+            if let Some(x) = param(j, &xkey) {
+                if !vlines.iter().any(|(v, _): &(f64, String)| *v == x) {
+                    vlines.push((x, s.rsplit('.').next().unwrap_or(s).replace('_', " ")));
+                }
+            }
+        }
+    }
+    let mut charts = Vec::new();
+    for m in plotted(&mode) {
+        let mut curves: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
+        for j in jobs.iter().filter(|j| j.state == "succeeded") {
+            let (Some(x), Some(mut y)) = (param(j, &xkey), metric(j, m.name)) else {
+                continue;
+            };
+            if m.inverse {
+                y = 1.0 / y;
+            }
+            let name: Vec<String> = others
+                .iter()
+                .filter_map(|k| param(j, k).map(|v| format!("{k}={}", fmt(v))))
+                .collect();
+            curves.entry(name.join(", ")).or_default().push((x, y));
+        }
+        let mut note = None;
+        let series: Vec<Series> = curves
+            .into_iter()
+            .map(|(label, mut pts)| {
+                pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                if log_x && m.name == "vibration.natural_frequency" {
+                    if let Some(e) = power_law_exponent(&pts) {
+                        let prev: String = note.take().unwrap_or_default();
+                        let sep = if prev.is_empty() { "" } else { "; " };
+                        note = Some(format!("{prev}{sep}fitted exponent {e:.3}"));
+                    }
+                }
+                Series {
+                    label,
+                    points: pts,
+                    style: Style::LinePoints,
+                }
+            })
+            .collect();
+        charts.push(Chart {
+            title: m.label.to_string(),
+            x_label: xkey.clone(),
+            y_label: m.label.to_string(),
+            log_x,
+            // COT spans decades where a bell barely moves: a log axis keeps the rest readable.
+            log_y: (log_x && m.name == "vibration.natural_frequency")
+                || (m.name.ends_with("cot") && {
+                    let ys: Vec<f64> = series
+                        .iter()
+                        .flat_map(|s| s.points.iter().map(|p| p.1))
+                        .collect();
+                    !ys.is_empty() && log_axis(&ys)
+                }),
+            series,
+            vlines: vlines.clone(),
+            note,
+        });
+    }
+    Some(Figure {
+        title: format!("{study} / {sub} ({mode})"),
+        cols: 2.min(charts.len()).max(1),
+        charts,
+    })
+}
+
+/// A figure per pulse cycle P of a driven sub-study: speed against the swept parameter at
+/// P = 5, 10, 15, 20, 25 (those the runs reached), as the seed's Figs. 3.6–3.8 do.
+fn per_pulse_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> {
+    let first = jobs.first()?;
+    if first.spec.mode != "driven" {
+        return None;
+    }
+    let axes = axes(jobs);
+    let (xkey, xs) = axes.first().filter(|a| a.1.len() >= 2)?.clone();
+    let others = curve_keys(jobs, &xkey, &axes[1..]);
+    let max_cycle = jobs.iter().map(|j| j.spec.cycles).fold(0.0, f64::max) as u32;
+    let pulses: Vec<u32> = [5, 10, 15, 20, 25]
+        .into_iter()
+        .filter(|p| *p <= max_cycle)
+        .collect();
+    if pulses.len() < 2 {
+        return None;
+    }
+    let mut charts = Vec::new();
+    for (what, label) in [
+        ("amplitude", "amplitude D_s^P"),
+        ("mean_speed", "speed U^P"),
+        ("inverse_strouhal", "inverse Strouhal 1/St"),
+    ] {
+        for &p in &pulses {
+            let mut curves: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
+            for j in jobs.iter().filter(|j| j.state == "succeeded") {
+                if let (Some(x), Some(y)) =
+                    (param(j, &xkey), metric(j, &format!("cycle{p}.{what}")))
+                {
+                    let name: Vec<String> = others
+                        .iter()
+                        .filter_map(|k| param(j, k).map(|v| format!("{k}={}", fmt(v))))
+                        .collect();
+                    curves.entry(name.join(", ")).or_default().push((x, y));
+                }
+            }
+            charts.push(Chart {
+                title: format!("{label}, P = {p}"),
+                x_label: xkey.clone(),
+                y_label: label.to_string(),
+                log_x: log_axis(&xs),
+                log_y: false,
+                series: curves
+                    .into_iter()
+                    .map(|(l, mut pts)| {
+                        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                        Series {
+                            label: l,
+                            points: pts,
+                            style: Style::LinePoints,
+                        }
+                    })
+                    .collect(),
+                vlines: Vec::new(),
+                note: None,
+            });
+        }
+    }
+    Some(Figure {
+        title: format!("{study} / {sub}: per pulse cycle"),
+        cols: pulses.len(),
+        charts,
+    })
+}
+
+/// A job's time series (`series.csv`) as named columns.
+fn read_series(path: &std::path::Path) -> Option<BTreeMap<String, Vec<f64>>> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let mut lines = text.lines();
+    let names: Vec<String> = lines.next()?.split(',').map(str::to_string).collect();
+    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
+    for line in lines {
+        for (c, v) in cols.iter_mut().zip(line.split(',')) {
+            c.push(v.parse().ok()?);
+        }
+    }
+    Some(names.into_iter().zip(cols).collect())
+}
+
+/// Central differences of `y(t)` (one-sided at the ends).
+fn rate(t: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
+    let n = t.len().min(y.len());
+    (0..n)
+        .filter_map(|i| {
+            let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
+            (t[b] > t[a]).then(|| (t[i], (y[b] - y[a]) / (t[b] - t[a])))
+        })
+        .collect()
+}
+
+/// The curve name of a job: its swept values.
+fn curve_label(j: &JobRow) -> String {
+    let v: Vec<String> = axes(&[j])
+        .iter()
+        .filter_map(|(k, _)| param(j, k).map(|v| format!("{k}={}", fmt(v))))
+        .collect();
+    if v.is_empty() {
+        j.key[..10].to_string()
+    } else {
+        v.join(", ")
+    }
+}
+
+/// Time series of the 3D bell, one curve per job: apex displacement, mean margin radius
+/// and forward speed against time, and distance per cycle (seed Figs. 4.9, 4.13, 4.17,
+/// 4.20, 5.1); for turning, the offset angle and axis tilt too, and both at the end of
+/// each cycle (Fig. 6.3 plots the offset angle; the tilt is the rotation of the axis).
+fn series_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> {
+    let mode = jobs.first()?.spec.mode.clone();
+    if mode != "swim" && mode != "turn" {
+        return None;
+    }
+    let mut panels: Vec<(&str, &str, &str, Vec<Series>)> = vec![
+        (
+            "apex displacement",
+            "t",
+            "z_apex(t) - z_apex(0)",
+            Vec::new(),
+        ),
+        ("mean margin radius", "t", "R", Vec::new()),
+        ("forward speed", "t", "dz_apex/dt", Vec::new()),
+        ("distance per cycle", "cycle", "U^P / f", Vec::new()),
+    ];
+    if mode == "turn" {
+        panels.push(("offset angle (Fig. 6.3)", "t", "deg", Vec::new()));
+        panels.push(("axis tilt", "t", "deg", Vec::new()));
+        panels.push(("offset angle at cycle ends", "cycle", "deg", Vec::new()));
+        panels.push(("axis tilt at cycle ends", "cycle", "deg", Vec::new()));
+    }
+    let mut any = false;
+    for j in jobs.iter().filter(|j| j.state == "succeeded") {
+        let Some(cols) = j.series.as_deref().and_then(read_series) else {
+            continue;
+        };
+        let (Some(t), Some(z), Some(r)) =
+            (cols.get("t"), cols.get("apex_z"), cols.get("margin_radius"))
+        else {
+            continue;
+        };
+        any = true;
+        let label = curve_label(j);
+        let z0 = z.first().copied().unwrap_or(0.0);
+        let line = |pts: Vec<(f64, f64)>| Series::new(label.clone(), pts, Style::Line);
+        panels[0]
+            .3
+            .push(line(t.iter().zip(z).map(|(&a, &b)| (a, b - z0)).collect()));
+        panels[1]
+            .3
+            .push(line(t.iter().zip(r).map(|(&a, &b)| (a, b)).collect()));
+        panels[2].3.push(line(rate(t, z)));
+        let f = param(j, "frequency").unwrap_or(1.0);
+        let cycles = j.spec.cycles.round() as u32;
+        let per_cycle = |what: &str, scale: f64| -> Vec<(f64, f64)> {
+            (1..=cycles)
+                .filter_map(|c| {
+                    metric(j, &format!("cycle{c}.{what}")).map(|v| (c as f64, v * scale))
+                })
+                .collect()
+        };
+        panels[3].3.push(Series::new(
+            label.clone(),
+            per_cycle("mean_speed", 1.0 / f),
+            Style::LinePoints,
+        ));
+        if mode == "turn" {
+            for (i, col) in [(4, "offset_deg"), (5, "tilt_deg")] {
+                if let Some(y) = cols.get(col) {
+                    panels[i]
+                        .3
+                        .push(line(t.iter().zip(y).map(|(&a, &b)| (a, b)).collect()));
+                }
+            }
+            for (i, what) in [(6, "offset_end_deg"), (7, "tilt_end_deg")] {
+                panels[i].3.push(Series::new(
+                    label.clone(),
+                    per_cycle(what, 1.0),
+                    Style::LinePoints,
+                ));
+            }
+        }
+    }
+    if !any {
+        return None;
+    }
+    let charts: Vec<Chart> = panels
+        .into_iter()
+        .map(|(title, x, y, series)| Chart {
+            title: title.to_string(),
+            x_label: x.to_string(),
+            y_label: y.to_string(),
+            log_x: false,
+            log_y: false,
+            series,
+            vlines: Vec::new(),
+            note: None,
+        })
+        .collect();
+    Some(Figure {
+        title: format!("{study} / {sub} ({mode}): time series"),
+        cols: if charts.len() > 4 { 4 } else { 2 },
+        charts,
+    })
+}
+
+fn print_table(sub: &str, jobs: &[&JobRow]) {
+    let Some(first) = jobs.first() else { return };
+    let keys: Vec<String> = axes(jobs).into_iter().map(|a| a.0).collect();
+    let metrics = plotted(&first.spec.mode);
+    println!("  {sub} ({}, {} jobs)", first.spec.mode, jobs.len());
+    let mut header: Vec<String> = vec!["key".into()];
+    header.extend(keys.iter().cloned());
+    header.push("state".into());
+    header.extend(
+        metrics
+            .iter()
+            .map(|m| metric_name(first, m.name).replace(".", " ")),
+    );
+    let widths: Vec<usize> = header.iter().map(|h| h.len().max(10) + 2).collect();
+    let line = |cells: &[String]| -> String {
+        cells
+            .iter()
+            .zip(&widths)
+            .map(|(c, w)| format!("{c:>w$}"))
+            .collect()
+    };
+    println!("    {}", line(&header));
+    for j in jobs {
+        let mut row: Vec<String> = vec![j.key[..10].to_string()];
+        for k in &keys {
+            // A parameter at its default is left out of the job's JSON (so that adding
+            // an option kept old jobs' keys): say so rather than leave the cell blank.
+            row.push(param(j, k).map(fmt).unwrap_or_else(|| "default".into()));
+        }
+        row.push(j.state.clone());
+        for m in metrics {
+            row.push(match (j.state.as_str(), metric(j, m.name)) {
+                ("succeeded", Some(v)) => fmt(v),
+                ("succeeded", None) => "-".into(),
+                _ => String::new(),
+            });
+        }
+        println!("    {}", line(&row));
+        if let (false, Some(r)) = (j.state == "succeeded", &j.reason) {
+            // A queued or running job's reason is that of the attempt it is retrying.
+            let earlier = matches!(j.state.as_str(), "queued" | "running");
+            let what = if earlier { "earlier attempt: " } else { "" };
+            println!("{:>18}{what}{r}", "");
+        }
+    }
+}
+
+/// Prints a ladder's table: per rung its setting, cost, metric values and errors.
+pub fn print_ladder(e: &crate::analysis::ladder::Evaluated) {
+    let l = &e.spec;
+    println!(
+        "  ladder over {} in `{}` (finest: {}), tolerance {} %",
+        l.by,
+        l.sub,
+        l.finest,
+        fmt(100.0 * l.tolerance)
+    );
+    for (m, name) in l.metrics.iter().enumerate() {
+        println!("    {name}:");
+        for (i, r) in e.rungs.iter().enumerate() {
+            let mark = if e.recommended == Some(i) {
+                "  <- recommended"
+            } else {
+                ""
+            };
+            let v = r.values[m].map(fmt).unwrap_or_else(|| "-".into());
+            let err = r.errors[m]
+                .map(|x| format!("{:.1} %", 100.0 * x))
+                .unwrap_or_else(|| "-".into());
+            let cost = r
+                .cost_seconds
+                .map(|w| format!("{w:.0} s"))
+                .unwrap_or_else(|| "-".into());
+            let state = if r.state == "succeeded" {
+                String::new()
+            } else {
+                format!("  ({})", r.state)
+            };
+            println!(
+                "      {}={:<8} value {v:>12}  error vs finest {err:>8}  cost {cost:>8}{mark}{state}",
+                l.by,
+                r.label()
+            );
+        }
+        // The cheapest rung that this metric alone would accept.
+        let one: Vec<crate::analysis::ladder::Rung> = e
+            .rungs
+            .iter()
+            .map(|r| crate::analysis::ladder::Rung {
+                errors: vec![r.errors[m]],
+                values: vec![r.values[m]],
+                ..r.clone()
+            })
+            .collect();
+        let alone = crate::analysis::ladder::recommend(&one, l.tolerance)
+            .filter(|&i| i + 1 < e.rungs.len())
+            .and_then(|i| Some((e.rungs[i].cost_seconds?, &e.rungs[i])));
+        if let Some((w, r)) = alone {
+            let finest = e.rungs.last().and_then(|f| f.cost_seconds).unwrap_or(w);
+            println!(
+                "      alone, this metric accepts {}={} ({:.1} % at 1/{:.1} of the finest rung's cost)",
+                l.by,
+                r.label(),
+                100.0 * r.errors[m].unwrap_or(0.0),
+                finest / w.max(1e-9)
+            );
+        }
+        if let Some(rich) = &e.richardson[m] {
+            println!(
+                "      Richardson: order {:.2}, extrapolated {}, finest rung's error {:.1} %",
+                rich.order,
+                fmt(rich.value),
+                100.0 * rich.finest_error
+            );
+        }
+    }
+}
+
+/// The error-vs-cost chart of a ladder: one curve per metric (relative error against the
+/// finest rung, log–log over the cost in seconds of one core), the tolerance as a line,
+/// the recommended rung's cost as a dashed marker.
+fn ladder_figure(study: &str, e: &crate::analysis::ladder::Evaluated) -> Option<Figure> {
+    let l = &e.spec;
+    let mut series = Vec::new();
+    let mut xs: Vec<f64> = Vec::new();
+    for (m, name) in l.metrics.iter().enumerate() {
+        let pts: Vec<(f64, f64)> = e
+            .rungs
+            .iter()
+            .filter_map(|r| Some((r.cost_seconds?, r.errors[m]?)))
+            .filter(|(w, err)| *w > 0.0 && *err > 0.0)
+            .collect();
+        xs.extend(pts.iter().map(|p| p.0));
+        series.push(Series::new(name.clone(), pts, Style::LinePoints));
+        if let (Some(rich), Some(last)) = (&e.richardson[m], e.rungs.last()) {
+            if let Some(w) = last.cost_seconds {
+                if rich.finest_error > 0.0 {
+                    series.push(Series::new(
+                        format!("{name}: finest vs Richardson"),
+                        vec![(w, rich.finest_error)],
+                        Style::Points,
+                    ));
+                }
+            }
+        }
+    }
+    if xs.is_empty() {
+        return None;
+    }
+    let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = xs.iter().copied().fold(0.0, f64::max);
+    series.push(Series::new(
+        format!("tolerance {} %", fmt(100.0 * l.tolerance)),
+        vec![(lo * 0.8, l.tolerance), (hi * 1.25, l.tolerance)],
+        Style::Line,
+    ));
+    let vlines = e
+        .recommended
+        .and_then(|i| {
+            let r = &e.rungs[i];
+            Some((
+                r.cost_seconds?,
+                format!("recommended {}={}", l.by, r.label()),
+            ))
+        })
+        .into_iter()
+        .collect();
+    let labels: Vec<String> = e
+        .rungs
+        .iter()
+        .map(|r| {
+            format!(
+                "{}={}: {}",
+                l.by,
+                r.label(),
+                r.cost_seconds
+                    .map(|w| format!("{w:.0} s"))
+                    .unwrap_or_default()
+            )
+        })
+        .collect();
+    Some(Figure {
+        title: format!("{study}: error vs cost over {} (sub-study {})", l.by, l.sub),
+        cols: 1,
+        charts: vec![Chart {
+            title: "relative error against the finest rung".into(),
+            x_label: "cost, seconds of one core".into(),
+            y_label: "relative error".into(),
+            log_x: true,
+            log_y: true,
+            series,
+            vlines,
+            // One rung a line: five rungs with array settings overflow a single one.
+            note: Some(labels.join("\n")),
+        }],
+    })
+}
+
+/// What `recommend` says about a ladder: the rung to adopt, its worst error and its cost
+/// against the finest rung, as a line to put in a study's `[base]`.
+pub fn recommendation(e: &crate::analysis::ladder::Evaluated) -> String {
+    let l = &e.spec;
+    let Some(i) = e.recommended else {
+        return format!(
+            "  no recommendation: the finest rung of `{}` has not succeeded with every metric",
+            l.sub
+        );
+    };
+    let r = &e.rungs[i];
+    let finest = e.rungs.last().expect("a rung");
+    let worst = r.errors.iter().flatten().copied().fold(0.0, f64::max);
+    let cost = match (r.cost_seconds, finest.cost_seconds) {
+        (Some(a), Some(b)) if i + 1 < e.rungs.len() && a > 0.0 => {
+            format!(
+                " at 1/{:.1} of the finest rung's cost ({a:.0} s vs {b:.0} s)",
+                b / a
+            )
+        }
+        _ => String::new(),
+    };
+    let what = if i + 1 == e.rungs.len() {
+        format!(
+            "no cheaper rung is within {} %: keep the finest",
+            fmt(100.0 * l.tolerance)
+        )
+    } else {
+        format!("{:.1} % worst error{cost}", 100.0 * worst)
+    };
+    format!("  recommended: {} = {}   # {what}", l.by, r.setting)
+}
+
+/// The ladders of a study, evaluated.
+pub fn ladders(db: &Db, study: &str) -> Result<Vec<crate::analysis::ladder::Evaluated>, String> {
+    let row = db.study(study).map_err(|e| e.to_string())?;
+    let specs = crate::study::analyses::ladders_of(&row.text)?;
+    let jobs = db.jobs_of(study).map_err(|e| e.to_string())?;
+    specs
+        .iter()
+        .map(|l| crate::analysis::ladder::evaluate(l, &jobs))
+        .collect()
+}
+
+/// Writes the report of one study (or all) and prints its tables; returns the chart files.
+pub fn run(db: &Db, study: Option<&str>, out: &Path) -> Result<Vec<PathBuf>, String> {
+    let studies = match study {
+        Some(s) => vec![db.study(s).map_err(|e| e.to_string())?],
+        None => db.studies().map_err(|e| e.to_string())?,
+    };
+    let mut files = Vec::new();
+    for s in &studies {
+        let jobs = db.jobs_of(&s.name).map_err(|e| e.to_string())?;
+        println!("{} ({}): {}", s.name, s.scene, s.description);
+        let mut subs: Vec<String> = Vec::new();
+        for j in &jobs {
+            if !subs.contains(&j.sub) {
+                subs.push(j.sub.clone());
+            }
+        }
+        for sub in &subs {
+            let these: Vec<&JobRow> = jobs.iter().filter(|j| &j.sub == sub).collect();
+            print_table(sub, &these);
+            let figs = [
+                sub_figure(&s.name, sub, &these).map(|f| (f, format!("{}-{sub}", s.name))),
+                per_pulse_figure(&s.name, sub, &these)
+                    .map(|f| (f, format!("{}-{sub}-per-pulse", s.name))),
+                series_figure(&s.name, sub, &these)
+                    .map(|f| (f, format!("{}-{sub}-series", s.name))),
+            ];
+            for (fig, stem) in figs.into_iter().flatten() {
+                let (png, svg) = render(&fig, &out.join(&stem)).map_err(|e| e.to_string())?;
+                println!("    chart: {} (and .svg)", png.display());
+                files.push(png);
+                files.push(svg);
+            }
+        }
+        for (i, spec) in crate::study::analyses::maps_of(&s.text)?.iter().enumerate() {
+            let map = crate::analysis::stability::evaluate(spec, &jobs);
+            println!(
+                "  stability map of `{}`: {} against {} ({} finished jobs)",
+                spec.sub,
+                spec.y,
+                spec.x,
+                map.points.len()
+            );
+            for b in &map.boundaries {
+                let f = |v: Option<f64>| v.map(fmt).unwrap_or_else(|| "-".into());
+                println!(
+                    "    {}={:<8} largest stable {:>6}  smallest diverged {:>6}  (x the estimate)",
+                    spec.x,
+                    fmt(b.x),
+                    f(b.stable),
+                    f(b.diverged)
+                );
+            }
+            for (x, y, kind, t) in map.points.iter().filter(|p| p.2 != "stable") {
+                let at = t.map(|t| format!(" at t = {}", fmt(t))).unwrap_or_default();
+                println!(
+                    "      {}={} {}={}: {kind}{at}",
+                    spec.x,
+                    fmt(*x),
+                    spec.y,
+                    fmt(*y)
+                );
+            }
+            let chart = map.chart(&format!("{}: stability of `{}`", s.name, spec.sub));
+            let stem = out.join(format!("{}-stability{}-{}", s.name, i + 1, spec.x));
+            let (png, svg) = crate::chart::render_map(&chart, &stem).map_err(|e| e.to_string())?;
+            println!("    chart: {} (and .svg)", png.display());
+            files.push(png);
+            files.push(svg);
+        }
+        for (i, e) in ladders(db, &s.name)?.iter().enumerate() {
+            print_ladder(e);
+            if let Some(fig) = ladder_figure(&s.name, e) {
+                let stem = out.join(format!("{}-ladder{}-{}", s.name, i + 1, e.spec.by));
+                let (png, svg) = render(&fig, &stem).map_err(|e| e.to_string())?;
+                println!("    chart: {} (and .svg)", png.display());
+                files.push(png);
+                files.push(svg);
+            }
+        }
+    }
+    Ok(files)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::jobspec::JobSpec;
+
+    #[test]
+    fn power_law_exponent_of_a_square_root_is_a_half() {
+        let pts: Vec<(f64, f64)> = (-2..=2)
+            .map(|n| (2f64.powi(n), 3.0 * 2f64.powi(n).sqrt()))
+            .collect();
+        assert!((power_law_exponent(&pts).unwrap() - 0.5).abs() < 1e-12);
+        assert!(geometric(&pts.iter().map(|p| p.0).collect::<Vec<_>>()));
+        assert!(!geometric(&[0.25, 0.5, 0.75]));
+    }
+
+    fn job(params: serde_json::Value) -> JobRow {
+        let labels = params.as_object().unwrap().clone();
+        let spec = JobSpec {
+            scene: "ch6".into(),
+            mode: "turn".into(),
+            cycles: 1.0,
+            params,
+            deps: Vec::new(),
+        };
+        JobRow {
+            id: 0,
+            key: spec.key(),
+            sub: "s".into(),
+            labels,
+            state: "succeeded".into(),
+            reason: None,
+            spec,
+            resolved: None,
+            cost_estimate: 0.0,
+            metrics: Vec::new(),
+            attempts: 1,
+            progress: None,
+            heartbeat_age: None,
+            series: None,
+        }
+    }
+
+    #[test]
+    fn a_key_zipped_with_x_names_no_curve_and_a_crossed_one_does() {
+        use serde_json::json;
+        // Zipped: the re-estimate setting follows the travel time (left out at default).
+        let zipped = [
+            job(json!({"wave_travel": 0.2, "reestimate_radius": 0.5})),
+            job(json!({"wave_travel": 1.0})),
+            job(json!({"wave_travel": 2.0})),
+        ];
+        let crossed = [
+            job(json!({"wave_travel": 0.2, "re": 500.0})),
+            job(json!({"wave_travel": 0.2, "re": 3333.3})),
+            job(json!({"wave_travel": 1.0, "re": 500.0})),
+            job(json!({"wave_travel": 1.0, "re": 3333.3})),
+        ];
+        for (jobs, want) in [(&zipped[..], 0), (&crossed[..], 1)] {
+            let refs: Vec<&JobRow> = jobs.iter().collect();
+            let axes = axes(&refs);
+            assert_eq!(axes.len(), 2);
+            assert_eq!(curve_keys(&refs, &axes[0].0, &axes[1..]).len(), want);
+        }
+    }
+}

@@ -1,0 +1,135 @@
+//! `jellybatch status [STUDY]`: jobs by state per study, what runs now, what failed and why,
+//! and the expected time left. Opens the database read-only.
+
+use crate::db::{Db, JobRow};
+use crate::model::number::human;
+use serde_json::json;
+
+const STATES: [&str; 8] = [
+    "blocked",
+    "queued",
+    "running",
+    "succeeded",
+    "diverged",
+    "failed",
+    "cancelled",
+    "dep_failed",
+];
+
+fn labels(j: &JobRow) -> String {
+    j.labels
+        .iter()
+        .map(|(k, v)| format!("{k}={}", v.to_string().trim_matches('"')))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// Prints the status (as text or JSON).
+pub fn print(db: &Db, study: Option<&str>, as_json: bool) -> Result<(), String> {
+    let studies = match study {
+        Some(s) => vec![db.study(s).map_err(|e| e.to_string())?],
+        None => db.studies().map_err(|e| e.to_string())?,
+    };
+    let mut out = Vec::new();
+    for s in &studies {
+        let mut jobs = db.jobs_of(&s.name).map_err(|e| e.to_string())?;
+        // A job in two sub-studies is one job.
+        let mut seen = std::collections::HashSet::new();
+        jobs.retain(|j| seen.insert(j.id));
+        let count = |st: &str| jobs.iter().filter(|j| j.state == st).count();
+        // Remaining work: queued and blocked jobs whole, running ones by what is left.
+        let left: f64 = jobs
+            .iter()
+            .map(|j| match j.state.as_str() {
+                "queued" | "blocked" => j.cost_estimate,
+                "running" => j.cost_estimate * (1.0 - j.progress.unwrap_or(0.0)),
+                _ => 0.0,
+            })
+            .sum();
+        let counts: serde_json::Map<String, serde_json::Value> = STATES
+            .iter()
+            .map(|st| (st.to_string(), json!(count(st))))
+            .collect();
+        let running: Vec<_> = jobs
+            .iter()
+            .filter(|j| j.state == "running")
+            .map(|j| {
+                json!({"key": j.key, "sub": j.sub, "labels": labels(j),
+                       "progress": j.progress, "heartbeat_age_s": j.heartbeat_age})
+            })
+            .collect();
+        let problems: Vec<_> = jobs
+            .iter()
+            .filter(|j| matches!(j.state.as_str(), "diverged" | "failed" | "dep_failed"))
+            .map(|j| json!({"key": j.key, "sub": j.sub, "state": j.state, "labels": labels(j), "reason": j.reason}))
+            .collect();
+        out.push(json!({
+            "study": s.name, "scene": s.scene, "jobs": jobs.len(), "counts": counts,
+            "running": running, "problems": problems, "estimated_seconds_left_one_core": left,
+        }));
+    }
+    if as_json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&out).expect("status serialises")
+        );
+        return Ok(());
+    }
+    if out.is_empty() {
+        println!("no studies (jellybatch submit FILE)");
+    }
+    for s in &out {
+        let c = &s["counts"];
+        let parts: Vec<String> = STATES
+            .iter()
+            .filter(|st| c[**st].as_u64().unwrap_or(0) > 0)
+            .map(|st| format!("{} {st}", c[*st]))
+            .collect();
+        println!(
+            "{} ({}): {} jobs: {}",
+            s["study"].as_str().unwrap_or(""),
+            s["scene"].as_str().unwrap_or(""),
+            s["jobs"],
+            parts.join(", ")
+        );
+        // Key, sub-study and labels (a sub-study without sweeps has none).
+        let who = |r: &serde_json::Value| {
+            [
+                &r["key"].as_str().unwrap_or("")[..12],
+                r["sub"].as_str().unwrap_or(""),
+                r["labels"].as_str().unwrap_or(""),
+            ]
+            .into_iter()
+            .filter(|x| !x.is_empty())
+            .collect::<Vec<_>>()
+            .join(" ")
+        };
+        for r in s["running"].as_array().into_iter().flatten() {
+            println!(
+                "  running {}: {:.0}% (heartbeat {:.0} s ago)",
+                who(r),
+                r["progress"].as_f64().unwrap_or(0.0) * 100.0,
+                r["heartbeat_age_s"].as_f64().unwrap_or(0.0)
+            );
+        }
+        for p in s["problems"].as_array().into_iter().flatten() {
+            println!(
+                "  {} {}: {}",
+                p["state"].as_str().unwrap_or(""),
+                who(p),
+                p["reason"].as_str().unwrap_or("")
+            );
+        }
+        let left = s["estimated_seconds_left_one_core"].as_f64().unwrap_or(0.0);
+        if left > 0.0 {
+            // As `run` would by default: one job per core.
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            println!(
+                "  about {} of work left on one core ({} with {cores} jobs at once)",
+                human(left),
+                human(left / cores as f64)
+            );
+        }
+    }
+    Ok(())
+}
