@@ -969,7 +969,7 @@ fn a_database_from_before_the_layout_change_is_found_resumed_and_reported() {
     let step = before
         .lines()
         .filter_map(|l| l.split("checkpoint at step ").nth(1))
-        .last()
+        .next_back()
         .expect("the killed attempt logged a checkpoint")
         .to_string();
     jb(&["run", "--jobs", "1"]);

@@ -91,7 +91,8 @@ impl FontMetrics {
             let (dx, dy) = match self.font.outline(g) {
                 Some(o) => {
                     // Mirrors ab_glyph's px_bounds and plotters' vertical offset.
-                    let (x_min, y_max) = (f64::from(o.bounds.min.x), f64::from(o.bounds.max.y));
+                    // ab_glyph's unscaled bounds are y-down: `min.y` is the top, yMax.
+                    let (x_min, y_max) = (f64::from(o.bounds.min.x), f64::from(o.bounds.min.y));
                     let min_y = (-y_max * scale).floor();
                     let plotters = ((size as f32) / 2.0 + min_y as f32) as i32;
                     let ideal = (size / 2.0).round() as i32 + min_y as i32;
