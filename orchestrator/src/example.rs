@@ -25,17 +25,7 @@ pub fn run(n: usize, t_end: f64, json: bool) -> ExitCode {
     let markers = (2.0 * 1.7 * n as f64).ceil() as usize;
     let (x0, dq) = ellipse_markers(markers, a, b);
     let mut builder = FiberModel::builder();
-    builder.curve(
-        &x0,
-        0,
-        &CurveSpec {
-            closed: true,
-            k_s: 1.0,
-            k_b: 0.0,
-            dq,
-        },
-        |_| 0.0,
-    );
+    builder.curve(&x0, 0, &CurveSpec::closed(1.0, 0.0, dq), |_| 0.0);
     let model = builder.build(x0.len());
     let fluid = FluidParams::new(1.0, 0.01);
     let area0 = enclosed_area(&x0);

@@ -27,16 +27,7 @@ fn fluid_params() -> FluidParams {
 fn ib_2d() -> Simulation<FiberModel, 2> {
     let grid = Grid::new_2d(512, 512, 1.0, 1.0).unwrap();
     let (x0, dq) = ellipse_markers(1000, 0.3, 0.2);
-    let model = FiberModel::from_curve(
-        &x0,
-        &CurveSpec {
-            closed: true,
-            k_s: 1.0,
-            k_b: 1e-4,
-            dq,
-        },
-        |l| l,
-    );
+    let model = FiberModel::from_curve(&x0, &CurveSpec::closed(1.0, 1e-4, dq), |l| l);
     let mut sim = Simulation::new(&grid, fluid_params(), model, x0, StepParams::new(0.0));
     let dt = 0.5 * sim.estimate_dt(1.0, 0.5).limit();
     sim.set_dt(dt);

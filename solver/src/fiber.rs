@@ -155,6 +155,26 @@ pub struct CurveSpec {
     pub dq: f64,
 }
 
+impl CurveSpec {
+    /// A closed curve (the last marker joins the first).
+    pub fn closed(k_s: f64, k_b: f64, dq: f64) -> Self {
+        CurveSpec {
+            closed: true,
+            k_s,
+            k_b,
+            dq,
+        }
+    }
+
+    /// An open curve (two free ends).
+    pub fn open(k_s: f64, k_b: f64, dq: f64) -> Self {
+        CurveSpec {
+            closed: false,
+            ..Self::closed(k_s, k_b, dq)
+        }
+    }
+}
+
 /// Collects the elements of a [`FiberModel`].
 pub struct FiberBuilder {
     model: FiberModel,
@@ -478,17 +498,7 @@ mod tests {
     fn model(points: &[Vec2]) -> FiberModel {
         let dq = 0.01;
         let mut b = FiberModel::builder();
-        b.curve(
-            points,
-            0,
-            &CurveSpec {
-                closed: true,
-                k_s: 2.0,
-                k_b: 0.3,
-                dq,
-            },
-            |l| 0.9 * l,
-        );
+        b.curve(points, 0, &CurveSpec::closed(2.0, 0.3, dq), |l| 0.9 * l);
         b.target(3, 50.0, dq, [0.4, 0.45]);
         b.spring_across(0, 10, 5.0, 0.1);
         b.build(points.len())
@@ -595,17 +605,7 @@ mod tests {
     fn rest_shape_has_zero_beam_force() {
         let x0 = wobbly_curve(30);
         let mut b = FiberModel::builder();
-        b.curve(
-            &x0,
-            0,
-            &CurveSpec {
-                closed: true,
-                k_s: 1.0,
-                k_b: 2.0,
-                dq: 0.01,
-            },
-            |l| l,
-        );
+        b.curve(&x0, 0, &CurveSpec::closed(1.0, 2.0, 0.01), |l| l);
         let m = b.build(30);
         let mut f = vec![[0.0; 2]; 30];
         m.elastic_forces(&x0, &mut f);

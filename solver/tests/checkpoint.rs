@@ -11,17 +11,7 @@ fn new_sim() -> Simulation<FiberModel, 2> {
     let (x0, dq) = ellipse_markers(120, 0.3, 0.2);
     let x0: Vec<[f64; 2]> = x0.iter().map(|p| [p[0], p[1] + 0.25]).collect();
     let mut b = FiberModel::builder();
-    b.curve(
-        &x0,
-        0,
-        &CurveSpec {
-            closed: true,
-            k_s: 1.0,
-            k_b: 1e-4,
-            dq,
-        },
-        |l| 0.95 * l,
-    );
+    b.curve(&x0, 0, &CurveSpec::closed(1.0, 1e-4, dq), |l| 0.95 * l);
     // A time-dependent external force, so that resuming at the wrong time would show.
     b.external(Box::new(PairForce {
         pairs: vec![(5, 55, dq), (10, 50, dq)],

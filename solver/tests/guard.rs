@@ -8,16 +8,7 @@ use solver::{Divergence, FluidParams, Grid, GuardLimits};
 fn ellipse_sim(n: usize, k_s: f64, limits: GuardLimits) -> Simulation<FiberModel, 2> {
     let grid = Grid::new_2d(n, n, 1.0, 1.0).unwrap();
     let (x0, dq) = ellipse_markers(4 * n, 0.3, 0.2);
-    let model = FiberModel::from_curve(
-        &x0,
-        &CurveSpec {
-            closed: true,
-            k_s,
-            k_b: 0.0,
-            dq,
-        },
-        |_| 0.0,
-    );
+    let model = FiberModel::from_curve(&x0, &CurveSpec::closed(k_s, 0.0, dq), |_| 0.0);
     let fluid = FluidParams::new(1.0, 0.01);
     Simulation::new(&grid, fluid, model, x0, StepParams { dt: 1e-3, limits })
 }

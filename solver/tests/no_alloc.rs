@@ -57,17 +57,7 @@ fn steps_do_not_allocate() {
     let (x0, dq) = ellipse_markers(200, 0.3, 0.2);
     let x0: Vec<[f64; 2]> = x0.iter().map(|p| [p[0] + 0.5, p[1]]).collect();
     let mut b = FiberModel::builder();
-    b.curve(
-        &x0,
-        0,
-        &CurveSpec {
-            closed: true,
-            k_s: 1.0,
-            k_b: 1e-4,
-            dq,
-        },
-        |l| 0.9 * l,
-    );
+    b.curve(&x0, 0, &CurveSpec::closed(1.0, 1e-4, dq), |l| 0.9 * l);
     b.target(0, 10.0, dq, x0[0]);
     b.external(Box::new(PairForce {
         pairs: vec![(10, 90, dq)],

@@ -543,12 +543,7 @@ impl ProlateBell {
         b.curve(
             &geom.preferred,
             0,
-            &CurveSpec {
-                closed: false,
-                k_s: self.k_s(),
-                k_b: self.k_b(),
-                dq: geom.ds,
-            },
+            &CurveSpec::open(self.k_s(), self.k_b(), geom.ds),
             |len| len,
         );
         if mode == Mode::Driven && self.force_density() > 0.0 {

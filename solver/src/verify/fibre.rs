@@ -87,12 +87,7 @@ pub(crate) struct EllipseRun {
 }
 
 fn ellipse_model(x: &[Vec2], k: f64, dq: f64, rest: impl Fn(f64) -> f64, k_b: f64) -> FiberModel {
-    let spec = CurveSpec {
-        closed: true,
-        k_s: k,
-        k_b,
-        dq,
-    };
+    let spec = CurveSpec::closed(k, k_b, dq);
     FiberModel::from_curve(x, &spec, rest)
 }
 
