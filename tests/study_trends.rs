@@ -1,11 +1,11 @@
 //! The seed's trends, measured on the quick profiles of the shipped study files: each test
 //! expands a sub-study of `studies/chN.toml --profile quick` exactly as `jellybatch submit`
-//! would, runs its jobs (two at once, in this process) and checks the trend the chapter
+//! would, runs its jobs with `jellybatch run --jobs 2` and checks the trend the chapter
 //! reports. These are the trends the quick grids are fine enough to show.
 
+use orchestrator::db::Db;
 use orchestrator::output::report::power_law_exponent;
-use orchestrator::scene::Scene;
-use orchestrator::study::{load_profile, PlannedJob};
+use orchestrator::study::load_profile;
 use std::path::PathBuf;
 
 fn study_file(name: &str) -> PathBuf {
@@ -20,53 +20,69 @@ fn run_sub(file: &str, sub: &str, key: &str) -> Vec<(f64, Vec<(String, f64)>)> {
     run_some(file, sub, key, |_| true)
 }
 
-/// [`run_sub`] for the jobs whose value of `key` passes `keep`.
+/// [`run_sub`] for the jobs whose value of `key` passes `keep`: they are submitted to a
+/// database of their own and run by `jellybatch run --jobs 2`, the real scheduler with its
+/// retry rule (a diverged job is retried at half the step as often as the study's
+/// `retry_diverged` allows; one that still diverges keeps no metrics).
 fn run_some(
     file: &str,
     sub: &str,
     key: &str,
     keep: impl Fn(f64) -> bool,
 ) -> Vec<(f64, Vec<(String, f64)>)> {
-    let study = load_profile(&study_file(file), Some("quick")).expect("the study file parses");
-    let jobs: Vec<&PlannedJob> = study
+    let mut study = load_profile(&study_file(file), Some("quick")).expect("the study file parses");
+    study
         .jobs
+        .retain(|j| j.sub == sub && j.spec.params[key].as_f64().is_some_and(&keep));
+    assert!(!study.jobs.is_empty(), "{file}: no sub-study {sub}");
+    assert!(
+        study.jobs.iter().all(|j| j.upstream.is_empty()),
+        "{sub}: a trend sub-study runs on its own"
+    );
+    let dir = std::env::temp_dir().join(format!("jb-trends-{sub}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let db_path = dir.join("jb.db");
+    Db::open(&db_path).unwrap().submit(&study).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_jellybatch"))
+        .arg("--db")
+        .arg(&db_path)
+        .args(["run", "--jobs", "2", "--heartbeat", "1"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows = Db::open_read_only(&db_path)
+        .unwrap()
+        .jobs_of(&study.name)
+        .unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut runs: Vec<(f64, Vec<(String, f64)>)> = rows
         .iter()
-        .filter(|j| j.sub == sub && j.spec.params[key].as_f64().is_some_and(&keep))
-        .collect();
-    assert!(!jobs.is_empty(), "{file}: no sub-study {sub}");
-    // As `jellybatch run` does: a diverged job is retried at half the step, as often as the
-    // study's `retry_diverged` allows; one that still diverges keeps no metrics.
-    let retries = study.options.retry_diverged;
-    let run = |j: &PlannedJob| {
-        let scene = Scene::by_name(&j.spec.scene).unwrap();
-        let mut params = j.spec.params.clone();
-        for attempt in 0..=retries {
-            let mut r = scene.start(&params, &j.spec.mode, j.spec.cycles).unwrap();
-            while !matches!(r.advance(10_000), orchestrator::scene::Progress::Done) {}
-            let res = r.result();
-            match res.outcome.as_str() {
-                "succeeded" => return (j.spec.params[key].as_f64().unwrap(), res.metrics),
-                "diverged" if attempt < retries => params = scene.scale_dt(&params, 0.5),
-                other => {
-                    assert_eq!(other, "diverged", "{sub} {:?}: {:?}", j.labels, res.reason);
-                    assert!(res.reason.is_some_and(|r| r.contains("at t =")));
-                    break;
+        .map(|j| {
+            let at = j.spec.params[key].as_f64().unwrap();
+            match j.state.as_str() {
+                "succeeded" => {
+                    let physics = j
+                        .metrics
+                        .iter()
+                        .filter(|m| m.2 == "physics")
+                        .map(|m| (m.0.clone(), m.1))
+                        .collect();
+                    (at, physics)
+                }
+                state => {
+                    assert_eq!(state, "diverged", "{sub} {:?}: {:?}", j.labels, j.reason);
+                    assert!(j.reason.as_deref().is_some_and(|r| r.contains("at t =")));
+                    (at, Vec::new())
                 }
             }
-        }
-        (j.spec.params[key].as_f64().unwrap(), Vec::new())
-    };
-    let mut out: Vec<(f64, Vec<(String, f64)>)> = std::thread::scope(|s| {
-        let half = jobs.len().div_ceil(2);
-        let (a, b) = jobs.split_at(half);
-        let ha = s.spawn(|| a.iter().map(|j| run(j)).collect::<Vec<_>>());
-        let hb = s.spawn(|| b.iter().map(|j| run(j)).collect::<Vec<_>>());
-        let mut v = ha.join().unwrap();
-        v.extend(hb.join().unwrap());
-        v
-    });
-    out.sort_by(|a, b| a.0.total_cmp(&b.0));
-    out
+        })
+        .collect();
+    runs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    runs
 }
 
 fn get(metrics: &[(String, f64)], name: &str) -> Option<f64> {

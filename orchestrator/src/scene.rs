@@ -490,14 +490,14 @@ fn outcome_of(diverged: Option<&Diverged>) -> (String, Option<String>, Option<f6
 
 /// CSV text of a time series: a header of `columns`, then one line per row.
 pub fn series_text<R: AsRef<[f64]>>(columns: &[&str], rows: &[R]) -> String {
-    let mut text = columns.join(",");
-    text.push('\n');
-    for row in rows {
-        let line: Vec<String> = row.as_ref().iter().map(|v| format!("{v:e}")).collect();
-        text.push_str(&line.join(","));
-        text.push('\n');
-    }
-    text
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let cell = |v: &f64| format!("{v:e}");
+    let written = w.write_record(columns).and_then(|()| {
+        rows.iter()
+            .try_for_each(|row| w.write_record(row.as_ref().iter().map(cell)))
+    });
+    written.expect("CSV into memory");
+    String::from_utf8(w.into_inner().expect("CSV into memory")).expect("CSV of numbers is UTF-8")
 }
 
 fn oblate_result(j: &OblateJob) -> JobResult {
@@ -614,6 +614,12 @@ fn flatten_map(prefix: &str, m: &Map<String, Value>, out: &mut Vec<(String, f64)
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn series_are_plain_csv_in_shortest_exponent_form() {
+        let text = series_text(&["t", "x"], &[[0.0, 2.5], [1e-3, -4.0]]);
+        assert_eq!(text, "t,x\n0e0,2.5e0\n1e-3,-4e0\n");
+    }
 
     #[test]
     fn integer_and_float_spellings_resolve_to_one_parameter_set() {

@@ -42,18 +42,10 @@ fn ellipse_oscillates_with_the_linear_theory_period_and_decay() {
         t_end: 1.5,
         safety: 0.5,
     });
-    // At N = 64 the period is 0.539 (0.527 at N = 128, theory 0.502): the band is widened by
-    // the resolution, and the convergence toward theory is asserted separately below.
+    // The period's band is `verify::fibre::ELLIPSE_PERIOD_BAND`, the one `jellybatch verify`
+    // uses; its approach to theory with N is asserted below.
     for c in &fine.checks {
-        if c.name.contains("period") {
-            assert!(
-                (0.50..=0.545).contains(&c.measured),
-                "period {}",
-                c.measured
-            );
-        } else {
-            assert!(c.pass, "{}: {} outside {}", c.name, c.measured, c.band());
-        }
+        assert!(c.pass, "{}: {} outside {}", c.name, c.measured, c.band());
     }
     let coarse = verify::ellipse(&EllipseCase {
         n: 32,

@@ -7,32 +7,26 @@
 
 use crate::exec::rundir::{RunDir, RunSpec};
 use crate::scene::{Progress, Scene};
+use signal_hook::consts::{SIGINT, SIGTERM, SIGUSR1};
 use solver::checkpoint::write_atomically;
 use std::io::Write;
 use std::path::Path;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, LazyLock};
 use std::time::{Duration, Instant};
 
 /// Exit code of an attempt that checkpointed and stopped on a signal.
 pub const EXIT_INTERRUPTED: u8 = 75;
 
-static STOP: AtomicBool = AtomicBool::new(false);
+/// Set by SIGINT, SIGTERM or SIGUSR1: the step loop checkpoints and exits.
+static STOP: LazyLock<Arc<AtomicBool>> = LazyLock::new(|| Arc::new(AtomicBool::new(false)));
 
-extern "C" fn on_signal(_: libc::c_int) {
-    STOP.store(true, Ordering::SeqCst);
-}
-
-fn install_handlers() {
-    for sig in [libc::SIGINT, libc::SIGTERM, libc::SIGUSR1] {
-        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
-        unsafe {
-            libc::signal(
-                sig,
-                on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t,
-            );
-        }
+fn install_handlers() -> std::io::Result<()> {
+    for sig in [SIGINT, SIGTERM, SIGUSR1] {
+        signal_hook::flag::register(sig, Arc::clone(&STOP))?;
     }
+    Ok(())
 }
 
 struct Log(std::fs::File);
@@ -68,7 +62,10 @@ pub fn job_pool(threads: usize) -> Result<rayon::ThreadPool, String> {
 
 /// Runs the attempt in `dir` on `threads` threads.
 pub fn run_one(dir: &Path, threads: usize) -> ExitCode {
-    install_handlers();
+    if let Err(e) = install_handlers() {
+        eprintln!("run-one: cannot install the signal handlers: {e}");
+        return ExitCode::from(1);
+    }
     let rd = RunDir(dir.to_path_buf());
     let log = std::fs::OpenOptions::new()
         .create(true)

@@ -360,12 +360,11 @@ fn per_pulse_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> 
 
 /// A job's time series (`series.csv`) as named columns.
 fn read_series(path: &std::path::Path) -> Option<BTreeMap<String, Vec<f64>>> {
-    let text = std::fs::read_to_string(path).ok()?;
-    let mut lines = text.lines();
-    let names: Vec<String> = lines.next()?.split(',').map(str::to_string).collect();
+    let mut r = csv::Reader::from_path(path).ok()?;
+    let names: Vec<String> = r.headers().ok()?.iter().map(str::to_string).collect();
     let mut cols: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
-    for line in lines {
-        for (c, v) in cols.iter_mut().zip(line.split(',')) {
+    for rec in r.records() {
+        for (c, v) in cols.iter_mut().zip(rec.ok()?.iter()) {
             c.push(v.parse().ok()?);
         }
     }

@@ -222,6 +222,12 @@ fn crossings_and_peaks(t: &[f64], y: &[f64]) -> (Vec<f64>, Vec<(f64, f64)>) {
     (zeros, peaks)
 }
 
+/// The band for the measured n = 2 period of the ellipse (linear theory 0.502). IB's
+/// smeared interface makes the period first-order long in h: 0.539 at N = 64 and 0.527 at
+/// N = 128 (0.5 × the stable step, to t = 1.5), so the band reaches 0.545 and the
+/// approach to theory with N is asserted on its own (`solver/tests/verification.rs`).
+pub const ELLIPSE_PERIOD_BAND: (f64, f64) = (0.50, 0.545);
+
 /// Runs the ellipse case.
 pub fn ellipse(case: &EllipseCase) -> EllipseResult {
     let mut checks = Vec::new();
@@ -243,8 +249,13 @@ pub fn ellipse(case: &EllipseCase) -> EllipseResult {
     };
     let (period, decay) = period_and_decay(&coarse.times, &coarse.elongation);
     checks.push(
-        Check::within(&format!("N = {}: n = 2 period", case.n), period, 0.50, 0.54)
-            .reference(0.502),
+        Check::within(
+            &format!("N = {}: n = 2 period", case.n),
+            period,
+            ELLIPSE_PERIOD_BAND.0,
+            ELLIPSE_PERIOD_BAND.1,
+        )
+        .reference(0.502),
     );
     checks.push(
         Check::within(

@@ -3,7 +3,7 @@
 //! schemes in time.
 
 use super::check::Check;
-use super::fibre::{period_and_decay, run_ellipse_with, EllipseStep};
+use super::fibre::{period_and_decay, run_ellipse_with, EllipseStep, ELLIPSE_PERIOD_BAND};
 use crate::integrator::Coupling;
 
 /// The ellipse (K = 1, μ = 0.01) on an `n × n` grid to `t_end` with the off-centred
@@ -18,8 +18,13 @@ pub fn implicit_ellipse(n: usize, t_end: f64, factors: &[f64]) -> Vec<Check> {
             Ok(r) => {
                 let (period, decay) = period_and_decay(&r.times, &r.elongation);
                 checks.push(
-                    Check::within(&format!("{label}: n = 2 period"), period, 0.50, 0.54)
-                        .reference(0.502),
+                    Check::within(
+                        &format!("{label}: n = 2 period"),
+                        period,
+                        ELLIPSE_PERIOD_BAND.0,
+                        ELLIPSE_PERIOD_BAND.1,
+                    )
+                    .reference(0.502),
                 );
                 checks.push(
                     Check::within(&format!("{label}: decay rate [1/s]"), decay, 1.3, 1.6)

@@ -1,0 +1,468 @@
+//! The queue protocol: workers register, claim the next runnable job (resolving its
+//! dependencies and any halved step), beat their heart, finish attempts with their
+//! results, and find attempts whose worker died.
+
+use crate::model::jobspec::JobSpec;
+use crate::scene::{JobResult, Scene};
+use rusqlite::{params, OptionalExtension};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+
+use super::store::*;
+
+/// (id, key, spec_json, resolved_json, checkpoint_seconds, cost_estimate, dt_factor).
+pub(super) type ClaimedRow = (i64, String, String, Option<String>, f64, f64, f64);
+
+/// A claimed job, ready to run.
+#[derive(Clone, Debug)]
+pub struct Claim {
+    /// Job row id.
+    pub job_id: i64,
+    /// Attempt row id.
+    pub attempt_id: i64,
+    /// Attempt number of the job (1, 2, ...).
+    pub attempt_no: i64,
+    /// Job key.
+    pub key: String,
+    /// The resolved spec (dependent values filled in, dt scaled on diverged retries).
+    pub spec: JobSpec,
+    /// Wall seconds between checkpoints.
+    pub checkpoint_seconds: f64,
+    /// Expected wall seconds.
+    pub cost_estimate: f64,
+    /// The run directory.
+    pub run_dir: PathBuf,
+}
+
+/// How an attempt ended.
+#[derive(Clone, Debug)]
+pub enum Finish {
+    /// `result.json` arrived (succeeded or diverged).
+    Result(Box<JobResult>),
+    /// Checkpointed and stopped on a signal.
+    Interrupted,
+    /// Declared dead (its supervisor is gone).
+    Lost,
+    /// Crashed or exited with an error.
+    Failed(String),
+}
+
+/// An attempt with no outcome whose supervisor is gone.
+#[derive(Clone, Debug)]
+pub struct StaleAttempt {
+    /// Attempt id.
+    pub attempt_id: i64,
+    /// Job id.
+    pub job_id: i64,
+    /// The child's pid, if it started.
+    pub pid: Option<i64>,
+    /// Its run dir.
+    pub run_dir: PathBuf,
+}
+
+/// Resources an attempt used.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Usage {
+    /// Wall seconds of the attempt.
+    pub wall_seconds: Option<f64>,
+    /// CPU seconds of the child.
+    pub cpu_seconds: Option<f64>,
+    /// Peak resident memory of the child, KiB.
+    pub peak_rss_kb: Option<i64>,
+    /// Exit code.
+    pub exit_code: Option<i64>,
+}
+
+impl Db {
+    /// Registers this process as a worker (supervisor).
+    pub fn register_worker(&mut self) -> Result<i64> {
+        let me = crate::platform::proc::Identity::of_self();
+        let t = now();
+        let tx = self.immediate()?;
+        tx.execute(
+            "INSERT INTO workers (host, pid, pid_start, boot_id, started_at, heartbeat_at) VALUES (?1, ?2, ?3, ?4, ?5, ?5)",
+            params![me.host, me.pid, me.start, me.boot_id, t],
+        )?;
+        let id = tx.last_insert_rowid();
+        tx.commit()?;
+        Ok(id)
+    }
+
+    /// Marks a worker stopped.
+    pub fn stop_worker(&mut self, worker: i64) -> Result<()> {
+        let tx = self.immediate()?;
+        tx.execute(
+            "UPDATE workers SET stopped_at = ?2 WHERE id = ?1",
+            params![worker, now()],
+        )?;
+        tx.commit()?;
+        Ok(())
+    }
+
+    /// Attempts without an outcome whose worker has stopped or is no longer alive (killed,
+    /// or the machine rebooted). Attempts of live workers are left alone.
+    pub fn stale_attempts(&self) -> Result<Vec<StaleAttempt>> {
+        let mut stmt = self.conn.prepare(
+            "SELECT a.id, a.job_id, a.pid, a.run_dir, w.host, w.pid, w.pid_start, w.boot_id, w.stopped_at
+             FROM attempts a LEFT JOIN workers w ON w.id = a.worker_id
+             WHERE a.outcome IS NULL",
+        )?;
+        let rows = stmt.query_map([], |r| {
+            Ok((
+                StaleAttempt {
+                    attempt_id: r.get(0)?,
+                    job_id: r.get(1)?,
+                    pid: r.get(2)?,
+                    run_dir: PathBuf::from(r.get::<_, String>(3)?),
+                },
+                crate::platform::proc::Identity {
+                    host: r.get::<_, Option<String>>(4)?.unwrap_or_default(),
+                    pid: r.get::<_, Option<i64>>(5)?.unwrap_or(0),
+                    start: r.get::<_, Option<String>>(6)?.unwrap_or_default(),
+                    boot_id: r.get::<_, Option<String>>(7)?.unwrap_or_default(),
+                },
+                r.get::<_, Option<f64>>(8)?,
+            ))
+        })?;
+        let mut out = Vec::new();
+        for row in rows {
+            let (a, w, stopped) = row?;
+            if stopped.is_some() || !w.is_alive() {
+                out.push(a);
+            }
+        }
+        Ok(out)
+    }
+
+    /// Moves blocked jobs on: to `queued` with their dependent values filled in once every
+    /// upstream job succeeded, or to `dep_failed` when one cannot.
+    pub(super) fn unblock(tx: &rusqlite::Transaction<'_>) -> Result<()> {
+        let blocked: Vec<(i64, String)> = {
+            let mut stmt = tx.prepare("SELECT id, spec_json FROM jobs WHERE state = 'blocked'")?;
+            let rows = stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?;
+            rows.collect::<std::result::Result<_, _>>()?
+        };
+        for (id, spec_json) in blocked {
+            let deps: Vec<(String, String, String, Option<i64>, String)> = {
+                let mut stmt = tx.prepare(
+                    "SELECT d.param, d.metric, u.state, u.accepted_attempt, u.key
+                     FROM job_deps d JOIN jobs u ON u.id = d.upstream_id WHERE d.job_id = ?1",
+                )?;
+                let rows = stmt.query_map([id], |r| {
+                    Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?))
+                })?;
+                rows.collect::<std::result::Result<_, _>>()?
+            };
+            let mut spec: JobSpec = serde_json::from_str(&spec_json)
+                .map_err(|e| DbError::Other(format!("job {id}: bad spec: {e}")))?;
+            let mut failure: Option<String> = None;
+            let mut waiting = false;
+            let mut sets = Vec::new();
+            for (param, metric, state, accepted, ukey) in &deps {
+                match state.as_str() {
+                    "succeeded" => {
+                        let value: Option<f64> = tx
+                            .query_row(
+                                "SELECT value FROM metrics WHERE attempt_id = ?1 AND name = ?2",
+                                params![accepted, metric],
+                                |r| r.get(0),
+                            )
+                            .optional()?;
+                        match value {
+                            Some(v) => sets.push((param.clone(), Value::from(v))),
+                            None => {
+                                failure = Some(format!(
+                                    "upstream job {} succeeded without metric `{metric}`",
+                                    &ukey[..12]
+                                ))
+                            }
+                        }
+                    }
+                    "diverged" | "failed" | "cancelled" | "dep_failed" => {
+                        failure = Some(format!("upstream job {} {state}", &ukey[..12]))
+                    }
+                    _ => waiting = true,
+                }
+            }
+            if failure.is_none() && !waiting {
+                let mut full: Vec<(String, Value)> = spec
+                    .params
+                    .as_object()
+                    .map(|m| m.iter().map(|(k, v)| (k.clone(), v.clone())).collect())
+                    .unwrap_or_default();
+                full.extend(sets);
+                match Scene::by_name(&spec.scene).and_then(|s| s.resolve(&full)) {
+                    Ok(p) => {
+                        spec.params = p;
+                        tx.execute(
+                            "UPDATE jobs SET state = 'queued', resolved_json = ?2, updated_at = ?3 WHERE id = ?1",
+                            params![id, serde_json::to_string(&spec).expect("spec serialises"), now()],
+                        )?;
+                        event(tx, Some(id), None, "unblocked", "")?;
+                    }
+                    Err(e) => failure = Some(format!("dependent value rejected: {e}")),
+                }
+            }
+            if let Some(reason) = failure {
+                tx.execute(
+                    "UPDATE jobs SET state = 'dep_failed', reason = ?2, updated_at = ?3 WHERE id = ?1",
+                    params![id, reason, now()],
+                )?;
+                event(tx, Some(id), None, "dep_failed", &reason)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Claims the next job (highest priority, then longest expected first) for `worker`.
+    pub fn claim(&mut self, worker: i64) -> Result<Option<Claim>> {
+        let runs = self.runs_root();
+        let tx = self.immediate()?;
+        Self::unblock(&tx)?;
+        let row: Option<ClaimedRow> = tx
+            .query_row(
+                "UPDATE jobs SET state = 'running', updated_at = ?1
+                 WHERE id = (SELECT id FROM jobs WHERE state = 'queued'
+                             ORDER BY priority DESC, cost_estimate DESC, id LIMIT 1)
+                 RETURNING id, key, spec_json, resolved_json, checkpoint_seconds, cost_estimate, dt_factor",
+                [now()],
+                |r| {
+                    Ok((
+                        r.get(0)?,
+                        r.get(1)?,
+                        r.get(2)?,
+                        r.get(3)?,
+                        r.get(4)?,
+                        r.get(5)?,
+                        r.get(6)?,
+                    ))
+                },
+            )
+            .optional()?;
+        let Some((job_id, key, spec_json, resolved, checkpoint_seconds, cost, dt_factor)) = row
+        else {
+            tx.commit()?;
+            return Ok(None);
+        };
+        let mut spec: JobSpec = serde_json::from_str(resolved.as_deref().unwrap_or(&spec_json))
+            .map_err(|e| DbError::Other(format!("job {key}: bad spec: {e}")))?;
+        if dt_factor != 1.0 {
+            if let Ok(scene) = Scene::by_name(&spec.scene) {
+                spec.params = scene.scale_dt(&spec.params, dt_factor);
+            }
+        }
+        let attempt_no: i64 = tx.query_row(
+            "SELECT COALESCE(MAX(attempt_no), 0) + 1 FROM attempts WHERE job_id = ?1",
+            [job_id],
+            |r| r.get(0),
+        )?;
+        let run_dir = runs.join(&key[..2]).join(&key);
+        let t = now();
+        tx.execute(
+            "INSERT INTO attempts (job_id, attempt_no, worker_id, host, run_dir, started_at, heartbeat_at)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?6)",
+            params![job_id, attempt_no, worker, crate::platform::proc::hostname(), run_dir.display().to_string(), t],
+        )?;
+        let attempt_id = tx.last_insert_rowid();
+        event(
+            &tx,
+            Some(job_id),
+            Some(attempt_id),
+            "claimed",
+            &format!("attempt {attempt_no}"),
+        )?;
+        tx.commit()?;
+        Ok(Some(Claim {
+            job_id,
+            attempt_id,
+            attempt_no,
+            key,
+            spec,
+            checkpoint_seconds,
+            // A diverged retry at dt × dt_factor takes 1/dt_factor as many steps.
+            cost_estimate: cost / dt_factor,
+            run_dir,
+        }))
+    }
+
+    /// Records the child's pid.
+    pub fn attempt_started(&mut self, attempt: i64, pid: u32) -> Result<()> {
+        let tx = self.immediate()?;
+        tx.execute(
+            "UPDATE attempts SET pid = ?2 WHERE id = ?1",
+            params![attempt, pid],
+        )?;
+        tx.commit()?;
+        Ok(())
+    }
+
+    /// Heartbeat of the worker and its running attempts (with their progress).
+    pub fn heartbeat(&mut self, worker: i64, attempts: &[(i64, f64)]) -> Result<()> {
+        let t = now();
+        let tx = self.immediate()?;
+        tx.execute(
+            "UPDATE workers SET heartbeat_at = ?2 WHERE id = ?1",
+            params![worker, t],
+        )?;
+        for (a, p) in attempts {
+            tx.execute(
+                "UPDATE attempts SET heartbeat_at = ?2, progress = ?3 WHERE id = ?1 AND outcome IS NULL",
+                params![a, t, p],
+            )?;
+        }
+        tx.commit()?;
+        Ok(())
+    }
+
+    /// Records how an attempt ended and moves its job on, in one transaction. Returns the
+    /// job's new state.
+    pub fn finish(&mut self, attempt: i64, finish: &Finish, usage: Usage) -> Result<String> {
+        let t = now();
+        let tx = self.immediate()?;
+        let (job_id, open, job_state, accepted, retry_d, retry_f, diverged_count, failures): (
+            i64,
+            bool,
+            String,
+            Option<i64>,
+            i64,
+            i64,
+            i64,
+            i64,
+        ) = tx.query_row(
+            "SELECT a.job_id, a.outcome IS NULL, j.state, j.accepted_attempt, j.retry_diverged,
+                    j.retry_failed, j.diverged_count, j.failures
+             FROM attempts a JOIN jobs j ON j.id = a.job_id WHERE a.id = ?1",
+            [attempt],
+            |r| {
+                Ok((
+                    r.get(0)?,
+                    r.get(1)?,
+                    r.get(2)?,
+                    r.get(3)?,
+                    r.get(4)?,
+                    r.get(5)?,
+                    r.get(6)?,
+                    r.get(7)?,
+                ))
+            },
+        )?;
+        let (outcome, reason) = match finish {
+            Finish::Result(r) => (r.outcome.clone(), r.reason.clone()),
+            Finish::Interrupted => ("interrupted".to_string(), None),
+            Finish::Lost => ("lost".to_string(), None),
+            Finish::Failed(why) => ("failed".to_string(), Some(why.clone())),
+        };
+        // Fencing: only an open attempt is closed here; a late result of an attempt that was
+        // declared lost is still accepted below if the job has no result yet.
+        tx.execute(
+            "UPDATE attempts SET outcome = ?2, reason = ?3, ended_at = ?4, wall_seconds = ?5,
+                 cpu_seconds = ?6, peak_rss_kb = ?7, exit_code = ?8,
+                 progress = CASE WHEN ?2 IN ('succeeded','diverged') THEN 1 ELSE progress END
+             WHERE id = ?1 AND outcome IS NULL",
+            params![
+                attempt,
+                outcome,
+                reason,
+                t,
+                usage.wall_seconds,
+                usage.cpu_seconds,
+                usage.peak_rss_kb,
+                usage.exit_code
+            ],
+        )?;
+        let job_open = matches!(job_state.as_str(), "running" | "queued");
+        let new_state: String = match finish {
+            Finish::Result(r) if accepted.is_none() && (open || job_open) => {
+                for (name, v) in &r.metrics {
+                    tx.execute(
+                        "INSERT OR REPLACE INTO metrics (attempt_id, name, value, kind) VALUES (?1, ?2, ?3, 'physics')",
+                        params![attempt, name, v],
+                    )?;
+                }
+                for (name, v) in &r.cost {
+                    tx.execute(
+                        "INSERT OR REPLACE INTO metrics (attempt_id, name, value, kind) VALUES (?1, ?2, ?3, 'cost')",
+                        params![attempt, name, v],
+                    )?;
+                }
+                if r.outcome == "succeeded" {
+                    let run_dir: String = tx.query_row(
+                        "SELECT run_dir FROM attempts WHERE id = ?1",
+                        [attempt],
+                        |row| row.get(0),
+                    )?;
+                    tx.execute(
+                        "INSERT OR REPLACE INTO series (job_id, attempt_id, path, columns) VALUES (?1, ?2, ?3, ?4)",
+                        params![
+                            job_id,
+                            attempt,
+                            Path::new(&run_dir).join("series.csv").display().to_string(),
+                            r.series_columns.join(",")
+                        ],
+                    )?;
+                    "succeeded".into()
+                } else if diverged_count < retry_d {
+                    tx.execute(
+                        "UPDATE jobs SET dt_factor = dt_factor * 0.5, diverged_count = diverged_count + 1 WHERE id = ?1",
+                        [job_id],
+                    )?;
+                    "queued".into()
+                } else {
+                    "diverged".into()
+                }
+            }
+            Finish::Result(_) => job_state.clone(),
+            Finish::Interrupted | Finish::Lost if job_open => {
+                tx.execute(
+                    "UPDATE jobs SET interruptions = interruptions + 1 WHERE id = ?1",
+                    [job_id],
+                )?;
+                "queued".into()
+            }
+            Finish::Failed(_) if job_open => {
+                tx.execute(
+                    "UPDATE jobs SET failures = failures + 1 WHERE id = ?1",
+                    [job_id],
+                )?;
+                if failures < retry_f {
+                    "queued".into()
+                } else {
+                    "failed".into()
+                }
+            }
+            _ => job_state.clone(),
+        };
+        let accepted_now = matches!(finish, Finish::Result(r) if r.outcome == "succeeded" || new_state == "diverged")
+            && accepted.is_none()
+            && (open || job_open);
+        tx.execute(
+            "UPDATE jobs SET state = ?2, reason = ?3, updated_at = ?4,
+                 accepted_attempt = CASE WHEN ?5 THEN ?6 ELSE accepted_attempt END
+             WHERE id = ?1",
+            params![job_id, new_state, reason, t, accepted_now, attempt],
+        )?;
+        event(
+            &tx,
+            Some(job_id),
+            Some(attempt),
+            &outcome,
+            reason.as_deref().unwrap_or(""),
+        )?;
+        Self::unblock(&tx)?;
+        tx.commit()?;
+        Ok(new_state)
+    }
+
+    /// Jobs stuck in `running` with no open attempt (a crash between claim and spawn)
+    /// go back to the queue.
+    pub fn requeue_orphans(&mut self) -> Result<usize> {
+        let tx = self.immediate()?;
+        let n = tx.execute(
+            "UPDATE jobs SET state = 'queued', updated_at = ?1 WHERE state = 'running'
+             AND NOT EXISTS (SELECT 1 FROM attempts a WHERE a.job_id = jobs.id AND a.outcome IS NULL)",
+            [now()],
+        )?;
+        tx.commit()?;
+        Ok(n)
+    }
+}
