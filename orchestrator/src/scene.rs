@@ -476,6 +476,27 @@ impl SceneRun {
 }
 
 /// Outcome, reason and time of divergence of a run that stopped at `diverged`, if any.
+impl JobResult {
+    /// A result from its outcome (`outcome_of`), metrics, cost, report and series columns.
+    fn new(
+        (outcome, reason, diverged_at): (String, Option<String>, Option<f64>),
+        metrics: Vec<(String, f64)>,
+        cost: Vec<(String, f64)>,
+        report: Value,
+        columns: &[&str],
+    ) -> JobResult {
+        JobResult {
+            outcome,
+            reason,
+            diverged_at,
+            metrics,
+            cost,
+            report,
+            series_columns: columns.iter().map(|s| s.to_string()).collect(),
+        }
+    }
+}
+
 fn outcome_of(diverged: Option<&Diverged>) -> (String, Option<String>, Option<f64>) {
     match diverged {
         None => ("succeeded".to_string(), None, None),
@@ -504,7 +525,6 @@ fn oblate_result(j: &OblateJob) -> JobResult {
     let mut report = j.report();
     report.series.clear();
     let value = serde_json::to_value(&report).expect("report serialises");
-    let (outcome, reason, diverged_at) = outcome_of(report.diverged.as_ref());
     let mut metrics = Vec::new();
     flatten_cycles(&value, &mut metrics);
     metrics.push(("max_volume_drift".into(), report.max_volume_drift));
@@ -532,24 +552,18 @@ fn oblate_result(j: &OblateJob) -> JobResult {
             1e3 * report.wall_seconds / steps.max(1.0),
         ),
     ];
-    JobResult {
-        outcome,
-        reason,
-        diverged_at,
+    JobResult::new(
+        outcome_of(report.diverged.as_ref()),
         metrics,
         cost,
-        report: value,
-        series_columns: SAMPLE_COLUMNS.iter().map(|s| s.to_string()).collect(),
-    }
+        value,
+        &SAMPLE_COLUMNS,
+    )
 }
 
 fn ch3_result(run: &BellRun) -> JobResult {
     let report = run.report();
     let value = serde_json::to_value(&report).expect("report serialises");
-    let (outcome, reason, diverged_at) = outcome_of(match &report.outcome {
-        RunOutcome::Completed => None,
-        RunOutcome::Diverged(d) => Some(d),
-    });
     let mut metrics = Vec::new();
     if let Some(v) = value.get("vibration") {
         flatten("vibration", v, &mut metrics);
@@ -568,15 +582,11 @@ fn ch3_result(run: &BellRun) -> JobResult {
         ("wall_seconds".to_string(), report.wall_seconds),
         ("ms_per_step".to_string(), report.ms_per_step),
     ];
-    JobResult {
-        outcome,
-        reason,
-        diverged_at,
-        metrics,
-        cost,
-        report: value,
-        series_columns: SERIES_COLUMNS.iter().map(|s| s.to_string()).collect(),
-    }
+    let diverged = match &report.outcome {
+        RunOutcome::Completed => None,
+        RunOutcome::Diverged(d) => Some(d),
+    };
+    JobResult::new(outcome_of(diverged), metrics, cost, value, &SERIES_COLUMNS)
 }
 
 /// Appends each entry of the report's `cycles` as `cycleN.key`, without the cycle number

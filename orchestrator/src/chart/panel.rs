@@ -45,23 +45,33 @@ pub(super) fn style_of(i: usize) -> (RGBColor, usize) {
     (PALETTE[i % PALETTE.len()], (i + i / PALETTE.len()) % 8)
 }
 
+impl<'a> Layer<'a> {
+    /// The `i`-th layer of a panel (its colour and marker follow from `i`); `ranges`: whether
+    /// its points widen the axes.
+    fn new(label: &'a str, points: &'a [(f64, f64)], style: Style, i: usize, ranges: bool) -> Self {
+        let (color, marker) = style_of(i);
+        Layer {
+            label,
+            points,
+            style,
+            color,
+            marker,
+            ranges,
+        }
+    }
+
+    fn of(s: &'a Series, i: usize, ranges: bool) -> Self {
+        Self::new(&s.label, &s.points, s.style, i, ranges)
+    }
+}
+
 impl<'a> Panel<'a> {
     pub(super) fn from_chart(c: &'a Chart) -> Self {
         let layers = c
             .series
             .iter()
             .enumerate()
-            .map(|(i, s)| {
-                let (color, marker) = style_of(i);
-                Layer {
-                    label: &s.label,
-                    points: &s.points,
-                    style: s.style,
-                    color,
-                    marker,
-                    ranges: true,
-                }
-            })
+            .map(|(i, s)| Layer::of(s, i, true))
             .collect();
         Panel {
             title: &c.title,
@@ -82,30 +92,15 @@ impl<'a> Panel<'a> {
             .categories
             .iter()
             .enumerate()
-            .map(|(i, (label, points))| {
-                let (color, marker) = style_of(i);
-                Layer {
-                    label,
-                    points,
-                    style: Style::Points,
-                    color,
-                    marker,
-                    ranges: true,
-                }
-            })
+            .map(|(i, (label, points))| Layer::new(label, points, Style::Points, i, true))
             .collect();
         let n = layers.len();
-        layers.extend(m.lines.iter().enumerate().map(|(i, s)| {
-            let (color, marker) = style_of(n + i);
-            Layer {
-                label: &s.label,
-                points: &s.points,
-                style: s.style,
-                color,
-                marker,
-                ranges: false,
-            }
-        }));
+        layers.extend(
+            m.lines
+                .iter()
+                .enumerate()
+                .map(|(i, s)| Layer::of(s, n + i, false)),
+        );
         Panel {
             title: &m.title,
             x_label: &m.x_label,

@@ -226,17 +226,7 @@ impl Db {
                              ORDER BY priority DESC, cost_estimate DESC, id LIMIT 1)
                  RETURNING id, key, spec_json, resolved_json, checkpoint_seconds, cost_estimate, dt_factor",
                 [now()],
-                |r| {
-                    Ok((
-                        r.get(0)?,
-                        r.get(1)?,
-                        r.get(2)?,
-                        r.get(3)?,
-                        r.get(4)?,
-                        r.get(5)?,
-                        r.get(6)?,
-                    ))
-                },
+                |r| r.try_into(),
             )
             .optional()?;
         let Some((job_id, key, spec_json, resolved, checkpoint_seconds, cost, dt_factor)) = row
@@ -333,18 +323,7 @@ impl Db {
                     j.retry_failed, j.diverged_count, j.failures
              FROM attempts a JOIN jobs j ON j.id = a.job_id WHERE a.id = ?1",
             [attempt],
-            |r| {
-                Ok((
-                    r.get(0)?,
-                    r.get(1)?,
-                    r.get(2)?,
-                    r.get(3)?,
-                    r.get(4)?,
-                    r.get(5)?,
-                    r.get(6)?,
-                    r.get(7)?,
-                ))
-            },
+            |r| r.try_into(),
         )?;
         let (outcome, reason) = match finish {
             Finish::Result(r) => (r.outcome.clone(), r.reason.clone()),
