@@ -1,23 +1,37 @@
 //! # solver
 //!
-//! The numerical core of jellybatch: the immersed boundary method of Hoover's
-//! dissertation (ch. 2.2) on a periodic staggered grid in 2D and 3D.
+//! The numerical core of jellybatch: the immersed boundary methods of Hoover's
+//! dissertation (the 2D fibre IB method, ch. 2.2, and the 3D hybrid IB/finite-element
+//! method, ch. 2.3) on a staggered grid in 2D and 3D, periodic or with mirror planes. It
+//! knows nothing of studies, databases or files beyond its own checkpoints.
+//!
+//! How data flows through one step: a scene ([`scenes`]) builds a structure and a
+//! [`integrator::Simulation`]; the simulation asks the structure ([`structure::Immersed`]:
+//! [`fiber`] or the FE body in [`fe`]) for its forces at the half-step positions,
+//! [`coupling`] spreads them onto the grid with the [`delta`] kernel, [`fluid`] advances
+//! Navier–Stokes (its FFTs in [`fft`] and [`mirror_fft`]), and [`coupling`] interpolates the
+//! new velocity back to move the structure; [`guard`] stops a diverged run with a typed
+//! reason, [`observe`] and [`vorticity`] measure, [`checkpoint`] saves and restores the
+//! whole state bit for bit. [`verify`] checks each piece on a problem with a known answer.
 //!
 //! | piece | module |
 //! |---|---|
-//! | grid and field layout | [`grid`] |
-//! | FFTs of periodic fields | [`fft`] |
-//! | Navier–Stokes (Crank–Nicolson + AB2, exact projection) | [`fluid`] |
+//! | grid and field layout (periodic or mirror axes) | [`grid`] |
+//! | FFTs of periodic fields; the mirror transforms | [`fft`], [`mirror_fft`] |
+//! | Navier–Stokes (Crank–Nicolson + AB2, centred or CUI convection, exact projection) | [`fluid`] |
 //! | Peskin's 4-point kernel | [`delta`] |
 //! | spreading and interpolation | [`coupling`] |
 //! | fibres: springs, beams, targets, driving forces | [`fiber`] |
+//! | IBFE: meshes, material laws, the FE body, quadrature, the bell mesh | [`fe`] |
 //! | what the integrator needs from a structure | [`structure`] |
-//! | the midpoint-rule IB integrator and stable-dt estimate | [`integrator`] |
+//! | the midpoint-rule integrator, the implicit fibre coupling, the stable-dt estimate | [`integrator`] (+ [`krylov`], [`mobility`]) |
 //! | typed divergence reasons | [`guard`] |
-//! | observables | [`observe`] |
-//! | checkpoints | [`checkpoint`] |
-//! | the dissertation's scenes (ch. 3 prolate bell, ...) | [`scenes`] |
+//! | observables; vorticity snapshots | [`observe`], [`vorticity`] |
+//! | checkpoints and the one atomic file writer | [`checkpoint`] |
+//! | the dissertation's scenes (ch. 3 prolate bell, ch. 4–6 oblate bell) | [`scenes`] |
 //! | verification cases with known answers | [`verify`] |
+//!
+//! No module imports one that imports it back (`tests/layout.rs` checks the graph).
 
 // Index loops over components read more plainly in the tests than iterator chains.
 #![cfg_attr(test, allow(clippy::needless_range_loop))]
