@@ -650,6 +650,14 @@ fn export_and_report_on_a_finished_study() {
     let out_csv = s.0.join("out.csv");
     s.ok(&["export", "--csv", "-o", out_csv.to_str().unwrap()]);
     let text = std::fs::read_to_string(&out_csv).unwrap();
+    // Its runs are too short to measure everything (0.6 cycles of free vibration give no
+    // natural frequency, one driven cycle no Strouhal number): here the names are checked;
+    // the fixture's 8-cycle free vibrations are checked with their values in
+    // `a_database_from_before_the_layout_change…`.
+    assert_eq!(
+        plotted_metrics_exported(&text, &["driven"], false),
+        ["driven"]
+    );
     let mut rdr = csv::Reader::from_reader(text.as_bytes());
     let header: Vec<String> = rdr.headers().unwrap().iter().map(String::from).collect();
     assert_eq!(&header[..4], ["study", "sub", "key", "state"]);
@@ -770,6 +778,7 @@ set = { tension_scale = 0.1, adaptive_dt = true, dt_fraction = 0.8 }
         String::from_utf8_lossy(&out.stderr)
     );
     let csv = s.ok(&["export", "--csv", "bell"]);
+    assert_eq!(plotted_metrics_exported(&csv, &["swim"], true), ["swim"]);
     let mut rdr = csv::Reader::from_reader(csv.as_bytes());
     let header = rdr.headers().unwrap().clone();
     let col = |name: &str| {
@@ -895,6 +904,41 @@ x = "kb_scale"
     assert!(Path::new(png).exists(), "{plot}");
 }
 
+/// Checks that every metric a report draws for a job's mode (`model::metric::plotted`) is
+/// a column of the export, and with `values` that each succeeded job of the `modes` given
+/// has a value in it (runs long enough to measure them all), so that a renamed solver
+/// field fails here rather than emptying a chart; returns the modes it checked.
+fn plotted_metrics_exported(csv_text: &str, modes_to_check: &[&str], values: bool) -> Vec<String> {
+    use orchestrator::model::metric::{at_last_cycle, plotted};
+    let mut r = csv::Reader::from_reader(csv_text.as_bytes());
+    let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    let mut modes = std::collections::BTreeSet::new();
+    for rec in r.records() {
+        let rec = rec.unwrap();
+        let get = |h: &str| {
+            header
+                .iter()
+                .position(|x| x == h)
+                .map(|i| rec[i].to_string())
+        };
+        if get("state").as_deref() != Some("succeeded") {
+            continue;
+        }
+        let mode = get("mode").unwrap();
+        if !modes_to_check.contains(&mode.as_str()) {
+            continue;
+        }
+        let cycles: f64 = get("cycles").unwrap().parse().unwrap();
+        for m in plotted(&mode) {
+            let name = at_last_cycle(m.name, cycles);
+            let v = get(&name).unwrap_or_else(|| panic!("{mode}: `{name}` is not exported"));
+            assert!(!values || !v.is_empty(), "{mode}: `{name}` has no value");
+        }
+        modes.insert(mode);
+    }
+    modes.into_iter().collect()
+}
+
 fn copy_dir(from: &Path, to: &Path) {
     std::fs::create_dir_all(to).unwrap();
     for e in std::fs::read_dir(from).unwrap() {
@@ -976,7 +1020,12 @@ fn a_database_from_before_the_layout_change_is_found_resumed_and_reported() {
     let log = std::fs::read_to_string(&log_path).unwrap();
     assert!(log.contains(&format!("resumed at step {step} ")), "{log}");
     assert!(jb(&["status"]).contains("2 jobs: 2 succeeded"));
-    let resumed = physics_by_key(&jb(&["export", "--csv"]));
+    let exported = jb(&["export", "--csv"]);
+    assert_eq!(
+        plotted_metrics_exported(&exported, &["free-vibration"], true),
+        ["free-vibration"]
+    );
+    let resumed = physics_by_key(&exported);
     assert_eq!(resumed.len(), 2);
     let charts = root.join("reports");
     let report = jb(&["report", "pre-layout", "--out", charts.to_str().unwrap()]);

@@ -1,6 +1,8 @@
 //! The ground floor: plain data every stage shares, with no knowledge of files, the
 //! database or the solver's runs. A job's spec ([`jobspec`]) is what a study expands into
-//! and the database keeps; [`number`] writes figures for people.
+//! and the database keeps; [`metric`] names what a report draws; [`number`] writes figures
+//! for people.
 
 pub mod jobspec;
+pub mod metric;
 pub mod number;

@@ -6,93 +6,15 @@
 
 use crate::chart::{render, Chart, Figure, Series, Style};
 use crate::db::{Db, JobRow};
+use crate::model::metric::{self, plotted};
 use crate::model::number::fmt;
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// A metric drawn in a report: its name in the database, axis label, and whether it is
-/// the reciprocal of the stored value.
-struct Plotted {
-    name: &'static str,
-    label: &'static str,
-    inverse: bool,
-}
-
-const fn pl(name: &'static str, label: &'static str, inverse: bool) -> Plotted {
-    Plotted {
-        name,
-        label,
-        inverse,
-    }
-}
-
-const FREE_VIBRATION: [Plotted; 2] = [
-    pl("vibration.natural_frequency", "natural frequency", false),
-    pl(
-        "vibration.amplitude_ratio",
-        "amplitude ratio (2nd/1st swing)",
-        false,
-    ),
-];
-const SWIM: [Plotted; 5] = [
-    pl("cycle{last}.mean_speed", "speed U, last cycle", false),
-    pl("cycle{last}.cot", "COT (eq. 5.2.2), last cycle", false),
-    pl("cycle{last}.work", "work W (eq. 5.2.3), last cycle", false),
-    pl(
-        "cycle{last}.strouhal",
-        "inverse Strouhal 1/St, last cycle",
-        true,
-    ),
-    pl(
-        "cycle{last}.contraction",
-        "radial contraction, last cycle",
-        false,
-    ),
-];
-const TURN: [Plotted; 6] = [
-    pl("turn_rate_deg", "turn per cycle (offset, deg)", false),
-    pl(
-        "turn_rate_mean_deg",
-        "turn per cycle (cycle-mean offset, deg)",
-        false,
-    ),
-    pl("tilt_rate_deg", "axis tilt per cycle (deg)", false),
-    pl(
-        "tilt_rate_mean_deg",
-        "axis tilt per cycle (cycle-mean, deg)",
-        false,
-    ),
-    pl(
-        "cycle{last}.offset_end_deg",
-        "offset angle at the end (deg)",
-        false,
-    ),
-    pl("cycle{last}.mean_speed", "speed U, last cycle", false),
-];
-const DRIVEN: [Plotted; 6] = [
-    pl("window.amplitude", "max amplitude D_s", false),
-    pl("window.mean_speed", "mean forward speed U", false),
-    pl("window.strouhal", "inverse Strouhal 1/St", true),
-    pl("window.distance_per_pulse", "distance per pulse D", false),
-    pl("window.power", "power input P_in", false),
-    pl("window.cot", "cost of transport", false),
-];
-
-/// What a report draws per mode. `{last}` stands for a job's last cycle (ch. 5 reads COT,
-/// W and St over the 8th).
-fn plotted(mode: &str) -> &'static [Plotted] {
-    match mode {
-        "free-vibration" => &FREE_VIBRATION,
-        "swim" => &SWIM,
-        "turn" => &TURN,
-        _ => &DRIVEN,
-    }
-}
-
 /// `name` with `{last}` replaced by the job's last cycle.
 fn metric_name(j: &JobRow, name: &str) -> String {
-    name.replace("{last}", &format!("{}", j.spec.cycles.round() as u64))
+    metric::at_last_cycle(name, j.spec.cycles)
 }
 
 /// A physics metric of the job's accepted attempt. The cycle-mean turning rates of jobs
@@ -273,7 +195,7 @@ fn sub_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> {
             log_x,
             // COT spans decades where a bell barely moves: a log axis keeps the rest readable.
             log_y: (log_x && m.name == "vibration.natural_frequency")
-                || (m.name.ends_with("cot") && {
+                || (m.spans_decades && {
                     let ys: Vec<f64> = series
                         .iter()
                         .flat_map(|s| s.points.iter().map(|p| p.1))
