@@ -125,9 +125,10 @@ pub struct FieldPlot {
 }
 
 /// Why a figure could not be written.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum ChartError {
     /// Creating the output directory or writing a file failed.
+    #[error("{}: {source}", path.display())]
     Io {
         /// The file or directory involved.
         path: PathBuf,
@@ -135,34 +136,17 @@ pub enum ChartError {
         source: std::io::Error,
     },
     /// The embedded font could not be registered with plotters.
+    #[error("could not register the embedded DejaVuSans font")]
     Font,
     /// plotters reported an error (stringified: its error types are generic over backends).
+    #[error("drawing failed: {0}")]
     Draw(String),
     /// The input cannot be drawn at all (e.g. field values not matching `nx*ny`).
+    #[error("invalid chart input: {0}")]
     InvalidInput(String),
     /// plotters panicked; caught so that one bad figure cannot take down a batch run.
+    #[error("plotting panicked: {0}")]
     Panic(String),
-}
-
-impl fmt::Display for ChartError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            ChartError::Io { path, source } => write!(f, "{}: {}", path.display(), source),
-            ChartError::Font => write!(f, "could not register the embedded DejaVuSans font"),
-            ChartError::Draw(msg) => write!(f, "drawing failed: {msg}"),
-            ChartError::InvalidInput(msg) => write!(f, "invalid chart input: {msg}"),
-            ChartError::Panic(msg) => write!(f, "plotting panicked: {msg}"),
-        }
-    }
-}
-
-impl std::error::Error for ChartError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            ChartError::Io { source, .. } => Some(source),
-            _ => None,
-        }
-    }
 }
 
 pub(super) fn draw_err(e: impl fmt::Display) -> ChartError {

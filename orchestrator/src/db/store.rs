@@ -9,42 +9,20 @@ use std::time::Duration;
 pub const SCHEMA_VERSION: i64 = 2;
 
 /// Errors of the database layer.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum DbError {
     /// SQLite said no.
-    Sql(rusqlite::Error),
+    #[error("database: {0}")]
+    Sql(#[from] rusqlite::Error),
     /// The file does not exist (read-only open).
+    #[error("no job database at {} (submit a study first: jellybatch submit FILE)", .0.display())]
     Missing(PathBuf),
     /// Written by a newer jellybatch.
+    #[error("the database has schema version {0}, newer than this jellybatch ({SCHEMA_VERSION})")]
     TooNew(i64),
     /// Anything else.
+    #[error("{0}")]
     Other(String),
-}
-
-impl std::fmt::Display for DbError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            DbError::Sql(e) => write!(f, "database: {e}"),
-            DbError::Missing(p) => write!(
-                f,
-                "no job database at {} (submit a study first: jellybatch submit FILE)",
-                p.display()
-            ),
-            DbError::TooNew(v) => write!(
-                f,
-                "the database has schema version {v}, newer than this jellybatch ({SCHEMA_VERSION})"
-            ),
-            DbError::Other(s) => write!(f, "{s}"),
-        }
-    }
-}
-
-impl std::error::Error for DbError {}
-
-impl From<rusqlite::Error> for DbError {
-    fn from(e: rusqlite::Error) -> Self {
-        DbError::Sql(e)
-    }
 }
 
 pub(super) type Result<T> = std::result::Result<T, DbError>;
