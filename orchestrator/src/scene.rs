@@ -44,41 +44,27 @@ pub enum Scene {
     Ch6,
 }
 
+/// The scenes' names, for messages.
+fn scene_names() -> String {
+    SCENES.iter().map(|s| s.0).collect::<Vec<_>>().join(", ")
+}
+
 /// Why a scene could not be used.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum SceneError {
     /// No scene of that name.
+    #[error("unknown scene `{0}`; the scenes are: {names}", names = scene_names())]
     UnknownScene(String),
     /// The scene has no such mode.
+    #[error("unknown mode `{mode}`; the modes are: {}", known.join(", "))]
     UnknownMode { mode: String, known: Vec<String> },
     /// A parameter override was rejected.
+    #[error("{0}")]
     Param(OverrideError),
     /// Anything else about the job.
+    #[error("{0}")]
     Invalid(String),
 }
-
-impl std::fmt::Display for SceneError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            SceneError::UnknownScene(s) => write!(
-                f,
-                "unknown scene `{s}`; the scenes are: {}",
-                SCENES.iter().map(|s| s.0).collect::<Vec<_>>().join(", ")
-            ),
-            SceneError::UnknownMode { mode, known } => {
-                write!(
-                    f,
-                    "unknown mode `{mode}`; the modes are: {}",
-                    known.join(", ")
-                )
-            }
-            SceneError::Param(e) => write!(f, "{e}"),
-            SceneError::Invalid(s) => write!(f, "{s}"),
-        }
-    }
-}
-
-impl std::error::Error for SceneError {}
 
 /// How a piece of a run ended.
 pub enum Progress {

@@ -37,8 +37,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use toml::Spanned;
 
-/// A study-file error with its position.
-#[derive(Clone, Debug, PartialEq)]
+/// A study-file error with its position: `file:line:col: key: reason` (`(file)` for no key).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{}:{line}:{col}: {}: {reason}", file.display(), if key.is_empty() { "(file)" } else { key })]
 pub struct StudyError {
     /// The file.
     pub file: PathBuf,
@@ -51,26 +52,6 @@ pub struct StudyError {
     /// Why.
     pub reason: String,
 }
-
-impl std::fmt::Display for StudyError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "{}:{}:{}: {}: {}",
-            self.file.display(),
-            self.line,
-            self.col,
-            if self.key.is_empty() {
-                "(file)"
-            } else {
-                &self.key
-            },
-            self.reason
-        )
-    }
-}
-
-impl std::error::Error for StudyError {}
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
