@@ -2,7 +2,11 @@
 //! judged by `analysis::ladder`) and `[[stability]]` (a stability map, drawn by
 //! `analysis::stability`), with the metric expressions a ladder names.
 
+use super::error::{Ctx, StudyError};
+use crate::scene::Scene;
 use serde::Deserialize;
+use std::collections::BTreeMap;
+use toml::Spanned;
 
 /// The `[[name]]` tables of a study file's text (e.g. its ladders), the rest ignored:
 /// what `report` and `recommend` read back from the text stored with a study.
@@ -150,6 +154,81 @@ fn default_y() -> String {
 /// The stability maps of a study file's text.
 pub fn maps_of(text: &str) -> Result<Vec<StabilitySpec>, String> {
     tables_of(text, "stability")
+}
+
+/// Checks the `[[ladder]]` and `[[stability]]` tables against the study's sub-studies
+/// (`sub_modes`: name → mode, `sub_names` in file order) and the scene's parameters
+/// (`keys`) and metrics.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn check(
+    cx: &Ctx,
+    scene: Scene,
+    keys: &[String],
+    ladders: &[Spanned<LadderSpec>],
+    maps: &[Spanned<StabilitySpec>],
+    sub_modes: &BTreeMap<String, String>,
+    sub_names: &[String],
+) -> Result<(), StudyError> {
+    for l in ladders {
+        let (spec, span) = (l.get_ref(), l.span());
+        let Some(mode) = sub_modes.get(&spec.sub) else {
+            return Err(cx.err(
+                span,
+                "ladder.sub",
+                format!(
+                    "names sub-study `{}`, which does not exist; the sub-studies are: {}",
+                    spec.sub,
+                    sub_names.join(", ")
+                ),
+            ));
+        };
+        if !keys.contains(&spec.by) {
+            return Err(cx.err(
+                span,
+                "ladder.by",
+                format!("unknown parameter `{}`", spec.by),
+            ));
+        }
+        if spec.finest != "max" && spec.finest != "min" {
+            return Err(cx.err(span, "ladder.finest", "must be \"max\" or \"min\""));
+        }
+        if !(spec.tolerance > 0.0 && spec.tolerance < 1.0) {
+            return Err(cx.err(span, "ladder.tolerance", "must be between 0 and 1"));
+        }
+        if spec.metrics.is_empty() {
+            return Err(cx.err(span, "ladder.metrics", "name at least one metric"));
+        }
+        for m in &spec.metrics {
+            let e = MetricExpr::parse(m).map_err(|r| cx.err(span.clone(), "ladder.metrics", r))?;
+            if !scene.has_metric(mode, &e.sample_name()) {
+                return Err(cx.err(
+                    span.clone(),
+                    "ladder.metrics",
+                    format!("sub-study `{}` ({mode}) does not report `{m}`", spec.sub),
+                ));
+            }
+        }
+    }
+    for m in maps {
+        let (spec, span) = (m.get_ref(), m.span());
+        if !sub_modes.contains_key(&spec.sub) {
+            return Err(cx.err(
+                span,
+                "stability.sub",
+                format!(
+                    "names sub-study `{}`, which does not exist; the sub-studies are: {}",
+                    spec.sub,
+                    sub_names.join(", ")
+                ),
+            ));
+        }
+        for (k, v) in [("stability.x", &spec.x), ("stability.y", &spec.y)] {
+            if !keys.contains(v) {
+                return Err(cx.err(span.clone(), k, format!("unknown parameter `{v}`")));
+            }
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

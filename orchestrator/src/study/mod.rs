@@ -28,94 +28,19 @@
 //! Every error names the file, line, column and key (`file:line:col: key: reason`).
 
 pub mod analyses;
+mod error;
+mod file;
+
+pub use error::StudyError;
+use error::{key_at, Ctx};
+use file::StudyToml;
 
 use crate::model::jobspec::{DepSpec, JobSpec};
 use crate::scene::Scene;
-use serde::Deserialize;
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use toml::Spanned;
-
-/// A study-file error with its position: `file:line:col: key: reason` (`(file)` for no key).
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-#[error("{}:{line}:{col}: {}: {reason}", file.display(), if key.is_empty() { "(file)" } else { key })]
-pub struct StudyError {
-    /// The file.
-    pub file: PathBuf,
-    /// 1-based line (0 when unknown).
-    pub line: usize,
-    /// 1-based column.
-    pub col: usize,
-    /// The key at fault.
-    pub key: String,
-    /// Why.
-    pub reason: String,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct StudyToml {
-    study: Spanned<HeaderToml>,
-    #[serde(default)]
-    base: BTreeMap<Spanned<String>, Spanned<toml::Value>>,
-    #[serde(default)]
-    sub: Vec<Spanned<SubToml>>,
-    #[serde(default)]
-    profile: BTreeMap<Spanned<String>, Spanned<ProfileToml>>,
-    #[serde(default)]
-    ladder: Vec<Spanned<crate::study::analyses::LadderSpec>>,
-    #[serde(default)]
-    stability: Vec<Spanned<crate::study::analyses::StabilitySpec>>,
-}
-
-/// A named variant of a study: the same sweeps with other base numerics and at most
-/// `max_cycles` cycles per job (e.g. `[profile.quick]` for smoke tests).
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ProfileToml {
-    #[serde(default)]
-    description: Option<String>,
-    #[serde(default)]
-    base: BTreeMap<Spanned<String>, Spanned<toml::Value>>,
-    #[serde(default)]
-    max_cycles: Option<Spanned<f64>>,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct HeaderToml {
-    name: Spanned<String>,
-    scene: Spanned<String>,
-    #[serde(default)]
-    description: String,
-    /// Retries of a diverged job, each at half the previous time step.
-    #[serde(default)]
-    retry_diverged: Option<Spanned<i64>>,
-    /// Retries of a failed job (a crash, not a divergence).
-    #[serde(default)]
-    retry_failed: Option<Spanned<i64>>,
-    /// Wall seconds between checkpoints.
-    #[serde(default)]
-    checkpoint_seconds: Option<Spanned<f64>>,
-    /// Jobs of higher priority start first.
-    #[serde(default)]
-    priority: Option<i64>,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct SubToml {
-    name: Spanned<String>,
-    mode: Spanned<String>,
-    cycles: Spanned<f64>,
-    #[serde(default)]
-    combine: Option<Spanned<String>>,
-    #[serde(default)]
-    set: BTreeMap<Spanned<String>, Spanned<toml::Value>>,
-    #[serde(default)]
-    sweep: BTreeMap<Spanned<String>, Spanned<toml::Value>>,
-}
 
 /// Options of a study that are not job parameters.
 #[derive(Clone, Debug, PartialEq)]
@@ -183,62 +108,6 @@ struct DepRef {
     where_: Vec<(String, Value)>,
     match_: Vec<String>,
     span: std::ops::Range<usize>,
-}
-
-struct Ctx<'a> {
-    path: &'a Path,
-    text: &'a str,
-}
-
-impl Ctx<'_> {
-    fn err(
-        &self,
-        span: std::ops::Range<usize>,
-        key: &str,
-        reason: impl Into<String>,
-    ) -> StudyError {
-        let (line, col) = line_col(self.text, span.start);
-        StudyError {
-            file: self.path.to_path_buf(),
-            line,
-            col,
-            key: key.to_string(),
-            reason: reason.into(),
-        }
-    }
-}
-
-fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let offset = offset.min(text.len());
-    let before = &text[..offset];
-    let line = before.matches('\n').count() + 1;
-    let col = before.len() - before.rfind('\n').map(|i| i + 1).unwrap_or(0) + 1;
-    (line, col)
-}
-
-/// The key a TOML error points at: the word under the span, or the key of its line.
-fn key_at(text: &str, offset: usize) -> String {
-    let offset = offset.min(text.len());
-    let start = text[..offset].rfind('\n').map(|i| i + 1).unwrap_or(0);
-    let end = text[offset..]
-        .find('\n')
-        .map(|i| offset + i)
-        .unwrap_or(text.len());
-    let line = text[start..end].trim();
-    if let Some(section) = line.strip_prefix('[') {
-        return section
-            .trim_matches(|c| c == '[' || c == ']')
-            .trim()
-            .to_string();
-    }
-    let word: String = text[offset..]
-        .chars()
-        .take_while(|c| c.is_alphanumeric() || *c == '_' || *c == '-' || *c == '.')
-        .collect();
-    match line.split_once('=') {
-        Some((k, _)) if !k.trim().is_empty() => k.trim().to_string(),
-        _ => word,
-    }
 }
 
 /// Reads and expands a study file.
@@ -590,66 +459,15 @@ pub fn parse_profile(path: &Path, text: &str, profile: Option<&str>) -> Result<S
             }
         }
     }
-    for l in &raw.ladder {
-        let (spec, span) = (l.get_ref(), l.span());
-        let Some(mode) = sub_modes.get(&spec.sub) else {
-            return Err(cx.err(
-                span,
-                "ladder.sub",
-                format!(
-                    "names sub-study `{}`, which does not exist; the sub-studies are: {}",
-                    spec.sub,
-                    sub_names.join(", ")
-                ),
-            ));
-        };
-        if !keys.contains(&spec.by) {
-            return Err(cx.err(
-                span,
-                "ladder.by",
-                format!("unknown parameter `{}`", spec.by),
-            ));
-        }
-        if spec.finest != "max" && spec.finest != "min" {
-            return Err(cx.err(span, "ladder.finest", "must be \"max\" or \"min\""));
-        }
-        if !(spec.tolerance > 0.0 && spec.tolerance < 1.0) {
-            return Err(cx.err(span, "ladder.tolerance", "must be between 0 and 1"));
-        }
-        if spec.metrics.is_empty() {
-            return Err(cx.err(span, "ladder.metrics", "name at least one metric"));
-        }
-        for m in &spec.metrics {
-            let e = crate::study::analyses::MetricExpr::parse(m)
-                .map_err(|r| cx.err(span.clone(), "ladder.metrics", r))?;
-            if !scene.has_metric(mode, &e.sample_name()) {
-                return Err(cx.err(
-                    span.clone(),
-                    "ladder.metrics",
-                    format!("sub-study `{}` ({mode}) does not report `{m}`", spec.sub),
-                ));
-            }
-        }
-    }
-    for m in &raw.stability {
-        let (spec, span) = (m.get_ref(), m.span());
-        if !sub_modes.contains_key(&spec.sub) {
-            return Err(cx.err(
-                span,
-                "stability.sub",
-                format!(
-                    "names sub-study `{}`, which does not exist; the sub-studies are: {}",
-                    spec.sub,
-                    sub_names.join(", ")
-                ),
-            ));
-        }
-        for (k, v) in [("stability.x", &spec.x), ("stability.y", &spec.y)] {
-            if !keys.contains(v) {
-                return Err(cx.err(span.clone(), k, format!("unknown parameter `{v}`")));
-            }
-        }
-    }
+    analyses::check(
+        &cx,
+        scene,
+        &keys,
+        &raw.ladder,
+        &raw.stability,
+        &sub_modes,
+        &sub_names,
+    )?;
     let jobs = order_and_key(&cx, jobs)?;
     Ok(Study {
         path: path.to_path_buf(),
