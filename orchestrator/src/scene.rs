@@ -461,7 +461,6 @@ impl SceneRun {
     }
 }
 
-/// Outcome, reason and time of divergence of a run that stopped at `diverged`, if any.
 impl JobResult {
     /// A result from its outcome (`outcome_of`), metrics, cost, report and series columns.
     fn new(
@@ -483,6 +482,7 @@ impl JobResult {
     }
 }
 
+/// Outcome, reason and time of divergence of a run that stopped at `diverged`, if any.
 fn outcome_of(diverged: Option<&Diverged>) -> (String, Option<String>, Option<f64>) {
     match diverged {
         None => ("succeeded".to_string(), None, None),
