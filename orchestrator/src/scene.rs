@@ -4,10 +4,11 @@
 //! The solver knows nothing of studies; this module is the one place that maps a job's
 //! JSON specification onto a solver run and its report onto named scalar metrics.
 
-use serde_json::{Map, Value};
-use solver::scenes::oblate_bell::{OblateBell, OblateJob, Symmetry, SAMPLE_COLUMNS};
+use serde_json::Value;
+use solver::scenes::job::SceneJob;
+use solver::scenes::oblate_bell::{OblateBell, OblateJob, Symmetry};
 use solver::scenes::overrides::{self, OverrideError};
-use solver::scenes::prolate_bell::{BellRun, Mode, ProlateBell, RunOutcome, SERIES_COLUMNS};
+use solver::scenes::prolate_bell::{BellRun, Mode, ProlateBell};
 use solver::Diverged;
 use std::path::Path;
 
@@ -94,14 +95,9 @@ pub struct JobResult {
     pub series_columns: Vec<String>,
 }
 
-/// A job of a scene that advances in pieces.
+/// A job of a scene that advances in pieces: the solver's [`SceneJob`] of whichever bell.
 pub struct SceneRun {
-    inner: Inner,
-}
-
-enum Inner {
-    Ch3(Box<BellRun>),
-    Oblate(Box<OblateJob>),
+    job: Box<dyn SceneJob>,
 }
 
 /// Seconds per step of the bell's Lagrangian work at L/32, whole box (see
@@ -330,7 +326,7 @@ impl Scene {
     pub fn start(self, params: &Value, mode: &str, cycles: f64) -> Result<SceneRun, SceneError> {
         match self {
             Scene::Ch3 => Ok(SceneRun {
-                inner: Inner::Ch3(Box::new(ch3_setup(params, mode, cycles)?)),
+                job: Box::new(ch3_setup(params, mode, cycles)?),
             }),
             _ => {
                 self.check_mode(mode)?;
@@ -342,9 +338,7 @@ impl Scene {
                     )));
                 }
                 let job = OblateJob::new(&p, cycles as u64).map_err(SceneError::Invalid)?;
-                Ok(SceneRun {
-                    inner: Inner::Oblate(Box::new(job)),
-                })
+                Ok(SceneRun { job: Box::new(job) })
             }
         }
     }
@@ -376,11 +370,7 @@ fn ch3_setup(params: &Value, mode: &str, cycles: f64) -> Result<BellRun, SceneEr
 impl SceneRun {
     /// Advances by about `steps` steps.
     pub fn advance(&mut self, steps: u64) -> Progress {
-        let done = match &mut self.inner {
-            Inner::Ch3(r) => r.advance(steps),
-            Inner::Oblate(j) => j.advance(steps),
-        };
-        if done {
+        if self.job.advance(steps) {
             Progress::Done
         } else {
             let (n, total) = self.steps();
@@ -388,76 +378,51 @@ impl SceneRun {
         }
     }
 
-    /// Steps between looks at the stop flag: a tenth of a cycle in 2D (well under a
-    /// second), a hundredth in 3D, where a step costs 0.2–0.7 s and a tenth of a cycle
-    /// (about 100 steps) kept a Ctrl-C waiting for up to a minute under load.
+    /// Steps between looks at the stop flag (the scene says how many per cycle).
     pub fn chunk(&self) -> u64 {
-        match &self.inner {
-            Inner::Ch3(r) => (r.derived().steps_per_cycle / 10).max(1),
-            Inner::Oblate(j) => (j.run.steps_per_cycle() / 100).max(1),
-        }
+        (self.job.steps_per_cycle() / self.job.checks_per_cycle()).max(1)
     }
 
-    /// Steps between field snapshots: a quarter cycle in 2D (245 kB each at L/64), an
-    /// eighth in 3D (the xz-slice is small; seed Fig. 4.2 draws eight per cycle).
+    /// Steps between field snapshots.
     pub fn snapshot_interval(&self) -> u64 {
-        match &self.inner {
-            Inner::Ch3(r) => (r.derived().steps_per_cycle / 4).max(1),
-            Inner::Oblate(j) => (j.run.steps_per_cycle() / 8).max(1),
-        }
+        (self.job.steps_per_cycle() / self.job.snapshots_per_cycle()).max(1)
     }
 
     /// The field snapshot now (vorticity with the structure's outline).
     pub fn field_slice(&self) -> solver::vorticity::FieldSlice {
-        match &self.inner {
-            Inner::Ch3(r) => r.field_slice(),
-            Inner::Oblate(j) => j.run.field_slice(),
-        }
+        self.job.field_slice()
     }
 
     /// Steps taken and in all.
     pub fn steps(&self) -> (u64, u64) {
-        match &self.inner {
-            Inner::Ch3(r) => (r.sim.steps(), r.derived().steps),
-            Inner::Oblate(j) => (j.run.sim.steps(), j.total_steps()),
-        }
+        self.job.steps()
     }
 
     /// Writes a checkpoint (atomically: temporary file and rename).
     pub fn save(&self, path: &Path) -> Result<(), String> {
-        match &self.inner {
-            Inner::Ch3(r) => r.save_checkpoint(path),
-            Inner::Oblate(j) => j.save_checkpoint(path),
-        }
-        .map_err(|e| e.to_string())
+        self.job.save_checkpoint(path)
     }
 
     /// Continues from a checkpoint of the same configuration.
     pub fn resume(&mut self, path: &Path) -> Result<(), String> {
-        match &mut self.inner {
-            Inner::Ch3(r) => r.resume(path),
-            Inner::Oblate(j) => j.resume(path),
-        }
-        .map_err(|e| e.to_string())
+        self.job.resume(path)
     }
 
     /// The time series so far, as CSV text.
     pub fn series_csv(&self) -> String {
-        match &self.inner {
-            Inner::Ch3(r) => series_text(&SERIES_COLUMNS, &r.probe.series),
-            Inner::Oblate(j) => {
-                let rows: Vec<[f64; 7]> = j.series().iter().map(|s| s.row()).collect();
-                series_text(&SAMPLE_COLUMNS, &rows)
-            }
-        }
+        series_text(self.job.series_columns(), &self.job.series_rows())
     }
 
     /// The result of the finished run.
     pub fn result(&self) -> JobResult {
-        match &self.inner {
-            Inner::Ch3(r) => ch3_result(r),
-            Inner::Oblate(j) => oblate_result(j),
-        }
+        let r = self.job.job_report();
+        JobResult::new(
+            outcome_of(r.diverged.as_ref()),
+            r.metrics,
+            r.cost,
+            r.report,
+            r.columns,
+        )
     }
 }
 
@@ -505,106 +470,6 @@ pub fn series_text<R: AsRef<[f64]>>(columns: &[&str], rows: &[R]) -> String {
     });
     written.expect("CSV into memory");
     String::from_utf8(w.into_inner().expect("CSV into memory")).expect("CSV of numbers is UTF-8")
-}
-
-fn oblate_result(j: &OblateJob) -> JobResult {
-    let mut report = j.report();
-    report.series.clear();
-    let value = serde_json::to_value(&report).expect("report serialises");
-    let mut metrics = Vec::new();
-    flatten_cycles(&value, &mut metrics);
-    metrics.push(("max_volume_drift".into(), report.max_volume_drift));
-    for (k, v) in [
-        ("turn_rate_deg", report.turn_rate_deg),
-        ("tilt_rate_deg", report.tilt_rate_deg),
-        ("turn_rate_mean_deg", report.turn_rate_mean_deg),
-        ("tilt_rate_mean_deg", report.tilt_rate_mean_deg),
-    ] {
-        if let Some(v) = v {
-            metrics.push((k.into(), v));
-        }
-    }
-    metrics.push(("dt".into(), report.dt));
-    if let Some([lo, hi]) = report.dt_range {
-        metrics.push(("dt_min".into(), lo));
-        metrics.push(("dt_max".into(), hi));
-    }
-    let steps = j.run.sim.steps() as f64;
-    let cost = vec![
-        ("steps".to_string(), steps),
-        ("wall_seconds".to_string(), report.wall_seconds),
-        (
-            "ms_per_step".to_string(),
-            1e3 * report.wall_seconds / steps.max(1.0),
-        ),
-    ];
-    JobResult::new(
-        outcome_of(report.diverged.as_ref()),
-        metrics,
-        cost,
-        value,
-        &SAMPLE_COLUMNS,
-    )
-}
-
-fn ch3_result(run: &BellRun) -> JobResult {
-    let report = run.report();
-    let value = serde_json::to_value(&report).expect("report serialises");
-    let mut metrics = Vec::new();
-    if let Some(v) = value.get("vibration") {
-        flatten("vibration", v, &mut metrics);
-    }
-    flatten_cycles(&value, &mut metrics);
-    if let Some(v) = value.get("window") {
-        flatten("window", v, &mut metrics);
-    }
-    if let Some(v) = value.get("conservation") {
-        flatten("conservation", v, &mut metrics);
-    }
-    metrics.push(("time".into(), report.time));
-    metrics.push(("dt".into(), report.derived.dt));
-    let cost = vec![
-        ("steps".to_string(), report.steps_taken as f64),
-        ("wall_seconds".to_string(), report.wall_seconds),
-        ("ms_per_step".to_string(), report.ms_per_step),
-    ];
-    let diverged = match &report.outcome {
-        RunOutcome::Completed => None,
-        RunOutcome::Diverged(d) => Some(d),
-    };
-    JobResult::new(outcome_of(diverged), metrics, cost, value, &SERIES_COLUMNS)
-}
-
-/// Appends each entry of the report's `cycles` as `cycleN.key`, without the cycle number
-/// itself.
-fn flatten_cycles(report: &Value, out: &mut Vec<(String, f64)>) {
-    if let Some(Value::Array(cycles)) = report.get("cycles") {
-        for c in cycles {
-            let n = c.get("cycle").and_then(Value::as_u64).unwrap_or(0);
-            flatten(&format!("cycle{n}"), c, out);
-        }
-    }
-    out.retain(|(k, _)| !k.ends_with(".cycle"));
-}
-
-/// Appends the finite numeric leaves of `v` as `prefix.key` (arrays and strings skipped:
-/// metrics are scalars).
-fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, f64)>) {
-    match v {
-        Value::Number(n) => {
-            if let Some(x) = n.as_f64().filter(|x| x.is_finite()) {
-                out.push((prefix.to_string(), x));
-            }
-        }
-        Value::Object(m) => flatten_map(prefix, m, out),
-        _ => {}
-    }
-}
-
-fn flatten_map(prefix: &str, m: &Map<String, Value>, out: &mut Vec<(String, f64)>) {
-    for (k, v) in m {
-        flatten(&format!("{prefix}.{k}"), v, out);
-    }
 }
 
 #[cfg(test)]

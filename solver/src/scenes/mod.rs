@@ -6,6 +6,7 @@
 //! | 2D prolate bell, springs + beams, sinusoidal drive | 3 | [`prolate_bell`] |
 //! | 3D oblate bell, IBFE, neo-Hookean + active tension | 4–6 | [`oblate_bell`] |
 
+pub mod job;
 pub mod oblate_bell;
 pub mod overrides;
 pub mod prolate_bell;
