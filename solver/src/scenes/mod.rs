@@ -5,6 +5,8 @@
 //! |---|---|---|
 //! | 2D prolate bell, springs + beams, sinusoidal drive | 3 | [`prolate_bell`] |
 //! | 3D oblate bell, IBFE, neo-Hookean + active tension | 4–6 | [`oblate_bell`] |
+//!
+//! Both bells are driven through one interface, [`job::SceneJob`], by the batch runner.
 
 pub mod job;
 pub mod oblate_bell;
