@@ -78,6 +78,16 @@ impl FontMetrics {
         })
     }
 
+    /// The total advance of `text` in pixels at font size `size` (what [`Self::layout`]
+    /// returns beside the placements, without building each glyph's outline).
+    pub(super) fn advance(&self, text: &str, size: f64) -> f64 {
+        use ab_glyph::Font;
+        let scale = size / self.height;
+        text.chars()
+            .map(|c| f64::from(self.font.h_advance_unscaled(self.font.glyph_id(c))) * scale)
+            .sum()
+    }
+
     /// Glyph placements and the total advance in pixels at font size `size`.
     pub(super) fn layout(&self, text: &str, size: f64) -> Option<(Vec<GlyphPos>, f64)> {
         use ab_glyph::Font;
@@ -151,8 +161,8 @@ impl Txt {
 /// Width of `text` in pixels; layout only needs to be approximately right if the font
 /// tables are unreadable.
 pub(super) fn text_width(text: &str, size: f64) -> u32 {
-    match FontMetrics::get().and_then(|m| m.layout(text, size)) {
-        Some((_, w)) => w.round() as u32,
+    match FontMetrics::get() {
+        Some(m) => m.advance(text, size).round() as u32,
         None => (text.chars().count() as f64 * size * 0.55) as u32,
     }
 }

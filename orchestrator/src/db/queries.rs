@@ -202,6 +202,10 @@ impl Db {
                 r.get::<_, Option<String>>(14)?,
             ))
         })?;
+        // One statement for every job's metrics, not one prepared per job.
+        let mut metrics_of = self
+            .conn
+            .prepare("SELECT name, value, kind FROM metrics WHERE attempt_id = ?1")?;
         let mut out = Vec::new();
         for row in rows {
             let (
@@ -231,16 +235,10 @@ impl Db {
                 Value::Object(m) => m,
                 _ => Default::default(),
             };
-            let metrics = match accepted {
-                Some(a) => {
-                    let mut ms = self
-                        .conn
-                        .prepare("SELECT name, value, kind FROM metrics WHERE attempt_id = ?1")?;
-                    let v: Vec<(String, f64, String)> = ms
-                        .query_map([a], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))?
-                        .collect::<std::result::Result<_, _>>()?;
-                    v
-                }
+            let metrics: Vec<(String, f64, String)> = match accepted {
+                Some(a) => metrics_of
+                    .query_map([a], |r| r.try_into())?
+                    .collect::<std::result::Result<_, _>>()?,
                 None => Vec::new(),
             };
             out.push(JobRow {
