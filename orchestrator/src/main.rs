@@ -191,9 +191,10 @@ enum Command {
     Simulate {
         /// The scene: ch3, ch4, ch5, ch6.
         scene: String,
-        /// The experiment: free-vibration or driven (ch3).
-        #[arg(long, default_value = "free-vibration")]
-        mode: String,
+        /// The experiment: free-vibration or driven (ch3; the default is free-vibration),
+        /// swim (ch4, ch5), turn (ch6).
+        #[arg(long)]
+        mode: Option<String>,
         /// Override a scene parameter, `key=value` (repeatable; see --list-params).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,

@@ -67,14 +67,6 @@ pub enum SceneError {
     Invalid(String),
 }
 
-/// How a piece of a run ended.
-pub enum Progress {
-    /// More steps to go; the fraction done.
-    Running(f64),
-    /// Finished (completed or diverged).
-    Done,
-}
-
 /// The end of a job, as the orchestrator records it.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
 pub struct JobResult {
@@ -368,24 +360,14 @@ fn ch3_setup(params: &Value, mode: &str, cycles: f64) -> Result<BellRun, SceneEr
 }
 
 impl SceneRun {
-    /// Advances by about `steps` steps.
-    pub fn advance(&mut self, steps: u64) -> Progress {
-        if self.job.advance(steps) {
-            Progress::Done
-        } else {
-            let (n, total) = self.steps();
-            Progress::Running(n as f64 / total.max(1) as f64)
-        }
+    /// The job, for the run loop ([`solver::scenes::driver::drive`]).
+    pub fn job(&self) -> &dyn SceneJob {
+        self.job.as_ref()
     }
 
-    /// Steps between looks at the stop flag (the scene says how many per cycle).
-    pub fn chunk(&self) -> u64 {
-        (self.job.steps_per_cycle() / self.job.checks_per_cycle()).max(1)
-    }
-
-    /// Steps between field snapshots.
-    pub fn snapshot_interval(&self) -> u64 {
-        (self.job.steps_per_cycle() / self.job.snapshots_per_cycle()).max(1)
+    /// The job, to advance.
+    pub fn job_mut(&mut self) -> &mut dyn SceneJob {
+        self.job.as_mut()
     }
 
     /// The field snapshot now (vorticity with the structure's outline).

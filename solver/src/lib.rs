@@ -12,7 +12,8 @@
 //! Navier–Stokes (its FFTs in [`fft`] and [`mirror_fft`]), and [`coupling`] interpolates the
 //! new velocity back to move the structure; [`guard`] stops a diverged run with a typed
 //! reason, [`observe`] and [`vorticity`] measure, [`checkpoint`] saves and restores the
-//! whole state bit for bit. [`verify`] checks each piece on a problem with a known answer.
+//! whole state bit for bit. A runner drives a scene's job through one loop
+//! ([`scenes::driver`]) in pieces it can stop and checkpoint between. [`verify`] checks each piece on a problem with a known answer.
 //!
 //! | piece | module |
 //! |---|---|
@@ -28,7 +29,7 @@
 //! | typed divergence reasons | [`guard`] |
 //! | observables; vorticity snapshots | [`observe`], [`vorticity`] |
 //! | checkpoints and the one atomic file writer | [`checkpoint`] |
-//! | the dissertation's scenes (ch. 3 prolate bell, ch. 4–6 oblate bell) | [`scenes`] |
+//! | the dissertation's scenes (ch. 3 prolate bell, ch. 4–6 oblate bell), the one interface and run loop a runner drives them by, their cycle figures | [`scenes`] |
 //! | verification cases with known answers | [`verify`] |
 //!
 //! No module imports one that imports it back (`tests/layout.rs` checks the graph).

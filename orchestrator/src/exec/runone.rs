@@ -6,9 +6,11 @@
 //! SIGINT/SIGTERM/SIGUSR1 after a checkpoint (resumable), 2 bad run directory, 1 other error.
 
 use crate::exec::rundir::{RunDir, RunSpec};
-use crate::scene::{Progress, Scene};
+use crate::scene::Scene;
 use signal_hook::consts::{SIGINT, SIGTERM, SIGUSR1};
 use solver::checkpoint::write_atomically;
+use solver::scenes::driver::{drive, Cadence, Ended, Observer};
+use solver::scenes::job::SceneJob;
 use std::io::Write;
 use std::path::Path;
 use std::process::ExitCode;
@@ -153,73 +155,28 @@ fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, Strin
             }
         }
     }
-    // The checkpoint first, then the CPU it took: a crash between the two undercounts by
-    // one checkpoint interval at most, never counts work that was lost.
-    let save = |run: &crate::scene::SceneRun| -> Result<(), String> {
-        run.save(&rd.checkpoint())?;
-        match carried {
-            Some(c) => {
-                write_atomically(&rd.cpu_carry(), format!("{}", c + own_usage().0).as_bytes())
-                    .map_err(|e| e.to_string())
-            }
-            None => Ok(()),
-        }
+    let start = run.steps().0 as f64 / run.steps().1.max(1) as f64;
+    let mut observer = Attempt {
+        rd,
+        log,
+        carried,
+        start,
+        last_progress: Instant::now() - Duration::from_secs(10),
     };
-    // The fraction this attempt starts from, so the supervisor can tell the work an
-    // attempt did from the work its checkpoint carried (its ETA correction needs it).
-    let fraction = |run: &crate::scene::SceneRun| {
-        let (done, total) = run.steps();
-        (done, total, done as f64 / total.max(1) as f64)
+    observer.report(run.job())?;
+    let cadence = Cadence {
+        snapshots: true,
+        checkpoint_every: Some(Duration::from_secs_f64(spec.checkpoint_seconds.max(0.01))),
     };
-    let start = fraction(&run).2;
-    let report = |run: &crate::scene::SceneRun| -> Result<(), String> {
-        let (done, total, f) = fraction(run);
-        let text =
-            serde_json::json!({"fraction": f, "steps": done, "total": total, "start": start});
-        write_atomically(&rd.progress(), text.to_string().as_bytes()).map_err(|e| e.to_string())
-    };
-    report(&run)?;
-    let checkpoint_every = Duration::from_secs_f64(spec.checkpoint_seconds.max(0.01));
-    let mut last_checkpoint = Instant::now();
-    let mut last_progress = Instant::now() - Duration::from_secs(10);
-    let chunk = run.chunk();
-    let snap_every = run.snapshot_interval();
-    let snapshot = |run: &crate::scene::SceneRun| -> Result<(), String> {
-        let done = run.steps().0;
-        if done.is_multiple_of(snap_every) {
-            crate::exec::fields::write(&rd.0, done, &run.field_slice())
-                .map_err(|e| e.to_string())?;
-        }
-        Ok(())
-    };
-    snapshot(&run)?;
-    loop {
-        if STOP.load(Ordering::SeqCst) {
-            save(&run)?;
-            log.line(&format!(
-                "stopped by a signal; checkpoint at step {}",
-                run.steps().0
-            ));
-            return Ok(ExitCode::from(EXIT_INTERRUPTED));
-        }
-        let to_snapshot = snap_every - run.steps().0 % snap_every;
-        let state = run.advance(chunk.min(to_snapshot));
-        snapshot(&run)?;
-        if last_progress.elapsed() >= Duration::from_secs(1) || matches!(state, Progress::Done) {
-            report(&run)?;
-            last_progress = Instant::now();
-        }
-        match state {
-            Progress::Done => break,
-            Progress::Running(_) => {
-                if last_checkpoint.elapsed() >= checkpoint_every {
-                    save(&run)?;
-                    log.line(&format!("checkpoint at step {}", run.steps().0));
-                    last_checkpoint = Instant::now();
-                }
-            }
-        }
+    if drive(run.job_mut(), cadence, &mut observer)? == Ended::Stopped {
+        observer.save(run.job())?;
+        observer.log.line(&format!(
+            "stopped by a signal; checkpoint at step {}",
+            run.steps().0
+        ));
+        return Ok(ExitCode::from(EXIT_INTERRUPTED));
     }
+    let log = observer.log;
     let mut result = run.result();
     let (cpu, rss) = own_usage();
     result.cost.push(("cpu_seconds".into(), cpu));
@@ -242,4 +199,71 @@ fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, Strin
             .unwrap_or_default()
     ));
     Ok(ExitCode::SUCCESS)
+}
+
+/// What an attempt does at the run loop's moments: look at the signal flag, write field
+/// snapshots and the progress file, and checkpoint with the CPU time it carries.
+struct Attempt<'a> {
+    rd: &'a RunDir,
+    log: &'a mut Log,
+    /// CPU of earlier attempts up to the checkpoint (None: unknown, see `attempt`).
+    carried: Option<f64>,
+    /// The fraction this attempt started from, so the supervisor can tell the work an
+    /// attempt did from the work its checkpoint carried (its ETA correction needs it).
+    start: f64,
+    last_progress: Instant,
+}
+
+impl Attempt<'_> {
+    /// The checkpoint first, then the CPU it took: a crash between the two undercounts by
+    /// one checkpoint interval at most, never counts work that was lost.
+    fn save(&self, job: &dyn SceneJob) -> Result<(), String> {
+        job.save_checkpoint(&self.rd.checkpoint())?;
+        match self.carried {
+            Some(c) => write_atomically(
+                &self.rd.cpu_carry(),
+                format!("{}", c + own_usage().0).as_bytes(),
+            )
+            .map_err(|e| e.to_string()),
+            None => Ok(()),
+        }
+    }
+
+    fn report(&self, job: &dyn SceneJob) -> Result<(), String> {
+        let (done, total) = job.steps();
+        let f = done as f64 / total.max(1) as f64;
+        let text =
+            serde_json::json!({"fraction": f, "steps": done, "total": total, "start": self.start});
+        write_atomically(&self.rd.progress(), text.to_string().as_bytes())
+            .map_err(|e| e.to_string())
+    }
+}
+
+impl Observer for Attempt<'_> {
+    type Error = String;
+
+    fn stop_requested(&mut self) -> bool {
+        STOP.load(Ordering::SeqCst)
+    }
+
+    fn progressed(&mut self, job: &dyn SceneJob, finished: bool) -> Result<(), String> {
+        if finished || self.last_progress.elapsed() >= Duration::from_secs(1) {
+            self.report(job)?;
+            self.last_progress = Instant::now();
+        }
+        Ok(())
+    }
+
+    fn snapshot(&mut self, job: &dyn SceneJob) -> Result<(), String> {
+        crate::exec::fields::write(&self.rd.0, job.steps().0, &job.field_slice())
+            .map(drop)
+            .map_err(|e| e.to_string())
+    }
+
+    fn checkpoint(&mut self, job: &dyn SceneJob) -> Result<(), String> {
+        self.save(job)?;
+        self.log
+            .line(&format!("checkpoint at step {}", job.steps().0));
+        Ok(())
+    }
 }

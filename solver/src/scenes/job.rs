@@ -49,6 +49,19 @@ pub trait SceneJob: Send {
     fn series_rows(&self) -> Vec<Vec<f64>>;
     /// The outcome, metrics and cost so far.
     fn job_report(&self) -> JobReport;
+    /// Simulated time now.
+    fn time(&self) -> f64;
+    /// One line on the job's discretisation (grid, structure, step), for a log.
+    fn describe(&self) -> String;
+
+    /// Steps between looks at a stop request.
+    fn check_interval(&self) -> u64 {
+        (self.steps_per_cycle() / self.checks_per_cycle()).max(1)
+    }
+    /// Steps between field snapshots.
+    fn snapshot_interval(&self) -> u64 {
+        (self.steps_per_cycle() / self.snapshots_per_cycle()).max(1)
+    }
 }
 
 impl SceneJob for BellRun {
@@ -116,6 +129,16 @@ impl SceneJob for BellRun {
             report: value,
             columns: self.series_columns(),
         }
+    }
+    fn time(&self) -> f64 {
+        self.sim.time()
+    }
+    fn describe(&self) -> String {
+        let d = self.derived();
+        format!(
+            "grid {}x{}, {} markers, dt {:.3e} (estimate {:.3e}), {} steps",
+            d.grid[0], d.grid[1], d.markers, d.dt, d.dt_estimate.structural, d.steps
+        )
     }
 }
 
@@ -191,6 +214,25 @@ impl SceneJob for OblateJob {
             report: value,
             columns: self.series_columns(),
         }
+    }
+    fn time(&self) -> f64 {
+        self.run.sim.time()
+    }
+    fn describe(&self) -> String {
+        let run = &self.run;
+        format!(
+            "grid {:?}, {} cells, dt {:.3e} (estimate {:.3e}), {} steps per cycle{}",
+            run.sim.grid().n(),
+            run.sim.structure().mesh.cell_count(),
+            run.sim.params().dt,
+            run.estimate.limit(),
+            run.steps_per_cycle(),
+            if run.params.adaptive_dt {
+                " at the start; re-estimated every 1/20 cycle"
+            } else {
+                ""
+            }
+        )
     }
 }
 

@@ -17,6 +17,7 @@ use crate::grid::Grid;
 use crate::guard::Diverged;
 use crate::guard::Divergence;
 use crate::integrator::{DtEstimate, PowerIteration, Simulation, StepParams, POWER_ITERATIONS};
+use crate::scenes::metrics;
 use crate::scenes::overrides::{self, OverrideError};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -1301,8 +1302,8 @@ impl OblateJob {
             offset_end_deg: last.offset_deg,
             radial_excursion,
             work: p.work,
-            cot: (advance.abs() > 1e-12).then(|| p.work / advance.abs()),
-            strouhal: (mean_speed > 0.0).then(|| f * radial_excursion / mean_speed),
+            cot: metrics::cost_of_transport(p.work, advance.abs()),
+            strouhal: metrics::strouhal(f, radial_excursion, mean_speed),
         });
         p.cycle_start = last;
         p.min_radius = last.margin_radius;

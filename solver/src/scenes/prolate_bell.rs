@@ -22,6 +22,7 @@ use crate::guard::Diverged;
 use crate::integrator::{
     Coupling, DtEstimate, ImplicitSettings, ImplicitStats, Observer, Simulation, StepParams,
 };
+use crate::scenes::metrics;
 use crate::scenes::overrides::{self, OverrideError};
 use crate::{Advection, FluidParams, Grid};
 use serde::{Deserialize, Serialize};
@@ -874,7 +875,6 @@ impl Observer<FiberModel, 2> for BellProbe {
             let mean_speed = distance / period;
             let amplitude = self.cycle_dmax - self.cycle_dmin;
             let p = self.cycle_power / self.cycle_steps as f64;
-            let forward = |v: f64| (distance > 0.0).then_some(v);
             self.cycles.push(CycleMetrics {
                 cycle: self.cycles.len() + 1,
                 t_end: t,
@@ -883,11 +883,10 @@ impl Observer<FiberModel, 2> for BellProbe {
                 amplitude,
                 distance,
                 mean_speed,
-                strouhal: forward(self.frequency * amplitude / mean_speed),
-                inverse_strouhal: (amplitude > 0.0)
-                    .then_some(mean_speed / (self.frequency * amplitude)),
+                strouhal: metrics::strouhal(self.frequency, amplitude, mean_speed),
+                inverse_strouhal: metrics::inverse_strouhal(self.frequency, amplitude, mean_speed),
                 power: p,
-                cot: forward(p / distance),
+                cot: metrics::cost_of_transport(p, distance),
             });
             self.cycle_start_y = centroid_y;
             self.cycle_power = 0.0;
@@ -1199,8 +1198,8 @@ fn window_metrics(cycles: &[CycleMetrics], f: f64) -> Option<WindowMetrics> {
         distance_per_pulse: distance,
         amplitude,
         power,
-        cot: (distance > 0.0).then_some(power / distance),
-        strouhal: (speed > 0.0).then_some(f * amplitude / speed),
+        cot: metrics::cost_of_transport(power, distance),
+        strouhal: metrics::strouhal(f, amplitude, speed),
     })
 }
 

@@ -1,0 +1,175 @@
+//! Dependent values between sub-studies: each `{ result_of, metric, where, match }` is
+//! matched to exactly one upstream job, then the jobs are put in dependency order (a cycle
+//! is an error) and each dependent job's identity takes its upstream keys.
+
+use super::error::Ctx;
+use super::error::StudyError;
+use super::planned::PlannedJob;
+use super::sweeps::DepRef;
+use crate::model::jobspec::DepSpec;
+use crate::scene::Scene;
+use serde_json::Value;
+use std::collections::BTreeMap;
+
+/// The sub-studies of a file, for matching: their names in file order and their modes.
+pub(super) struct Subs<'a> {
+    pub(super) names: &'a [String],
+    pub(super) modes: &'a BTreeMap<String, String>,
+}
+
+/// Links each job's dependencies (`pending[i]`: parameter and reference, per job) to the
+/// one upstream job each selects.
+pub(super) fn link(
+    cx: &Ctx,
+    scene: Scene,
+    keys: &[String],
+    jobs: &mut [PlannedJob],
+    pending: &[Vec<(String, DepRef)>],
+    subs: &Subs,
+) -> Result<(), StudyError> {
+    let (sub_names, sub_modes) = (subs.names, subs.modes);
+    for (i, deps) in pending.iter().enumerate() {
+        for (param, d) in deps {
+            let key = format!("sub.{}.sweep.{param}", jobs[i].sub);
+            let Some(up_mode) = sub_modes.get(&d.result_of) else {
+                return Err(cx.err(
+                    d.span.clone(),
+                    &key,
+                    format!(
+                        "result_of names sub-study `{}`, which does not exist; the sub-studies are: {}",
+                        d.result_of,
+                        sub_names.join(", ")
+                    ),
+                ));
+            };
+            if !scene.has_metric(up_mode, &d.metric) {
+                return Err(cx.err(
+                    d.span.clone(),
+                    &key,
+                    format!(
+                        "sub-study `{}` ({up_mode}) does not report metric `{}`",
+                        d.result_of, d.metric
+                    ),
+                ));
+            }
+            for (k, _) in &d.where_ {
+                if !keys.iter().any(|x| x == k) {
+                    return Err(cx.err(
+                        d.span.clone(),
+                        &key,
+                        format!("where: unknown parameter `{k}`"),
+                    ));
+                }
+            }
+            for k in &d.match_ {
+                if !keys.iter().any(|x| x == k) {
+                    return Err(cx.err(
+                        d.span.clone(),
+                        &key,
+                        format!("match: unknown parameter `{k}`"),
+                    ));
+                }
+            }
+            let candidates: Vec<usize> = (0..jobs.len())
+                .filter(|&j| j != i && jobs[j].sub == d.result_of)
+                .filter(|&j| {
+                    let up = &jobs[j].spec.params;
+                    d.where_.iter().all(|(k, v)| same(&up[k.as_str()], v))
+                        && d.match_
+                            .iter()
+                            .all(|k| same(&up[k.as_str()], &jobs[i].spec.params[k.as_str()]))
+                })
+                .collect();
+            match candidates.as_slice() {
+                [j] => {
+                    jobs[i].upstream.push(*j);
+                    jobs[i].spec.deps.push(DepSpec {
+                        param: param.clone(),
+                        upstream_key: String::new(),
+                        metric: d.metric.clone(),
+                    });
+                }
+                [] => {
+                    return Err(cx.err(
+                        d.span.clone(),
+                        &key,
+                        format!(
+                            "no job of sub-study `{}` matches `where`/`match`",
+                            d.result_of
+                        ),
+                    ))
+                }
+                many => {
+                    return Err(cx.err(
+                        d.span.clone(),
+                        &key,
+                        format!(
+                            "{} jobs of sub-study `{}` match; narrow it with `where` or `match`",
+                            many.len(),
+                            d.result_of
+                        ),
+                    ))
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Puts upstream jobs first (a cycle is an error) and fills in upstream keys, which are part
+/// of a dependent job's identity.
+pub(super) fn order_and_key(
+    cx: &Ctx,
+    jobs: Vec<PlannedJob>,
+) -> Result<Vec<PlannedJob>, StudyError> {
+    let n = jobs.len();
+    let mut order = Vec::with_capacity(n);
+    let mut state = vec![0u8; n];
+    fn visit(i: usize, jobs: &[PlannedJob], state: &mut [u8], order: &mut Vec<usize>) -> bool {
+        match state[i] {
+            2 => return true,
+            1 => return false,
+            _ => {}
+        }
+        state[i] = 1;
+        for &u in &jobs[i].upstream {
+            if !visit(u, jobs, state, order) {
+                return false;
+            }
+        }
+        state[i] = 2;
+        order.push(i);
+        true
+    }
+    for i in 0..n {
+        if !visit(i, &jobs, &mut state, &mut order) {
+            return Err(cx.err(
+                0..0,
+                &format!("sub.{}", jobs[i].sub),
+                "the dependencies between sub-studies form a cycle",
+            ));
+        }
+    }
+    let mut new_index = vec![0; n];
+    for (new, &old) in order.iter().enumerate() {
+        new_index[old] = new;
+    }
+    let mut slots: Vec<Option<PlannedJob>> = jobs.into_iter().map(Some).collect();
+    let mut out: Vec<PlannedJob> = Vec::with_capacity(n);
+    for &old in &order {
+        let mut job = slots[old].take().expect("each job once");
+        job.upstream = job.upstream.iter().map(|&u| new_index[u]).collect();
+        for (d, &u) in job.spec.deps.iter_mut().zip(&job.upstream) {
+            d.upstream_key = out[u].spec.key();
+        }
+        out.push(job);
+    }
+    Ok(out)
+}
+
+fn same(a: &Value, b: &Value) -> bool {
+    match (a.as_f64(), b.as_f64()) {
+        (Some(x), Some(y)) => x == y || (x - y).abs() <= 1e-12 * x.abs().max(y.abs()),
+        _ => a == b,
+    }
+}
