@@ -2,48 +2,19 @@
 //! Ctrl-C in the middle, resume, concurrent readers and writers, malformed study files,
 //! diverged jobs, export and report. Each uses tiny ch. 3 jobs that run in seconds.
 
+mod common;
+
+use common::{Scratch, BIN};
 use orchestrator::db::Db;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::path::Path;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-const BIN: &str = env!("CARGO_BIN_EXE_jellybatch");
+trait Runs {
+    fn spawn_run(&self, jobs: usize) -> std::process::Child;
+}
 
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(name: &str) -> Scratch {
-        let d = std::env::temp_dir().join(format!("jb-e2e-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        Scratch(d)
-    }
-    fn db(&self) -> PathBuf {
-        self.0.join("results").join("jellybatch.db")
-    }
-    fn file(&self, name: &str, text: &str) -> PathBuf {
-        let p = self.0.join(name);
-        std::fs::write(&p, text).unwrap();
-        p
-    }
-    fn jb(&self, args: &[&str]) -> Output {
-        Command::new(BIN)
-            .arg("--db")
-            .arg(self.db())
-            .args(args)
-            .output()
-            .expect("jellybatch runs")
-    }
-    fn ok(&self, args: &[&str]) -> String {
-        let out = self.jb(args);
-        assert!(
-            out.status.success(),
-            "jellybatch {args:?} failed: {}\n{}",
-            String::from_utf8_lossy(&out.stderr),
-            String::from_utf8_lossy(&out.stdout)
-        );
-        String::from_utf8(out.stdout).unwrap()
-    }
+impl Runs for Scratch {
     fn spawn_run(&self, jobs: usize) -> std::process::Child {
         use std::os::unix::process::CommandExt;
         Command::new(BIN)
@@ -55,12 +26,6 @@ impl Scratch {
             .process_group(0)
             .spawn()
             .unwrap()
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
     }
 }
 
@@ -167,7 +132,7 @@ fn succeeded_attempts(s: &Scratch) -> Vec<(String, usize)> {
 }
 
 fn reference_run() -> Vec<Vec<String>> {
-    let s = Scratch::new("reference");
+    let s = Scratch::new("e2e", "reference");
     let f = s.file("e2e.toml", STUDY);
     s.ok(&["submit", f.to_str().unwrap()]);
     s.ok(&["run", "--jobs", "2"]);
@@ -176,7 +141,7 @@ fn reference_run() -> Vec<Vec<String>> {
 
 #[test]
 fn submitting_twice_adds_nothing_and_plan_matches_submit() {
-    let s = Scratch::new("submit");
+    let s = Scratch::new("e2e", "submit");
     let f = s.file("e2e.toml", STUDY);
     let plan: serde_json::Value =
         serde_json::from_str(&s.ok(&["plan", f.to_str().unwrap(), "--json"])).unwrap();
@@ -205,7 +170,7 @@ fn submitting_twice_adds_nothing_and_plan_matches_submit() {
 #[test]
 fn kill_9_of_everything_mid_job_then_resume_gives_the_same_numbers() {
     let reference = reference_run();
-    let s = Scratch::new("kill9");
+    let s = Scratch::new("e2e", "kill9");
     let f = s.file("e2e.toml", STUDY);
     s.ok(&["submit", f.to_str().unwrap()]);
     let mut run = s.spawn_run(2);
@@ -267,7 +232,7 @@ fn kill_9_of_everything_mid_job_then_resume_gives_the_same_numbers() {
 #[test]
 fn ctrl_c_checkpoints_and_records_interrupted_then_resume_completes() {
     let reference = reference_run();
-    let s = Scratch::new("sigint");
+    let s = Scratch::new("e2e", "sigint");
     let f = s.file("e2e.toml", STUDY);
     s.ok(&["submit", f.to_str().unwrap()]);
     let run = s.spawn_run(2);
@@ -337,7 +302,7 @@ fn ctrl_c_checkpoints_and_records_interrupted_then_resume_completes() {
 
 #[test]
 fn status_and_submit_while_running_never_hit_a_locked_database() {
-    let s = Scratch::new("busy");
+    let s = Scratch::new("e2e", "busy");
     let f = s.file("e2e.toml", STUDY);
     let other = s.file(
         "other.toml",
@@ -382,7 +347,7 @@ fn status_and_submit_while_running_never_hit_a_locked_database() {
 
 #[test]
 fn malformed_study_files_are_rejected_with_file_line_and_key_and_change_nothing() {
-    let s = Scratch::new("malformed");
+    let s = Scratch::new("e2e", "malformed");
     let good = s.file("good.toml", STUDY);
     s.ok(&["submit", good.to_str().unwrap()]);
     let before = s.ok(&["export", "--csv"]);
@@ -529,7 +494,7 @@ fn malformed_study_files_are_rejected_with_file_line_and_key_and_change_nothing(
         "database file unchanged"
     );
     // A bad file among good ones: nothing of the good one is written either.
-    let fresh = Scratch::new("malformed-fresh");
+    let fresh = Scratch::new("e2e", "malformed-fresh");
     let good2 = fresh.file("good.toml", STUDY);
     let bad = fresh.file(
         "bad.toml",
@@ -542,7 +507,7 @@ fn malformed_study_files_are_rejected_with_file_line_and_key_and_change_nothing(
 
 #[test]
 fn a_diverged_job_is_recorded_with_its_reason_and_the_rest_run() {
-    let s = Scratch::new("diverge");
+    let s = Scratch::new("e2e", "diverge");
     let text = r#"
 [study]
 name = "e2e"
@@ -643,7 +608,7 @@ dt_fraction = [1.0, 40.0]
 
 #[test]
 fn export_and_report_on_a_finished_study() {
-    let s = Scratch::new("report");
+    let s = Scratch::new("e2e", "report");
     let f = s.file("e2e.toml", STUDY);
     s.ok(&["submit", f.to_str().unwrap()]);
     s.ok(&["run", "--jobs", "2"]);
@@ -703,7 +668,7 @@ fn export_and_report_on_a_finished_study() {
 
 #[test]
 fn a_second_ctrl_c_stops_at_once_and_still_leaves_nothing_running() {
-    let s = Scratch::new("sigint2");
+    let s = Scratch::new("e2e", "sigint2");
     let f = s.file("e2e.toml", STUDY);
     s.ok(&["submit", f.to_str().unwrap()]);
     let run = s.spawn_run(2);
@@ -737,7 +702,7 @@ fn a_second_ctrl_c_stops_at_once_and_still_leaves_nothing_running() {
 
 #[test]
 fn a_3d_bell_study_runs_checkpoints_and_exports() {
-    let s = Scratch::new("bell3d");
+    let s = Scratch::new("e2e", "bell3d");
     let text = r#"
 [study]
 name = "bell"
@@ -824,7 +789,7 @@ fn a_ladder_a_stability_map_and_field_snapshots_run_end_to_end() {
     // Quick variants of issue 7's studies: a three-rung ladder of the free-vibration
     // frequency (h = L/16, L/24, L/36: one ratio, so a Richardson estimate) and a 2 × 2
     // stability map of the driven bell, in seconds.
-    let s = Scratch::new("ladder");
+    let s = Scratch::new("e2e", "ladder");
     let f = s.file(
         "ladder.toml",
         r#"
@@ -1044,7 +1009,7 @@ fn a_database_from_before_the_layout_change_is_found_resumed_and_reported() {
 
     // The same study, submitted and run afresh by today's binary: the same keys, and the
     // resumed job's numbers to the last digit.
-    let fresh = Scratch::new("pre-layout-fresh");
+    let fresh = Scratch::new("e2e", "pre-layout-fresh");
     fresh.ok(&["submit", root.join("study.toml").to_str().unwrap()]);
     fresh.ok(&["run", "--jobs", "2"]);
     let straight = physics_by_key(&fresh.ok(&["export", "--csv"]));

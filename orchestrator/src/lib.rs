@@ -9,9 +9,9 @@
 //! 2. [`study`]: a study file, parsed and checked, expands into job specs.
 //! 3. [`db`]: the SQLite job database keeps studies and jobs, hands out claims and takes
 //!    results back, all in transactions.
-//! 4. [`exec`]: the supervisor claims jobs and runs each attempt as a child process that
-//!    writes only to its run directory. [`analysis`] judges finished jobs (ladders,
-//!    stability maps).
+//! 4. [`exec`]: the supervisor claims jobs and runs each attempt — a child process, or a
+//!    task of a Slurm job array — that writes only to its run directory. [`analysis`]
+//!    judges finished jobs (ladders, stability maps).
 //! 5. [`output`]: status, plan, report and export read the database and the analyses.
 
 pub mod analysis;

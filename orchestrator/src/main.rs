@@ -92,6 +92,12 @@ enum Command {
         /// threads; the others get one each.
         #[arg(long, default_value_t = default_jobs())]
         cores: usize,
+        /// Where attempts run: local (child processes) or slurm (job arrays; the run
+        /// directories must be on a filesystem the nodes share).
+        #[arg(long, default_value = "local")]
+        executor: String,
+        #[command(flatten)]
+        slurm: SlurmFlags,
     },
     /// Run one attempt of one job in its run directory (what `run` spawns; also the task of
     /// a cluster job array).
@@ -147,7 +153,8 @@ enum Command {
         #[arg(long, default_value = "results/reports")]
         out: PathBuf,
     },
-    /// Cancel queued and blocked jobs of a study, or the jobs with the given key prefixes.
+    /// Cancel queued and blocked jobs of a study, or the jobs with the given key prefixes;
+    /// a job whose attempt runs in Slurm is cancelled there too (`scancel`).
     Cancel {
         /// The study.
         study: Option<String>,
@@ -214,6 +221,121 @@ enum Command {
     },
 }
 
+/// `run`'s Slurm options (with `--executor slurm`; they override a study's `[slurm]`).
+#[derive(clap::Args, Debug, Default)]
+struct SlurmFlags {
+    /// Slurm partition.
+    #[arg(long)]
+    partition: Option<String>,
+    /// Slurm account.
+    #[arg(long)]
+    account: Option<String>,
+    /// Slurm QoS.
+    #[arg(long)]
+    qos: Option<String>,
+    /// Time limit per task (minutes, HH:MM:SS or D-HH:MM:SS; default: twice the job's
+    /// estimate and 10 minutes).
+    #[arg(long)]
+    time: Option<String>,
+    /// CPUs per task, the job's threads (default 1).
+    #[arg(long)]
+    cpus_per_task: Option<i64>,
+    /// Memory per task (e.g. 4G; default: 1.5 times the peak of jobs of the same size, or
+    /// the estimate).
+    #[arg(long)]
+    mem: Option<String>,
+    /// Seconds before the time limit at which a task checkpoints and stops (default 120).
+    #[arg(long)]
+    signal_seconds: Option<i64>,
+    /// Further sbatch argument (repeatable), e.g. --sbatch-arg=--constraint=avx2.
+    #[arg(long = "sbatch-arg", allow_hyphen_values = true)]
+    sbatch_args: Vec<String>,
+}
+
+impl SlurmFlags {
+    fn any(&self) -> bool {
+        self.partition.is_some()
+            || self.account.is_some()
+            || self.qos.is_some()
+            || self.time.is_some()
+            || self.cpus_per_task.is_some()
+            || self.mem.is_some()
+            || self.signal_seconds.is_some()
+            || !self.sbatch_args.is_empty()
+    }
+
+    fn options(&self) -> Result<orchestrator::model::slurm::SlurmOptions, String> {
+        use orchestrator::model::slurm as s;
+        fn flag(name: &'static str) -> impl Fn(String) -> String {
+            move |e| format!("--{name}: {e}")
+        }
+        Ok(s::SlurmOptions {
+            partition: self
+                .partition
+                .as_deref()
+                .map(s::parse_name)
+                .transpose()
+                .map_err(flag("partition"))?,
+            account: self
+                .account
+                .as_deref()
+                .map(s::parse_name)
+                .transpose()
+                .map_err(flag("account"))?,
+            qos: self
+                .qos
+                .as_deref()
+                .map(s::parse_name)
+                .transpose()
+                .map_err(flag("qos"))?,
+            time_minutes: self
+                .time
+                .as_deref()
+                .map(s::parse_time)
+                .transpose()
+                .map_err(flag("time"))?,
+            cpus_per_task: self
+                .cpus_per_task
+                .map(s::check_cpus)
+                .transpose()
+                .map_err(flag("cpus-per-task"))?,
+            mem_mb: self
+                .mem
+                .as_deref()
+                .map(s::parse_mem)
+                .transpose()
+                .map_err(flag("mem"))?,
+            signal_seconds: self
+                .signal_seconds
+                .map(s::check_signal_seconds)
+                .transpose()
+                .map_err(flag("signal-seconds"))?,
+            sbatch_args: self
+                .sbatch_args
+                .iter()
+                .map(|a| s::check_sbatch_arg(a))
+                .collect::<Result<_, _>>()
+                .map_err(flag("sbatch-arg"))?,
+        })
+    }
+}
+
+/// `run`'s arguments.
+struct RunArgs {
+    jobs: usize,
+    heartbeat: f64,
+    grace: f64,
+    max_attempts: Option<usize>,
+    cores: usize,
+    executor: String,
+    slurm: SlurmFlags,
+}
+
+/// A message on stderr that a closed pipe or a hung-up terminal cannot turn into a panic.
+fn say(msg: &str) {
+    orchestrator::platform::console::line(msg);
+}
+
 fn default_jobs() -> usize {
     std::thread::available_parallelism()
         .map(|n| n.get())
@@ -222,6 +344,11 @@ fn default_jobs() -> usize {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // A supervisor outlives a closed pipe or terminal (its writes go through
+    // platform::console); everything else ends quietly when its reader goes away.
+    if !matches!(cli.command, Command::Run { .. } | Command::RunOne { .. }) {
+        orchestrator::platform::console::quit_on_closed_pipe();
+    }
     let db = cli.db.clone();
     match cli.command {
         Command::Submit { files, profile } => submit(&db, &files, profile.as_deref()),
@@ -243,7 +370,20 @@ fn main() -> ExitCode {
             grace,
             max_attempts,
             cores,
-        } => run(&db, jobs, heartbeat, grace, max_attempts, cores),
+            executor,
+            slurm,
+        } => run(
+            &db,
+            RunArgs {
+                jobs,
+                heartbeat,
+                grace,
+                max_attempts,
+                cores,
+                executor,
+                slurm,
+            },
+        ),
         Command::RunOne { dir, threads } => runone::run_one(&dir, threads),
         Command::Status { study, json } => {
             with_reader(&db, |d| status::print(d, study.as_deref(), json))
@@ -288,7 +428,16 @@ fn main() -> ExitCode {
             let n = d
                 .cancel(study.as_deref(), &keys)
                 .map_err(|e| e.to_string())?;
-            println!("cancelled {n} jobs");
+            // Jobs whose attempt Slurm holds end too: their tasks are cancelled (they
+            // checkpoint on Slurm's SIGTERM) and the jobs stay cancelled.
+            let tasks = d
+                .cancel_slurm_running(study.as_deref(), &keys)
+                .map_err(|e| e.to_string())?;
+            if !tasks.is_empty() {
+                orchestrator::exec::slurm::cli::scancel(&tasks)?;
+                println!("cancelled Slurm tasks {}", tasks.join(", "));
+            }
+            println!("cancelled {} jobs", n + tasks.len());
             Ok(())
         }),
         Command::Retry { study, keys } => with_writer(&db, |d| {
@@ -407,7 +556,7 @@ fn print_report(r: &solver::verify::CaseReport) {
 }
 
 fn bad_input(msg: &str) -> ExitCode {
-    eprintln!("jellybatch: {msg}");
+    say(&format!("jellybatch: {msg}"));
     ExitCode::from(2)
 }
 
@@ -415,7 +564,7 @@ fn outcome(r: Result<(), String>) -> ExitCode {
     match r {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("jellybatch: {e}");
+            say(&format!("jellybatch: {e}"));
             ExitCode::FAILURE
         }
     }
@@ -472,19 +621,27 @@ fn submit(db_path: &Path, files: &[PathBuf], profile: Option<&str>) -> ExitCode 
     })
 }
 
-fn run(
-    db_path: &Path,
-    jobs: usize,
-    heartbeat: f64,
-    grace: f64,
-    max_attempts: Option<usize>,
-    cores: usize,
-) -> ExitCode {
-    let positive = heartbeat.is_finite() && heartbeat > 0.0;
-    if jobs == 0 || cores == 0 || !positive || !(grace.is_finite() && grace >= 0.0) {
+fn run(db_path: &Path, a: RunArgs) -> ExitCode {
+    let positive = a.heartbeat.is_finite() && a.heartbeat > 0.0;
+    if a.jobs == 0 || a.cores == 0 || !positive || !(a.grace.is_finite() && a.grace >= 0.0) {
         return bad_input(
             "--jobs and --cores must be at least 1, --heartbeat positive, --grace non-negative",
         );
+    }
+    let executor = match a.executor.as_str() {
+        "local" => supervisor::Executor::Local,
+        "slurm" => match a.slurm.options() {
+            Ok(o) => supervisor::Executor::Slurm(o),
+            Err(e) => return bad_input(&e),
+        },
+        other => {
+            return bad_input(&format!(
+                "--executor: `{other}` is not an executor; use local or slurm"
+            ))
+        }
+    };
+    if executor == supervisor::Executor::Local && a.slurm.any() {
+        return bad_input("--partition, --account, --qos, --time, --cpus-per-task, --mem, --signal-seconds and --sbatch-arg need --executor slurm");
     }
     let exe = match std::env::current_exe() {
         Ok(e) => e,
@@ -492,12 +649,13 @@ fn run(
     };
     let opts = supervisor::RunOptions {
         db: db_path.to_path_buf(),
-        jobs,
-        heartbeat: std::time::Duration::from_secs_f64(heartbeat),
-        grace: std::time::Duration::from_secs_f64(grace),
-        max_attempts,
+        jobs: a.jobs,
+        heartbeat: std::time::Duration::from_secs_f64(a.heartbeat),
+        grace: std::time::Duration::from_secs_f64(a.grace),
+        max_attempts: a.max_attempts,
         exe,
-        cores,
+        cores: a.cores,
+        executor,
     };
     match supervisor::run(opts) {
         Ok(summary) => {
@@ -506,7 +664,7 @@ fn run(
                 .iter()
                 .map(|(k, n)| format!("{n} {k}"))
                 .collect();
-            eprintln!(
+            say(&format!(
                 "jellybatch run: {} attempts{}{}",
                 summary.started,
                 if parts.is_empty() {
@@ -514,20 +672,26 @@ fn run(
                 } else {
                     format!(": {}", parts.join(", "))
                 },
-                if summary.interrupted {
-                    " (interrupted; `jellybatch run` resumes)"
+                if summary.left_in_slurm > 0 {
+                    format!(
+                        " (stopped; {} tasks run on in Slurm: `jellybatch run --executor slurm` follows them)",
+                        summary.left_in_slurm
+                    )
+                } else if summary.interrupted {
+                    " (interrupted; `jellybatch run` resumes)".to_string()
                 } else {
-                    ""
+                    String::new()
                 }
-            );
+            ));
             if summary.interrupted {
                 ExitCode::from(130)
             } else {
                 ExitCode::SUCCESS
             }
         }
+        Err(supervisor::RunError::Refused(e)) => bad_input(&format!("run: {e}")),
         Err(e) => {
-            eprintln!("jellybatch run: {e}");
+            say(&format!("jellybatch run: {e}"));
             ExitCode::FAILURE
         }
     }

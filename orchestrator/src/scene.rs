@@ -306,6 +306,55 @@ impl Scene {
         }
     }
 
+    /// Expected peak resident memory of a job, MiB, from its parameters alone (nothing is
+    /// built). Measured peaks: the 2D bell 8.4 MB at 96×160 cells and 12.4 MB at 192×320
+    /// (21 MB with the implicit coupling's dense mobility, 319 markers); the 3D bell in a
+    /// quarter box 123 MB at L/32 (256 000 cells) and 402 MB at L/48 (864 000), about
+    /// 470 bytes per cell with its quadrature points.
+    pub fn estimate_memory_mb(self, params: &Value) -> f64 {
+        let n = params
+            .get("cells_per_length")
+            .and_then(Value::as_f64)
+            .unwrap_or(0.0);
+        let domain: Vec<f64> = params
+            .get("domain")
+            .and_then(Value::as_array)
+            .map(|a| a.iter().filter_map(Value::as_f64).collect())
+            .unwrap_or_default();
+        let cells: f64 = domain.iter().map(|l| l * n).product();
+        const MB: f64 = 1024.0 * 1024.0;
+        match self {
+            Scene::Ch3 => {
+                // Markers grow as the cells per length (319 at L/64); the implicit
+                // coupling keeps a dense 2N × 2N mobility and its blocks.
+                let markers = 5.0 * n;
+                let implicit = params
+                    .get("coupling")
+                    .and_then(Value::as_str)
+                    .is_some_and(|c| c != "explicit");
+                let mobility = if implicit {
+                    4.0 * 8.0 * (2.0 * markers).powi(2)
+                } else {
+                    0.0
+                };
+                8.0 + (80.0 * cells + mobility) / MB
+            }
+            _ => {
+                let copies = serde_json::from_value::<Symmetry>(
+                    params.get("symmetry").cloned().unwrap_or(Value::Null),
+                )
+                .map_or(1.0, |s| s.copies() as f64);
+                let points = (params
+                    .get("point_density")
+                    .and_then(Value::as_f64)
+                    .unwrap_or(2.0)
+                    / 2.0)
+                    .powf(OBLATE_POINTS_EXPONENT);
+                30.0 + 470.0 * cells / copies * points.max(1.0) / MB
+            }
+        }
+    }
+
     /// The base parameter set of an oblate-bell scene.
     fn oblate_base(self) -> OblateBell {
         match self {

@@ -3,14 +3,17 @@
 //! held while a job runs). Readers (`status`, `report`, `export`) open it read-only.
 //!
 //! Layout: [`store`] (the file, schema, transactions, errors), [`submit`] (studies in),
-//! [`queue`] (the claim protocol a supervisor speaks) and [`queries`] (what readers ask).
+//! [`queue`] (the claim protocol a supervisor speaks), [`slurm`] (submissions and tasks of
+//! the Slurm executor) and [`queries`] (what readers ask).
 
 mod queries;
 mod queue;
+mod slurm;
 mod store;
 mod submit;
 
 pub use queries::{AttemptSummary, JobRow, StudyRow};
 pub use queue::{Claim, Finish, StaleAttempt, Usage};
+pub use slurm::SlurmTask;
 pub use store::{now, Db, DbError, SCHEMA_VERSION};
 pub use submit::SubmitSummary;

@@ -43,6 +43,8 @@ pub struct JobRow {
     pub heartbeat_age: Option<f64>,
     /// Path of the time series, if kept.
     pub series: Option<PathBuf>,
+    /// The Slurm task of a running attempt and its last state (`1234_5 RUNNING`).
+    pub slurm: Option<String>,
 }
 
 impl JobRow {
@@ -179,7 +181,11 @@ impl Db {
                     (SELECT COUNT(*) FROM attempts a WHERE a.job_id = j.id),
                     (SELECT progress FROM attempts a WHERE a.job_id = j.id AND a.outcome IS NULL),
                     (SELECT heartbeat_at FROM attempts a WHERE a.job_id = j.id AND a.outcome IS NULL),
-                    (SELECT path FROM series s WHERE s.job_id = j.id)
+                    (SELECT path FROM series s WHERE s.job_id = j.id),
+                    (SELECT COALESCE(ss.slurm_job_id || '_' || a.slurm_index, ss.job_name)
+                            || ' ' || COALESCE(a.slurm_state, '')
+                     FROM attempts a JOIN slurm_submissions ss ON ss.id = a.slurm_submission
+                     WHERE a.job_id = j.id AND a.outcome IS NULL)
              FROM study_jobs sj JOIN jobs j ON j.id = sj.job_id
              WHERE sj.study_id = ?1 ORDER BY sj.ord",
         )?;
@@ -200,6 +206,7 @@ impl Db {
                 r.get::<_, Option<f64>>(12)?,
                 r.get::<_, Option<f64>>(13)?,
                 r.get::<_, Option<String>>(14)?,
+                r.get::<_, Option<String>>(15)?,
             ))
         })?;
         // One statement for every job's metrics, not one prepared per job.
@@ -224,6 +231,7 @@ impl Db {
                 progress,
                 hb,
                 series,
+                slurm,
             ) = row?;
             let bad = |e: serde_json::Error| DbError::Other(format!("job {key}: {e}"));
             let spec: JobSpec = serde_json::from_str(&spec).map_err(bad)?;
@@ -256,6 +264,7 @@ impl Db {
                 progress,
                 heartbeat_age: hb.map(|h| t - h),
                 series: series.map(PathBuf::from),
+                slurm: slurm.map(|s| s.trim().to_string()),
             });
         }
         Ok(out)

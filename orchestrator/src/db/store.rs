@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// The schema version this build writes (`PRAGMA user_version`).
-pub const SCHEMA_VERSION: i64 = 2;
+pub const SCHEMA_VERSION: i64 = 3;
 
 /// Errors of the database layer.
 #[derive(Debug, thiserror::Error)]
@@ -149,6 +149,24 @@ INSERT INTO study_jobs_v2 (study_id, job_id, sub, labels_json, ord)
 DROP TABLE study_jobs;
 ALTER TABLE study_jobs_v2 RENAME TO study_jobs;
 "#,
+    // 3: attempts run by Slurm. A submission (one `sbatch` of a job array) is recorded
+    // before `sbatch` runs, so a supervisor killed in between finds its tasks by the
+    // submission's job name; each attempt keeps its array index and the task's last state.
+    // A study keeps its `[slurm]` table.
+    r#"
+CREATE TABLE slurm_submissions (
+    id INTEGER PRIMARY KEY,
+    job_name TEXT NOT NULL,
+    slurm_job_id TEXT,
+    tasks INTEGER NOT NULL,
+    script TEXT NOT NULL,
+    submitted_at REAL NOT NULL
+);
+ALTER TABLE attempts ADD COLUMN slurm_submission INTEGER REFERENCES slurm_submissions(id);
+ALTER TABLE attempts ADD COLUMN slurm_index INTEGER;
+ALTER TABLE attempts ADD COLUMN slurm_state TEXT;
+ALTER TABLE studies ADD COLUMN slurm_json TEXT;
+"#,
 ];
 
 /// Seconds since the Unix epoch.
@@ -228,9 +246,16 @@ impl Db {
             return Err(DbError::TooNew(version));
         }
         if version < SCHEMA_VERSION {
-            return Err(DbError::Other(format!(
-                "the database has schema version {version}; run any writing command (submit, run) to migrate it"
-            )));
+            // An older database is migrated first (a short transaction that only adds),
+            // so that reading it needs no writing command before; one that cannot be
+            // written stays as it is.
+            drop(conn);
+            if Db::open(path).is_err() {
+                return Err(DbError::Other(format!(
+                    "the database has schema version {version}; run any writing command (submit, run) to migrate it"
+                )));
+            }
+            return Db::open_read_only(path);
         }
         Ok(Db {
             conn,

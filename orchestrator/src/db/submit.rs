@@ -25,10 +25,10 @@ impl Db {
         let sha = crate::model::jobspec::sha256_hex(study.text.as_bytes());
         let tx = self.immediate()?;
         tx.execute(
-            "INSERT INTO studies (name, path, scene, description, spec_text, spec_sha256, submitted_at)
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)
+            "INSERT INTO studies (name, path, scene, description, spec_text, spec_sha256, submitted_at, slurm_json)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)
              ON CONFLICT(name) DO UPDATE SET path = ?2, scene = ?3, description = ?4,
-                 spec_text = ?5, spec_sha256 = ?6, submitted_at = ?7",
+                 spec_text = ?5, spec_sha256 = ?6, submitted_at = ?7, slurm_json = ?8",
             params![
                 study.name,
                 study.path.display().to_string(),
@@ -36,7 +36,11 @@ impl Db {
                 study.description,
                 study.text,
                 sha,
-                t
+                t,
+                study
+                    .slurm
+                    .as_ref()
+                    .map(|o| serde_json::to_string(o).expect("options serialise"))
             ],
         )?;
         let study_id: i64 = tx.query_row(

@@ -57,7 +57,7 @@ impl Display {
             Some((mp, _)) => {
                 let _ = mp.println(format!("{stamp} {msg}"));
             }
-            None => eprintln!("{stamp} {msg}"),
+            None => crate::platform::console::line(&format!("{stamp} {msg}")),
         }
     }
 
@@ -163,6 +163,14 @@ impl Display {
                 }
             }
         }
+    }
+
+    /// The terminal went away: no more bars, and lines only where stderr still goes.
+    pub fn terminal_gone(&mut self) {
+        if let Some((mp, _)) = self.bars.take() {
+            mp.set_draw_target(ProgressDrawTarget::hidden());
+        }
+        self.jobs.clear();
     }
 
     /// Clears the bars.

@@ -9,6 +9,7 @@
 //! | `fields/stepN.bin` | child | every `snapshot_interval` steps: a field slice |
 //! | `series.csv` | child | at the end |
 //! | `result.json` | child | last: its presence means the job is done |
+//! | `exit-code` | Slurm task's batch script | when `run-one` exits: its exit code (Slurm keeps none without accounting) |
 //!
 //! Every file but the log is written to a temporary file, fsynced and renamed, and the
 //! directory fsynced, so a reader sees the old file or the new one, never a torn one.
@@ -61,6 +62,16 @@ impl RunDir {
     pub fn log(&self) -> PathBuf {
         self.0.join("log.txt")
     }
+    /// `exit-code`: `run-one`'s exit code, written by a Slurm task's batch script.
+    pub fn exit_code(&self) -> PathBuf {
+        self.0.join("exit-code")
+    }
+    /// The exit code a Slurm task recorded, if any.
+    pub fn read_exit_code(&self) -> Option<i32> {
+        std::fs::read_to_string(self.exit_code())
+            .ok()
+            .and_then(|t| t.trim().parse().ok())
+    }
     /// `cpu_carry.json`: CPU seconds that earlier attempts spent reaching the checkpoint,
     /// written after each checkpoint so an interrupted job's cost is not lost with it.
     pub fn cpu_carry(&self) -> PathBuf {
@@ -111,6 +122,7 @@ impl RunDir {
             self.cpu_carry(),
             self.progress(),
             self.series(),
+            self.exit_code(),
         ] {
             let _ = std::fs::remove_file(f);
         }

@@ -18,6 +18,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, LazyLock};
 use std::time::{Duration, Instant};
 
+/// A message on stderr (the log file or Slurm's output file), never a panic on a full disk.
+macro_rules! say {
+    ($($t:tt)*) => { crate::platform::console::line(&format!($($t)*)) };
+}
+
 /// Exit code of an attempt that checkpointed and stopped on a signal.
 pub const EXIT_INTERRUPTED: u8 = 75;
 
@@ -65,7 +70,7 @@ pub fn job_pool(threads: usize) -> Result<rayon::ThreadPool, String> {
 /// Runs the attempt in `dir` on `threads` threads.
 pub fn run_one(dir: &Path, threads: usize) -> ExitCode {
     if let Err(e) = install_handlers() {
-        eprintln!("run-one: cannot install the signal handlers: {e}");
+        say!("run-one: cannot install the signal handlers: {e}");
         return ExitCode::from(1);
     }
     let rd = RunDir(dir.to_path_buf());
@@ -76,7 +81,7 @@ pub fn run_one(dir: &Path, threads: usize) -> ExitCode {
     let mut log = match log {
         Ok(f) => Log(f),
         Err(e) => {
-            eprintln!(
+            say!(
                 "jellybatch run-one: cannot open {}: {e}",
                 rd.log().display()
             );
@@ -91,7 +96,7 @@ pub fn run_one(dir: &Path, threads: usize) -> ExitCode {
         Err(e) => {
             let msg = format!("cannot read {}: {e}", rd.spec().display());
             log.line(&msg);
-            eprintln!("jellybatch run-one: {msg}");
+            say!("jellybatch run-one: {msg}");
             return ExitCode::from(2);
         }
     };
@@ -113,7 +118,7 @@ pub fn run_one(dir: &Path, threads: usize) -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             log.line(&format!("error: {e}"));
-            eprintln!("jellybatch run-one: {e}");
+            say!("jellybatch run-one: {e}");
             ExitCode::FAILURE
         }
     }

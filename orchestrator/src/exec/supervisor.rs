@@ -1,31 +1,45 @@
-//! `jellybatch run`: claims jobs from the database and runs each attempt as a child
-//! process `jellybatch run-one DIR`, at most `jobs` at once, longest expected first.
+//! `jellybatch run`: the dispatcher. It claims jobs from the database, longest expected
+//! first, hands each attempt to an executor — [`local`](crate::exec::local) child
+//! processes `jellybatch run-one DIR`, at most `jobs` at once, or [`slurm`] job arrays of
+//! the same command — and records how each attempt ended. It is the only writer of the
+//! database; attempts write only to their run directories.
 //!
-//! The first SIGINT/SIGTERM stops claiming and asks every child to checkpoint and stop
-//! (their attempts end `interrupted`, their jobs go back to the queue); a second one kills
-//! them at once. Attempts left open by a supervisor that died (`kill -9`, a reboot) are
-//! found at the next start: a finished result in the run dir is accepted, anything else is
-//! re-queued and resumes from its checkpoint.
+//! Local: the first SIGINT/SIGTERM stops claiming and asks every child to checkpoint and
+//! stop (their attempts end `interrupted`, their jobs go back to the queue); a second one
+//! kills them at once. Slurm: a signal stops the supervisor and leaves the tasks running;
+//! the next `run --executor slurm` follows them. Attempts left open by a supervisor that
+//! died (`kill -9`, a reboot) are found at the next start: a task Slurm still holds is
+//! adopted, a finished result in the run dir is accepted, anything else is re-queued and
+//! resumes from its checkpoint.
 
 use crate::db::{Claim, Db, Finish, Usage};
+use crate::exec::local::{self, Exits};
 use crate::exec::progress::Display;
-use crate::exec::rundir::{RunDir, RunSpec};
-use crate::exec::runone::EXIT_INTERRUPTED;
-use solver::checkpoint::write_atomically;
+use crate::exec::rundir::RunDir;
+use crate::exec::slurm::{self, SlurmExecutor};
+use crate::model::slurm::SlurmOptions;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tokio::signal::unix::{signal, SignalKind};
-use tokio::task::JoinSet;
+
+/// Where attempts run.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Executor {
+    /// Child processes on this machine.
+    Local,
+    /// Slurm job arrays, with the options of `run`'s flags (over each study's `[slurm]`).
+    Slurm(SlurmOptions),
+}
 
 /// Options of `jellybatch run`.
 #[derive(Clone, Debug)]
 pub struct RunOptions {
     /// The database.
     pub db: PathBuf,
-    /// Jobs at once.
+    /// Jobs at once (Slurm: tasks submitted and not finished, and each array's throttle).
     pub jobs: usize,
-    /// Heartbeat and progress interval.
+    /// Heartbeat and progress interval (Slurm: also how often `squeue` is asked).
     pub heartbeat: Duration,
     /// How long children get to checkpoint after SIGTERM.
     pub grace: Duration,
@@ -35,6 +49,8 @@ pub struct RunOptions {
     pub exe: PathBuf,
     /// Cores the jobs may use in all (threads of the last jobs).
     pub cores: usize,
+    /// Where attempts run.
+    pub executor: Executor,
 }
 
 /// What a run did.
@@ -46,6 +62,8 @@ pub struct RunSummary {
     pub outcomes: Vec<(String, usize)>,
     /// Whether a signal stopped it.
     pub interrupted: bool,
+    /// Slurm tasks left running when it stopped (the next `run` follows them).
+    pub left_in_slurm: usize,
 }
 
 struct Running {
@@ -66,73 +84,91 @@ fn threads_for(cores: usize, busy: usize, waiting: i64) -> usize {
     cores.saturating_sub(busy).max(1)
 }
 
+/// Why `run` stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// It refused to start (Slurm would not take the tasks): nothing was claimed and the
+    /// database is as it was.
+    #[error("{0}")]
+    Refused(String),
+    /// It failed while running.
+    #[error("{0}")]
+    Failed(String),
+}
+
 /// Runs until nothing is left to claim, or a signal.
-pub fn run(opts: RunOptions) -> Result<RunSummary, String> {
+pub fn run(opts: RunOptions) -> Result<RunSummary, RunError> {
     // One thread: children get PR_SET_PDEATHSIG, which fires when the *thread* that spawned
     // them ends, so every spawn must come from the thread that lives as long as we do.
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
-        .map_err(|e| e.to_string())?;
-    rt.block_on(supervise(opts))
+        .map_err(|e| RunError::Failed(e.to_string()))?;
+    rt.block_on(async {
+        let slurm = match &opts.executor {
+            Executor::Local => None,
+            Executor::Slurm(flags) => {
+                // Checked on a read-only view, so that a refusal changes nothing.
+                let view =
+                    Db::open_read_only(&opts.db).map_err(|e| RunError::Refused(e.to_string()))?;
+                let s =
+                    SlurmExecutor::new(flags.clone(), opts.exe.clone(), &view, &opts.db, opts.jobs);
+                s.preflight(&view).map_err(RunError::Refused)?;
+                Some(s)
+            }
+        };
+        let db = Db::open(&opts.db).map_err(|e| RunError::Failed(e.to_string()))?;
+        dispatch(opts, db, slurm).await.map_err(RunError::Failed)
+    })
 }
 
-async fn supervise(opts: RunOptions) -> Result<RunSummary, String> {
-    let mut db = Db::open(&opts.db).map_err(|e| e.to_string())?;
+/// A run's state: the database, what runs where, what the user sees.
+struct Dispatcher {
+    opts: RunOptions,
+    db: Db,
+    worker: i64,
+    display: Display,
+    running: HashMap<i64, Running>,
+    exits: Exits,
+    slurm: Option<SlurmExecutor>,
+    summary: RunSummary,
+    outcomes: HashMap<String, usize>,
+}
+
+async fn dispatch(
+    opts: RunOptions,
+    mut db: Db,
+    slurm: Option<SlurmExecutor>,
+) -> Result<RunSummary, String> {
     let worker = db.register_worker().map_err(|e| e.to_string())?;
-    let mut display = Display::new();
-    recover(&mut db, &mut display, opts.grace).await?;
+    let mut d = Dispatcher {
+        opts,
+        db,
+        worker,
+        display: Display::new(),
+        running: HashMap::new(),
+        exits: Exits::new(),
+        slurm,
+        summary: RunSummary::default(),
+        outcomes: HashMap::new(),
+    };
+    d.recover().await?;
     let mut sigint = signal(SignalKind::interrupt()).map_err(|e| e.to_string())?;
     let mut sigterm = signal(SignalKind::terminate()).map_err(|e| e.to_string())?;
-    let mut ticker = tokio::time::interval(opts.heartbeat);
-    let mut running: HashMap<i64, Running> = HashMap::new();
-    let mut set: JoinSet<(i64, std::io::Result<std::process::ExitStatus>)> = JoinSet::new();
-    let mut summary = RunSummary::default();
-    let mut outcomes: HashMap<String, usize> = HashMap::new();
-    let mut stopping = false;
+    // The terminal going away (ssh dropped, the tmux window killed) is no reason to stop:
+    // the run goes on, silently (its record is the database and the run directories).
+    let mut sighup = signal(SignalKind::hangup()).map_err(|e| e.to_string())?;
+    let mut ticker = tokio::time::interval(d.opts.heartbeat);
     let mut stop_at: Option<Instant> = None;
     let mut idle_since: Option<Instant> = None;
     loop {
-        while !stopping
-            && running.len() < opts.jobs
-            && opts.max_attempts.is_none_or(|m| summary.started < m)
-        {
-            let Some(claim) = db.claim(worker).map_err(|e| e.to_string())? else {
-                break;
-            };
-            let (waiting, _) = db.pending().map_err(|e| e.to_string())?;
-            let busy = running.values().map(|r| r.threads).sum();
-            let threads = threads_for(opts.cores, busy, waiting);
-            match spawn(&opts, &claim, threads, &mut set) {
-                Ok(pid) => {
-                    db.attempt_started(claim.attempt_id, pid)
-                        .map_err(|e| e.to_string())?;
-                    display.started(&claim, threads);
-                    summary.started += 1;
-                    running.insert(
-                        claim.attempt_id,
-                        Running {
-                            claim,
-                            pid,
-                            started: Instant::now(),
-                            threads,
-                        },
-                    );
-                }
-                Err(e) => {
-                    db.finish(
-                        claim.attempt_id,
-                        &Finish::Failed(e.clone()),
-                        Usage::default(),
-                    )
-                    .map_err(|e| e.to_string())?;
-                    display.line(&format!("cannot start job {}: {e}", &claim.key[..12]));
-                }
-            }
+        let stopping = stop_at.is_some();
+        if !stopping {
+            d.fill()?;
         }
-        if running.is_empty() {
-            let (waiting, elsewhere) = db.pending().map_err(|e| e.to_string())?;
-            let limit_reached = opts.max_attempts.is_some_and(|m| summary.started >= m);
+        if d.in_flight() == 0 {
+            let (waiting, elsewhere) = d.db.pending().map_err(|e| e.to_string())?;
+            let limit_reached = d.limit_reached();
             // Blocked jobs may wait on jobs another supervisor runs; wait for those a while.
             if stopping || limit_reached || waiting == 0 || elsewhere == 0 {
                 break;
@@ -145,78 +181,331 @@ async fn supervise(opts: RunOptions) -> Result<RunSummary, String> {
             idle_since = None;
         }
         tokio::select! {
-            Some(joined) = set.join_next(), if !set.is_empty() => {
+            Some(joined) = d.exits.join_next(), if !d.exits.is_empty() => {
                 let (attempt, status) = joined.map_err(|e| e.to_string())?;
-                let Some(r) = running.remove(&attempt) else { continue };
-                let (finish, usage) = conclude(&r, status, stopping);
-                let state = db.finish(attempt, &finish, usage).map_err(|e| e.to_string())?;
-                let rd = RunDir(r.claim.run_dir.clone());
-                // The part of the job this attempt ran (read before a retry clears it).
-                let ran = rd.read_progress() - rd.read_progress_start();
-                if state == "queued" && matches!(&finish, Finish::Result(x) if x.outcome == "diverged") {
-                    // A retry at a smaller dt starts from scratch.
-                    rd.clear_for_fresh_start();
-                }
-                let label = outcome_label(&finish);
-                *outcomes.entry(label.clone()).or_default() += 1;
-                display.finished(&r.claim, &label, &finish, r.started.elapsed(), ran);
+                let Some(r) = d.running.remove(&attempt) else { continue };
+                let (finish, usage) = local::conclude(&r.claim.run_dir, r.started, status, stopping);
+                d.record(&r.claim, finish, usage, r.started.elapsed())?;
             }
             _ = sigint.recv() => {
-                summary.interrupted = true;
-                stop_at = on_stop_signal(&running, stop_at, &mut display, "interrupt");
+                d.summary.interrupted = true;
+                stop_at = d.on_stop_signal(stop_at, "interrupt");
             }
             _ = sigterm.recv() => {
-                summary.interrupted = true;
-                stop_at = on_stop_signal(&running, stop_at, &mut display, "terminate");
+                d.summary.interrupted = true;
+                stop_at = d.on_stop_signal(stop_at, "terminate");
+            }
+            _ = sighup.recv() => {
+                d.display.line("hangup: the terminal went away; running on without it");
+                crate::platform::console::terminal_gone();
+                d.display.terminal_gone();
             }
             _ = ticker.tick() => {
-                let beats: Vec<(i64, f64)> = running
-                    .values()
-                    .map(|r| (r.claim.attempt_id, RunDir(r.claim.run_dir.clone()).read_progress()))
-                    .collect();
-                db.heartbeat(worker, &beats).map_err(|e| e.to_string())?;
-                let shown: Vec<(&Claim, f64)> = running
-                    .values()
-                    .zip(&beats)
-                    .map(|(r, b)| (&r.claim, b.1))
-                    .collect();
-                let (left, seconds) = db.remaining_work().map_err(|e| e.to_string())?;
-                display.tick(&shown, left, seconds / opts.jobs as f64);
-                if stop_at.is_some_and(|t| t.elapsed() > opts.grace) {
-                    kill_all(&running, libc::SIGKILL);
+                d.tick()?;
+                if stop_at.is_some_and(|t| t.elapsed() > d.opts.grace) {
+                    local::signal_all(d.running.values().map(|r| r.pid), libc::SIGKILL);
                 }
             }
         }
-        stopping = stop_at.is_some();
+        if stop_at.is_some() {
+            if let Some(s) = d.slurm.as_mut() {
+                // Slurm's tasks do not need us: leave them to the next supervisor.
+                let left = s.release();
+                d.summary.left_in_slurm = left.len();
+                if !left.is_empty() {
+                    d.display.line(&format!(
+                        "left {} Slurm tasks running ({}); `jellybatch run --executor slurm` follows them",
+                        left.len(),
+                        left.iter().map(|t| t.label()).collect::<Vec<_>>().join(", ")
+                    ));
+                }
+            }
+        }
     }
-    db.stop_worker(worker).map_err(|e| e.to_string())?;
-    display.done();
-    let mut o: Vec<(String, usize)> = outcomes.into_iter().collect();
+    d.db.stop_worker(d.worker).map_err(|e| e.to_string())?;
+    d.display.done();
+    let mut o: Vec<(String, usize)> = d.outcomes.into_iter().collect();
     o.sort();
-    summary.outcomes = o;
-    Ok(summary)
+    d.summary.outcomes = o;
+    Ok(d.summary)
 }
 
-/// First signal: ask children to checkpoint and stop; a second: kill them.
-fn on_stop_signal(
-    running: &HashMap<i64, Running>,
-    stop_at: Option<Instant>,
-    display: &mut Display,
-    what: &str,
-) -> Option<Instant> {
-    match stop_at {
-        Some(t) => {
-            display.line(&format!("{what} again: killing running jobs"));
-            kill_all(running, libc::SIGKILL);
-            Some(t)
+impl Dispatcher {
+    fn in_flight(&self) -> usize {
+        self.running.len() + self.slurm.as_ref().map_or(0, |s| s.in_flight())
+    }
+
+    fn limit_reached(&self) -> bool {
+        self.opts
+            .max_attempts
+            .is_some_and(|m| self.summary.started >= m)
+    }
+
+    /// Claims jobs while there is room and starts them: each at once as a local child, or
+    /// all together as Slurm arrays.
+    fn fill(&mut self) -> Result<(), String> {
+        let mut batch: Vec<Claim> = Vec::new();
+        while self.in_flight() + batch.len() < self.opts.jobs && !self.limit_reached() {
+            let Some(claim) = self.db.claim(self.worker).map_err(|e| e.to_string())? else {
+                break;
+            };
+            self.summary.started += 1;
+            if self.slurm.is_some() {
+                match local::prepare(&claim) {
+                    Ok(_) => batch.push(claim),
+                    Err(e) => self.cannot_start(&claim, e)?,
+                }
+                continue;
+            }
+            let (waiting, _) = self.db.pending().map_err(|e| e.to_string())?;
+            let busy = self.running.values().map(|r| r.threads).sum();
+            let threads = threads_for(self.opts.cores, busy, waiting);
+            match local::spawn(&self.opts.exe, &claim, threads, &mut self.exits) {
+                Ok(pid) => {
+                    self.db
+                        .attempt_started(claim.attempt_id, pid)
+                        .map_err(|e| e.to_string())?;
+                    self.display.started(&claim, threads);
+                    self.running.insert(
+                        claim.attempt_id,
+                        Running {
+                            claim,
+                            pid,
+                            started: Instant::now(),
+                            threads,
+                        },
+                    );
+                }
+                Err(e) => self.cannot_start(&claim, e)?,
+            }
         }
-        None => {
-            display.line(&format!(
-                "{what}: asking running jobs to checkpoint and stop (again to kill them)"
+        if batch.is_empty() {
+            return Ok(());
+        }
+        let s = self.slurm.as_mut().expect("a batch is for Slurm");
+        let submitted = s.submit(&mut self.db, batch);
+        for (id, name, n) in &submitted.arrays {
+            self.display.line(&format!(
+                "submitted {n} jobs to Slurm: job array {id} ({name})"
             ));
-            kill_all(running, libc::SIGTERM);
-            Some(Instant::now())
         }
+        let failed = submitted.failed;
+        if failed.is_empty() {
+            return Ok(());
+        }
+        // sbatch refused what the preflight accepted (the controller is down, a limit
+        // changed): the jobs go back to the queue and the supervisor stops, since every
+        // further submission would fail the same way.
+        let why = failed[0].1.clone();
+        for (claim, _) in &failed {
+            self.db
+                .finish(claim.attempt_id, &Finish::Lost, Usage::default())
+                .map_err(|e| e.to_string())?;
+        }
+        Err(format!(
+            "cannot submit to Slurm ({} jobs re-queued): {why}",
+            failed.len()
+        ))
+    }
+
+    fn cannot_start(&mut self, claim: &Claim, e: String) -> Result<(), String> {
+        self.db
+            .finish(
+                claim.attempt_id,
+                &Finish::Failed(e.clone()),
+                Usage::default(),
+            )
+            .map_err(|e| e.to_string())?;
+        self.display
+            .line(&format!("cannot start job {}: {e}", &claim.key[..12]));
+        Ok(())
+    }
+
+    /// Records how an attempt ended and shows it.
+    fn record(
+        &mut self,
+        claim: &Claim,
+        finish: Finish,
+        usage: Usage,
+        elapsed: Duration,
+    ) -> Result<(), String> {
+        let state = self
+            .db
+            .finish(claim.attempt_id, &finish, usage)
+            .map_err(|e| e.to_string())?;
+        let rd = RunDir(claim.run_dir.clone());
+        // The part of the job this attempt ran (read before a retry clears it).
+        let ran = rd.read_progress() - rd.read_progress_start();
+        if state == "queued" && matches!(&finish, Finish::Result(x) if x.outcome == "diverged") {
+            // A retry at a smaller dt starts from scratch.
+            rd.clear_for_fresh_start();
+        }
+        let label = outcome_label(&finish);
+        *self.outcomes.entry(label.clone()).or_default() += 1;
+        self.display.finished(claim, &label, &finish, elapsed, ran);
+        Ok(())
+    }
+
+    /// The heartbeat: progress of every attempt into the database and onto the screen;
+    /// with Slurm, where its tasks are and which ended.
+    fn tick(&mut self) -> Result<(), String> {
+        if let Some(s) = self.slurm.as_mut() {
+            let before: HashMap<i64, String> = s
+                .tasks()
+                .map(|t| (t.claim.attempt_id, t.state.clone()))
+                .collect();
+            let ended = s.poll(&mut self.db)?;
+            let started: Vec<(Claim, u32, String)> = s
+                .tasks()
+                .filter(|t| {
+                    t.state == "RUNNING"
+                        && before
+                            .get(&t.claim.attempt_id)
+                            .is_some_and(|b| b != "RUNNING")
+                })
+                .map(|t| (t.claim.clone(), t.cpus, t.label()))
+                .collect();
+            for (claim, cpus, label) in started {
+                self.display.started(&claim, cpus as usize);
+                self.display.line(&format!("  as Slurm task {label}"));
+            }
+            for (t, finish, usage) in ended {
+                let elapsed = Duration::from_secs_f64(usage.wall_seconds.unwrap_or(0.0));
+                self.record(&t.claim, finish, usage, elapsed)?;
+            }
+        }
+        let mut claims: Vec<&Claim> = self.running.values().map(|r| &r.claim).collect();
+        if let Some(s) = self.slurm.as_ref() {
+            claims.extend(s.tasks().map(|t| &t.claim));
+        }
+        let beats: Vec<(i64, f64)> = claims
+            .iter()
+            .map(|c| (c.attempt_id, RunDir(c.run_dir.clone()).read_progress()))
+            .collect();
+        self.db
+            .heartbeat(self.worker, &beats)
+            .map_err(|e| e.to_string())?;
+        let shown: Vec<(&Claim, f64)> = claims
+            .iter()
+            .copied()
+            .zip(beats.iter().map(|b| b.1))
+            .collect();
+        let (left, seconds) = self.db.remaining_work().map_err(|e| e.to_string())?;
+        self.display
+            .tick(&shown, left, seconds / self.opts.jobs as f64);
+        Ok(())
+    }
+
+    /// First signal: ask children to checkpoint and stop; a second: kill them. (Slurm's
+    /// tasks are left running: see `dispatch`.)
+    fn on_stop_signal(&mut self, stop_at: Option<Instant>, what: &str) -> Option<Instant> {
+        let pids = || self.running.values().map(|r| r.pid).collect::<Vec<_>>();
+        match stop_at {
+            Some(t) => {
+                self.display
+                    .line(&format!("{what} again: killing running jobs"));
+                local::signal_all(pids(), libc::SIGKILL);
+                Some(t)
+            }
+            None => {
+                if self.slurm.is_some() {
+                    self.display.line(&format!("{what}: stopping"));
+                } else {
+                    self.display.line(&format!(
+                        "{what}: asking running jobs to checkpoint and stop (again to kill them)"
+                    ));
+                }
+                local::signal_all(pids(), libc::SIGTERM);
+                Some(Instant::now())
+            }
+        }
+    }
+
+    /// Closes attempts whose supervisor died: waits for any child it left (the kernel sent
+    /// it SIGTERM, so it is checkpointing), then accepts its result or re-queues its job.
+    /// A Slurm task is followed again if Slurm still holds it (by a Slurm run; a local run
+    /// leaves it alone).
+    async fn recover(&mut self) -> Result<(), String> {
+        let stale = self.db.stale_attempts().map_err(|e| e.to_string())?;
+        let grace = self.opts.grace;
+        for a in stale {
+            let in_slurm = self
+                .db
+                .slurm_task(a.attempt_id)
+                .map_err(|e| e.to_string())?
+                .is_some();
+            if in_slurm {
+                let Some(s) = self.slurm.as_mut() else {
+                    self.display.line(&format!(
+                        "attempt {} runs in Slurm: left for `jellybatch run --executor slurm`",
+                        a.attempt_id
+                    ));
+                    continue;
+                };
+                let Some(task) = s.adopt(&mut self.db, a.attempt_id, self.worker)? else {
+                    continue;
+                };
+                if task.state != "GONE" {
+                    self.display.line(&format!(
+                        "following Slurm task {} ({}) of a stopped supervisor",
+                        task.label(),
+                        task.state
+                    ));
+                    continue;
+                }
+                let (finish, usage) = slurm::conclude(&task);
+                let state = self
+                    .db
+                    .finish(a.attempt_id, &finish, usage)
+                    .map_err(|e| e.to_string())?;
+                self.display.line(&format!(
+                    "recovered Slurm task {} of a stopped supervisor: {} (job now {state})",
+                    task.label(),
+                    outcome_label(&finish)
+                ));
+                continue;
+            }
+            if let Some(pid) = a.pid {
+                let t0 = Instant::now();
+                let mut signalled = false;
+                while crate::platform::proc::pid_exists(pid)
+                    && crate::platform::proc::start_time(pid).is_some()
+                {
+                    if !signalled {
+                        crate::platform::proc::signal_group(pid, libc::SIGTERM);
+                        signalled = true;
+                    }
+                    if t0.elapsed() > grace {
+                        crate::platform::proc::signal_group(pid, libc::SIGKILL);
+                    }
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                    if t0.elapsed() > grace + Duration::from_secs(5) {
+                        break;
+                    }
+                }
+            }
+            let rd = RunDir(a.run_dir.clone());
+            let finish = match rd.read_result() {
+                Some(Ok(r)) => Finish::Result(Box::new(r)),
+                _ => Finish::Lost,
+            };
+            let state = self
+                .db
+                .finish(a.attempt_id, &finish, Usage::default())
+                .map_err(|e| e.to_string())?;
+            self.display.line(&format!(
+                "recovered attempt {} of a stopped supervisor: {} (job now {state})",
+                a.attempt_id,
+                outcome_label(&finish)
+            ));
+        }
+        let n = self.db.requeue_orphans().map_err(|e| e.to_string())?;
+        if n > 0 {
+            self.display.line(&format!(
+                "re-queued {n} jobs left running without an attempt"
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -227,150 +516,6 @@ fn outcome_label(f: &Finish) -> String {
         Finish::Lost => "lost".into(),
         Finish::Failed(_) => "failed".into(),
     }
-}
-
-fn kill_all(running: &HashMap<i64, Running>, sig: i32) {
-    for r in running.values() {
-        crate::platform::proc::signal_group(r.pid as i64, sig);
-    }
-}
-
-fn spawn(
-    opts: &RunOptions,
-    claim: &Claim,
-    threads: usize,
-    set: &mut JoinSet<(i64, std::io::Result<std::process::ExitStatus>)>,
-) -> Result<u32, String> {
-    let rd = RunDir(claim.run_dir.clone());
-    std::fs::create_dir_all(&rd.0).map_err(|e| format!("{}: {e}", rd.0.display()))?;
-    let spec = RunSpec {
-        key: claim.key.clone(),
-        job: claim.spec.clone(),
-        checkpoint_seconds: claim.checkpoint_seconds,
-        attempt: claim.attempt_no,
-    };
-    let text = serde_json::to_vec_pretty(&spec).map_err(|e| e.to_string())?;
-    write_atomically(&rd.spec(), &text).map_err(|e| format!("{}: {e}", rd.spec().display()))?;
-    let log = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(rd.log())
-        .map_err(|e| e.to_string())?;
-    let log2 = log.try_clone().map_err(|e| e.to_string())?;
-    let mut cmd = tokio::process::Command::new(&opts.exe);
-    cmd.arg("run-one")
-        .arg(&rd.0)
-        .arg("--threads")
-        .arg(threads.to_string())
-        .stdin(std::process::Stdio::null())
-        .stdout(log)
-        .stderr(log2)
-        .env("JELLYBATCH_JOB_KEY", &claim.key)
-        .env("JELLYBATCH_ATTEMPT", claim.attempt_no.to_string())
-        .process_group(0)
-        .kill_on_drop(false);
-    // SAFETY: prctl is async-signal-safe; it asks the kernel to SIGTERM the child when we
-    // die, so a `kill -9` of the supervisor still lets children checkpoint and stop.
-    unsafe {
-        cmd.pre_exec(|| {
-            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
-            Ok(())
-        });
-    }
-    let mut child = cmd
-        .spawn()
-        .map_err(|e| format!("spawn {}: {e}", opts.exe.display()))?;
-    let pid = child.id().ok_or("child exited at once")?;
-    let attempt = claim.attempt_id;
-    set.spawn(async move { (attempt, child.wait().await) });
-    Ok(pid)
-}
-
-fn conclude(
-    r: &Running,
-    status: std::io::Result<std::process::ExitStatus>,
-    stopping: bool,
-) -> (Finish, Usage) {
-    use std::os::unix::process::ExitStatusExt;
-    let rd = RunDir(r.claim.run_dir.clone());
-    let mut usage = Usage {
-        wall_seconds: Some(r.started.elapsed().as_secs_f64()),
-        ..Usage::default()
-    };
-    let status = match status {
-        Ok(s) => s,
-        Err(e) => return (Finish::Failed(format!("wait: {e}")), usage),
-    };
-    usage.exit_code = status.code().map(i64::from);
-    let finish = match (status.code(), status.signal()) {
-        (Some(0), _) => match rd.read_result() {
-            Some(Ok(res)) => {
-                for (k, v) in &res.cost {
-                    match k.as_str() {
-                        "cpu_seconds" => usage.cpu_seconds = Some(*v),
-                        "peak_rss_kb" => usage.peak_rss_kb = Some(*v as i64),
-                        _ => {}
-                    }
-                }
-                Finish::Result(Box::new(res))
-            }
-            Some(Err(e)) => Finish::Failed(e),
-            None => Finish::Failed("exited 0 without result.json".into()),
-        },
-        (Some(c), _) if c == EXIT_INTERRUPTED as i32 => Finish::Interrupted,
-        (_, Some(_)) if stopping => Finish::Interrupted,
-        (Some(c), _) => Finish::Failed(format!("exit code {c}: {}", rd.log_tail(5))),
-        (None, Some(s)) => Finish::Failed(format!("killed by signal {s}")),
-        (None, None) => Finish::Failed("ended without a status".into()),
-    };
-    (finish, usage)
-}
-
-/// Closes attempts whose supervisor died: waits for any child it left (the kernel sent it
-/// SIGTERM, so it is checkpointing), then accepts its result or re-queues its job.
-async fn recover(db: &mut Db, display: &mut Display, grace: Duration) -> Result<(), String> {
-    let stale = db.stale_attempts().map_err(|e| e.to_string())?;
-    for a in stale {
-        if let Some(pid) = a.pid {
-            let t0 = Instant::now();
-            let mut signalled = false;
-            while crate::platform::proc::pid_exists(pid)
-                && crate::platform::proc::start_time(pid).is_some()
-            {
-                if !signalled {
-                    crate::platform::proc::signal_group(pid, libc::SIGTERM);
-                    signalled = true;
-                }
-                if t0.elapsed() > grace {
-                    crate::platform::proc::signal_group(pid, libc::SIGKILL);
-                }
-                tokio::time::sleep(Duration::from_millis(50)).await;
-                if t0.elapsed() > grace + Duration::from_secs(5) {
-                    break;
-                }
-            }
-        }
-        let rd = RunDir(a.run_dir.clone());
-        let finish = match rd.read_result() {
-            Some(Ok(r)) => Finish::Result(Box::new(r)),
-            _ => Finish::Lost,
-        };
-        let state = db
-            .finish(a.attempt_id, &finish, Usage::default())
-            .map_err(|e| e.to_string())?;
-        display.line(&format!(
-            "recovered attempt {} of a stopped supervisor: {} (job now {state})",
-            a.attempt_id,
-            outcome_label(&finish)
-        ));
-    }
-    let n = db.requeue_orphans().map_err(|e| e.to_string())?;
-    if n > 0 {
-        display.line(&format!(
-            "re-queued {n} jobs left running without an attempt"
-        ));
-    }
-    Ok(())
 }
 
 #[cfg(test)]

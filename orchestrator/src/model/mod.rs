@@ -1,8 +1,9 @@
 //! The ground floor: plain data every stage shares, with no knowledge of files, the
 //! database or the solver's runs. A job's spec ([`jobspec`]) is what a study expands into
 //! and the database keeps; [`metric`] names what a report draws; [`number`] writes figures
-//! for people.
+//! for people; [`slurm`] is what a user sets for their cluster.
 
 pub mod jobspec;
 pub mod metric;
 pub mod number;
+pub mod slurm;

@@ -782,6 +782,7 @@ mod tests {
             progress: None,
             heartbeat_age: None,
             series: None,
+            slurm: None,
         }
     }
 

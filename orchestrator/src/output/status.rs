@@ -55,7 +55,8 @@ pub fn print(db: &Db, study: Option<&str>, as_json: bool) -> Result<(), String> 
             .filter(|j| j.state == "running")
             .map(|j| {
                 json!({"key": j.key, "sub": j.sub, "labels": labels(j),
-                       "progress": j.progress, "heartbeat_age_s": j.heartbeat_age})
+                       "progress": j.progress, "heartbeat_age_s": j.heartbeat_age,
+                       "slurm": j.slurm})
             })
             .collect();
         let problems: Vec<_> = jobs
@@ -106,10 +107,14 @@ pub fn print(db: &Db, study: Option<&str>, as_json: bool) -> Result<(), String> 
         };
         for r in s["running"].as_array().into_iter().flatten() {
             println!(
-                "  running {}: {:.0}% (heartbeat {:.0} s ago)",
+                "  running {}: {:.0}% (heartbeat {:.0} s ago){}",
                 who(r),
                 r["progress"].as_f64().unwrap_or(0.0) * 100.0,
-                r["heartbeat_age_s"].as_f64().unwrap_or(0.0)
+                r["heartbeat_age_s"].as_f64().unwrap_or(0.0),
+                r["slurm"]
+                    .as_str()
+                    .map(|t| format!(", Slurm task {t}"))
+                    .unwrap_or_default()
             );
         }
         for p in s["problems"].as_array().into_iter().flatten() {

@@ -1,4 +1,6 @@
 //! What the operating system tells us: a process's identity (pid, start time, host), so
-//! that the database can tell a live claim from a dead one.
+//! that the database can tell a live claim from a dead one ([`proc`]); and a terminal that
+//! may go away ([`console`]).
 
+pub mod console;
 pub mod proc;

@@ -1,5 +1,5 @@
 //! A study file as TOML gives it: `[study]`, `[base]`, `[[sub]]`, `[profile.NAME]`,
-//! `[[ladder]]` and `[[stability]]`, each value with its span for error messages. Checking
+//! `[[ladder]]`, `[[stability]]` and `[slurm]`, each value with its span for error messages. Checking
 //! and expansion happen in `study` (sweeps, dependencies) and `analyses` (the tables).
 
 use serde::Deserialize;
@@ -20,6 +20,8 @@ pub(super) struct StudyToml {
     pub(super) ladder: Vec<Spanned<super::analyses::LadderSpec>>,
     #[serde(default)]
     pub(super) stability: Vec<Spanned<super::analyses::StabilitySpec>>,
+    #[serde(default)]
+    pub(super) slurm: Option<Spanned<BTreeMap<Spanned<String>, Spanned<toml::Value>>>>,
 }
 
 /// A named variant of a study: the same sweeps with other base numerics and at most

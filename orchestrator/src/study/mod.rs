@@ -26,11 +26,11 @@
 //! ```
 //!
 //! Every error names the file, line, column and key (`file:line:col: key: reason`).
-
 //!
 //! One file per element of the file: `header` (`[study]`), `profiles` (`[profile.*]`),
 //! `subs` (`[base]`, `[[sub]]`), `sweeps` (`[sub.sweep]` axes), `dependencies`
-//! (`result_of` values and the job order), [`analyses`] (`[[ladder]]`, `[[stability]]`).
+//! (`result_of` values and the job order), [`analyses`] (`[[ladder]]`, `[[stability]]`),
+//! `slurm` (`[slurm]`).
 
 pub mod analyses;
 mod dependencies;
@@ -39,6 +39,7 @@ mod file;
 mod header;
 mod planned;
 mod profiles;
+mod slurm;
 mod subs;
 mod sweeps;
 
@@ -122,6 +123,11 @@ pub fn parse_profile(path: &Path, text: &str, profile: Option<&str>) -> Result<S
         &sub_modes,
         &sub_names,
     )?;
+    let slurm = raw
+        .slurm
+        .as_ref()
+        .map(|t| slurm::read(&cx, t.get_ref()))
+        .transpose()?;
     let jobs = dependencies::order_and_key(&cx, jobs)?;
     let (name, description) = match &profile {
         Some(p) => (
@@ -137,6 +143,7 @@ pub fn parse_profile(path: &Path, text: &str, profile: Option<&str>) -> Result<S
         description,
         scene: header.scene,
         options: header.options,
+        slurm,
         subs: sub_names,
         profiles: raw.profile.keys().map(|k| k.get_ref().clone()).collect(),
         jobs,

@@ -1,6 +1,7 @@
 //! A study as data: its options, and the jobs it expands into.
 
 use crate::model::jobspec::JobSpec;
+use crate::model::slurm::SlurmOptions;
 use crate::scene::Scene;
 use serde_json::Value;
 use std::collections::BTreeMap;
@@ -34,6 +35,8 @@ pub struct Study {
     pub scene: Scene,
     /// Options.
     pub options: StudyOptions,
+    /// The `[slurm]` table, if the file has one.
+    pub slurm: Option<SlurmOptions>,
     /// The sub-studies' names, in file order.
     pub subs: Vec<String>,
     /// The profiles the file defines (`[profile.NAME]`).
