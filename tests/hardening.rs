@@ -151,3 +151,231 @@ fn a_supervisor_runs_on_when_its_terminal_goes_away() {
         );
     }
 }
+
+/// The tiny study with `key = value` in its `[base]` table (in place of the key's line).
+fn tiny_with(key_value: &str) -> String {
+    let tiny =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../studies/tiny.toml"))
+            .unwrap();
+    let key = key_value.split(' ').next().unwrap();
+    let kept: Vec<&str> = tiny
+        .lines()
+        .filter(|l| !l.starts_with(&format!("{key} =")))
+        .collect();
+    kept.join("\n")
+        .replace("[base]\n", &format!("[base]\n{key_value}\n"))
+}
+
+#[test]
+fn sizes_no_machine_can_hold_are_errors_naming_the_key_not_aborts() {
+    let s = Scratch::new("hard", "sizes");
+    for (value, key, needle) in [
+        (
+            "cells_per_length = 100000",
+            "base.cells_per_length",
+            "at most 65536 along an axis",
+        ),
+        ("dt = 1e-300", "base.dt", "steps per cycle; at most 1e8"),
+        (
+            "dt_fraction = 1e-300",
+            "base.dt_fraction",
+            "at least 0.0001",
+        ),
+        (
+            "domain = [1e300, 1e300]",
+            "base.domain",
+            "at most 65536 along an axis",
+        ),
+        (
+            "cells_per_length = 12000",
+            "base.cells_per_length",
+            "GiB of memory; this machine has",
+        ),
+    ] {
+        let f = s.file("big.toml", &tiny_with(value));
+        for cmd in ["plan", "submit"] {
+            let out = s.jb(&[cmd, f.to_str().unwrap()]);
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{cmd} {value}: {err}");
+            assert!(
+                err.contains("big.toml:") && err.contains(key) && err.contains(needle),
+                "{cmd} {value}: {err}"
+            );
+            assert!(err.lines().count() == 1 && err.len() < 500, "{err}");
+        }
+        assert!(!s.db().exists(), "{value}: the database was touched");
+    }
+    for (scene, set) in [
+        ("ch3", "dt=1e-300"),
+        ("ch3", "cells_per_length=100000"),
+        ("ch4", "cells_per_length=1000"),
+        ("ch4", "domain=[1e300,1e300,1e300]"),
+    ] {
+        let out = s.jb(&["simulate", scene, "--set", set]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{scene} {set}: {err}");
+        let key = set.split('=').next().unwrap();
+        assert!(
+            err.contains(&format!("parameter `{key}`")),
+            "{scene} {set}: {err}"
+        );
+    }
+}
+
+#[test]
+fn every_export_column_is_unique_and_a_retried_job_shows_the_step_it_ran_with() {
+    let s = Scratch::new("hard", "export");
+    let text = r#"
+[study]
+name = "retried"
+scene = "ch3"
+retry_diverged = 1
+
+[base]
+cells_per_length = 16
+domain = [2, 2.5]
+
+[[sub]]
+name = "fv"
+mode = "free-vibration"
+cycles = 2
+[sub.sweep]
+dt_fraction = [2.0]
+"#;
+    let f = s.file("retried.toml", text);
+    s.ok(&["submit", f.to_str().unwrap()]);
+    s.ok(&["run", "--jobs", "1"]);
+    assert_eq!(s.rows("SELECT state FROM jobs"), ["succeeded"]);
+    let csv = s.ok(&["export", "--csv"]);
+    let mut rdr = csv::Reader::from_reader(csv.as_bytes());
+    let header: Vec<String> = rdr.headers().unwrap().iter().map(String::from).collect();
+    let mut names = header.clone();
+    names.sort();
+    names.dedup();
+    assert_eq!(names.len(), header.len(), "duplicate columns in {header:?}");
+    let row = rdr.records().next().unwrap().unwrap();
+    let at = |name: &str| {
+        let i = header
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("{name}"));
+        row[i].to_string()
+    };
+    // Diverged at 2 × the estimate, succeeded at 1 ×: the row says both.
+    assert_eq!(at("dt_fraction"), "1.0");
+    assert_eq!(at("asked.dt_fraction"), "2.0");
+    assert_eq!(at("dt_factor"), "0.5");
+    assert!(at("dt_used").parse::<f64>().unwrap() > 0.0);
+    assert_eq!(at("dt"), "0.0");
+}
+
+/// A one-job study whose job diverges on every attempt.
+const DIVERGES: &str = r#"
+[study]
+name = "diverges"
+scene = "ch3"
+
+[base]
+cells_per_length = 16
+domain = [2, 2.5]
+
+[[sub]]
+name = "fv"
+mode = "free-vibration"
+cycles = 1
+[sub.sweep]
+dt_fraction = [40.0]
+"#;
+
+#[test]
+fn runs_exit_code_says_whether_its_jobs_succeeded_and_messages_are_short_and_exact() {
+    // A job that diverged: exit 3, and the summary says so.
+    let s = Scratch::new("hard", "exit");
+    let f = s.file("d.toml", DIVERGES);
+    s.ok(&["submit", f.to_str().unwrap()]);
+    let out = s.jb(&["run", "--jobs", "1"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    assert!(
+        err.contains("1 diverged") && err.contains("did not succeed"),
+        "{err}"
+    );
+
+    // Attempts that could not start (their run directories cannot be made) are counted.
+    let s = Scratch::new("hard", "nostart");
+    let f = s.file("small.toml", SMALL);
+    s.ok(&["submit", f.to_str().unwrap()]);
+    std::fs::write(s.0.join("results").join("runs"), "not a directory").unwrap();
+    let out = s.jb(&["run", "--jobs", "1"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    assert!(err.contains("3 could not start"), "{err}");
+
+    // A write that fails names its file.
+    let s = Scratch::new("hard", "write");
+    let f = s.file(
+        "small.toml",
+        &SMALL.replace("f = [0.8, 1.0, 1.2]", "f = [1.0]"),
+    );
+    s.ok(&["submit", f.to_str().unwrap()]);
+    let key: String = s.query("SELECT key FROM jobs");
+    let run_dir = s.0.join("results/runs").join(&key[..2]).join(&key);
+    std::fs::create_dir_all(run_dir.join("checkpoint.bin")).unwrap();
+    let out = s.jb(&["run", "--jobs", "1"]);
+    assert_eq!(out.status.code(), Some(3));
+    let reason: String = s.query("SELECT reason FROM jobs");
+    assert!(
+        reason.contains(&format!("{}", run_dir.join("checkpoint.bin").display())),
+        "{reason}"
+    );
+
+    // plot-field of a job whose run directory was deleted says so.
+    std::fs::remove_dir_all(&run_dir).unwrap();
+    let out = s.jb(&["plot-field", &key[..8], "--time", "0.1"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("run directory is gone"),
+        "{err}"
+    );
+
+    // A dependency cycle is reported at the `result_of` that closes it.
+    let cycle = r#"[study]
+name = "cycle"
+scene = "ch3"
+
+[[sub]]
+name = "a"
+mode = "driven"
+cycles = 1
+[sub.sweep]
+f = [{ result_of = "b", metric = "window.mean_speed" }]
+
+[[sub]]
+name = "b"
+mode = "driven"
+cycles = 1
+[sub.sweep]
+f = [{ result_of = "a", metric = "window.mean_speed" }]
+"#;
+    let f = s.file("cycle.toml", cycle);
+    let out = s.jb(&["plan", f.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("cycle.toml:10:") || err.contains("cycle.toml:17:"),
+        "{err}"
+    );
+    assert!(err.contains("closes a cycle"), "{err}");
+
+    // A 50 MB line of garbage: one short line naming the file.
+    let garbage = "x".repeat(50 << 20);
+    let f = s.file("garbage.toml", &garbage);
+    let out = s.jb(&["submit", f.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        err.contains("garbage.toml:1:") && err.len() < 500,
+        "{} bytes",
+        err.len()
+    );
+}

@@ -528,8 +528,10 @@ dt_fraction = [1.0, 40.0]
     let f = s.file("d.toml", text);
     s.ok(&["submit", f.to_str().unwrap()]);
     let out = s.jb(&["run", "--jobs", "2"]);
-    assert!(
-        out.status.success(),
+    // Exit 3: a job it ran did not succeed.
+    assert_eq!(
+        out.status.code(),
+        Some(3),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
@@ -588,8 +590,9 @@ dt_fraction = [1.0, 40.0]
     let bad_key = bad.key.clone();
     assert!(s.ok(&["retry", "e2e"]).contains("re-queued 1 jobs"));
     let out = s.jb(&["run", "--jobs", "1"]);
-    assert!(
-        out.status.success(),
+    assert_eq!(
+        out.status.code(),
+        Some(3),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
@@ -735,7 +738,14 @@ set = { tension_scale = 0.1, adaptive_dt = true, dt_fraction = 0.8 }
             .replace("cycles = 1", "cycles = 1.5")
             .replace("name = \"bell\"", "name = \"half\""),
     );
-    s.ok(&["submit", bad.to_str().unwrap()]);
+    // Half cycles of a 3D bell are refused at submit, where the file says so.
+    let out = s.jb(&["submit", bad.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("bad.toml:") && err.contains("cycles") && err.contains("whole cycles"),
+        "{err}"
+    );
     let out = s.jb(&["run", "--jobs", "2"]);
     assert!(
         out.status.success(),
@@ -773,15 +783,8 @@ set = { tension_scale = 0.1, adaptive_dt = true, dt_fraction = 0.8 }
         (a / b - 1.0).abs() < 0.1,
         "contraction {a} adaptive, {b} fixed"
     );
-    // Half cycles are refused when the job starts: recorded failed with the reason.
-    let db = Db::open_read_only(&s.db()).unwrap();
-    let failed = db.jobs_of("half").unwrap();
-    assert!(failed.iter().all(|j| j.state == "failed"));
-    assert!(failed[0]
-        .reason
-        .as_deref()
-        .unwrap_or("")
-        .contains("whole cycles"));
+    let studies = Db::open_read_only(&s.db()).unwrap().studies().unwrap();
+    assert!(studies.iter().all(|st| st.name != "half"));
 }
 
 #[test]
@@ -823,7 +826,8 @@ x = "kb_scale"
 "#,
     );
     s.ok(&["submit", f.to_str().unwrap()]);
-    s.ok(&["run", "--jobs", "2"]);
+    // The map's diverged jobs make the exit code 3.
+    assert_eq!(s.jb(&["run", "--jobs", "2"]).status.code(), Some(3));
     let out = s.0.join("reports");
     let report = s.ok(&["report", "lad", "--out", out.to_str().unwrap()]);
     // The map: stable at the estimate, diverged (CFL, with its time) at twice it, at

@@ -49,8 +49,9 @@ fn run_some(
         .args(["run", "--jobs", "2", "--heartbeat", "1"])
         .output()
         .unwrap();
+    // 3: some job diverged or failed (the trends below read the ones that succeeded).
     assert!(
-        out.status.success(),
+        matches!(out.status.code(), Some(0 | 3)),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );

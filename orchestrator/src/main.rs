@@ -331,6 +331,11 @@ struct RunArgs {
     slurm: SlurmFlags,
 }
 
+/// `run`'s exit code when a job it ran ended failed or diverged (README, "Exit codes").
+const EXIT_JOBS_FAILED: u8 = 3;
+/// `run`'s exit code when a signal stopped it.
+const EXIT_INTERRUPTED_RUN: u8 = 130;
+
 /// A message on stderr that a closed pipe or a hung-up terminal cannot turn into a panic.
 fn say(msg: &str) {
     orchestrator::platform::console::line(msg);
@@ -396,7 +401,7 @@ fn main() -> ExitCode {
             let text = export::csv_text(d, &studies)?;
             match &output {
                 Some(p) => solver::checkpoint::write_atomically(p, text.as_bytes())
-                    .map_err(|e| format!("{}: {e}", p.display())),
+                    .map_err(|e| e.to_string()),
                 None => {
                     print!("{text}");
                     Ok(())
@@ -683,8 +688,16 @@ fn run(db_path: &Path, a: RunArgs) -> ExitCode {
                     String::new()
                 }
             ));
+            if summary.unsuccessful > 0 {
+                say(&format!(
+                    "jellybatch run: {} of the jobs it ran did not succeed (failed or diverged; `jellybatch status` says why)",
+                    summary.unsuccessful
+                ));
+            }
             if summary.interrupted {
-                ExitCode::from(130)
+                ExitCode::from(EXIT_INTERRUPTED_RUN)
+            } else if summary.unsuccessful > 0 {
+                ExitCode::from(EXIT_JOBS_FAILED)
             } else {
                 ExitCode::SUCCESS
             }

@@ -180,12 +180,34 @@ impl Scene {
     /// The full parameter set (defaults with `sets` applied, validated) as JSON: this, not
     /// the overrides, goes into a job's identity, so `f = 1` and `f = 1.0` are one job.
     pub fn resolve(self, sets: &[(String, Value)]) -> Result<Value, SceneError> {
-        match self {
+        let params = match self {
             Scene::Ch4 | Scene::Ch5 | Scene::Ch6 => {
                 checked(&self.oblate_base(), sets, OblateBell::validate)
             }
             Scene::Ch3 => checked(&ProlateBell::default(), sets, ProlateBell::validate),
+        }?;
+        self.check_memory(&params)?;
+        Ok(params)
+    }
+
+    /// A job this machine cannot hold is a parameter error, before anything is built: the
+    /// estimate of its peak memory against the machine's.
+    fn check_memory(self, params: &Value) -> Result<(), SceneError> {
+        let need = self.estimate_memory_mb(params);
+        let Some(have) = crate::platform::proc::memory_total_mb() else {
+            return Ok(());
+        };
+        if need <= have {
+            return Ok(());
         }
+        Err(SceneError::Param(OverrideError::Invalid {
+            key: "cells_per_length".into(),
+            reason: format!(
+                "the job would need about {:.1} GiB of memory; this machine has {:.1} GiB",
+                need / 1024.0,
+                have / 1024.0
+            ),
+        }))
     }
 
     /// Whether `name` is a metric this scene reports in `mode` (used to check dependent
@@ -220,6 +242,18 @@ impl Scene {
                         .is_some_and(|(n, _)| n.parse::<u32>().is_ok())
             }
             _ => false,
+        }
+    }
+
+    /// Checks a job's duration in cycles: the 3D bells run whole cycles (their cycle
+    /// figures and adaptive step segments are per cycle).
+    pub fn check_cycles(self, cycles: f64) -> Result<(), SceneError> {
+        match self {
+            Scene::Ch3 => Ok(()),
+            _ if cycles.fract() != 0.0 || cycles < 1.0 => Err(SceneError::Invalid(format!(
+                "the bell runs whole cycles, not {cycles}"
+            ))),
+            _ => Ok(()),
         }
     }
 
@@ -373,11 +407,7 @@ impl Scene {
                 self.check_mode(mode)?;
                 let p: OblateBell = serde_json::from_value(params.clone())
                     .map_err(|e| SceneError::Invalid(format!("parameters: {e}")))?;
-                if cycles.fract() != 0.0 || cycles < 1.0 {
-                    return Err(SceneError::Invalid(format!(
-                        "the bell runs whole cycles, not {cycles}"
-                    )));
-                }
+                self.check_cycles(cycles)?;
                 let job = OblateJob::new(&p, cycles as u64).map_err(SceneError::Invalid)?;
                 Ok(SceneRun { job: Box::new(job) })
             }

@@ -62,7 +62,7 @@ pub fn run(args: SimulateArgs) -> ExitCode {
     if let Some(path) = &args.series {
         let text = run.series_csv();
         if let Err(e) = solver::checkpoint::write_atomically(path, text.as_bytes()) {
-            eprintln!("jellybatch simulate: --series {}: {e}", path.display());
+            eprintln!("jellybatch simulate: --series: {e}");
             return ExitCode::FAILURE;
         }
     }

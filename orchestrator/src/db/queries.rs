@@ -28,8 +28,11 @@ pub struct JobRow {
     pub reason: Option<String>,
     /// Spec as submitted.
     pub spec: JobSpec,
-    /// Spec as run.
+    /// Spec as run: dependent values resolved, the step of a diverged retry scaled by
+    /// `dt_factor`.
     pub resolved: Option<JobSpec>,
+    /// The factor a diverged job's retries scaled its step by (1: as submitted).
+    pub dt_factor: f64,
     /// Estimated wall seconds of the job at the step it runs (or will run) with: a
     /// diverged retry at dt × dt_factor costs 1/dt_factor times the submitted estimate.
     pub cost_estimate: f64,
@@ -235,10 +238,19 @@ impl Db {
             ) = row?;
             let bad = |e: serde_json::Error| DbError::Other(format!("job {key}: {e}"));
             let spec: JobSpec = serde_json::from_str(&spec).map_err(bad)?;
-            let resolved: Option<JobSpec> = match resolved {
+            let mut resolved: Option<JobSpec> = match resolved {
                 Some(r) => Some(serde_json::from_str(&r).map_err(bad)?),
                 None => None,
             };
+            if dt_factor != 1.0 {
+                // A diverged job retried at a smaller step ran with that step: "as run"
+                // means it, so a stability map or a ladder puts the point where it ran.
+                let mut run = resolved.clone().unwrap_or_else(|| spec.clone());
+                if let Ok(scene) = crate::scene::Scene::by_name(&run.scene) {
+                    run.params = scene.scale_dt(&run.params, dt_factor);
+                }
+                resolved = Some(run);
+            }
             let labels = match serde_json::from_str::<Value>(&labels).map_err(bad)? {
                 Value::Object(m) => m,
                 _ => Default::default(),
@@ -259,6 +271,7 @@ impl Db {
                 spec,
                 resolved,
                 cost_estimate: cost / dt_factor,
+                dt_factor,
                 metrics,
                 attempts,
                 progress,
@@ -298,6 +311,16 @@ impl Db {
             [],
             |r| Ok((r.get(0)?, r.get(1)?)),
         )?)
+    }
+
+    /// The states of the jobs with these ids.
+    pub fn job_states(&self, ids: &[i64]) -> Result<Vec<String>> {
+        let mut stmt = self.conn.prepare("SELECT state FROM jobs WHERE id = ?1")?;
+        let mut out = Vec::with_capacity(ids.len());
+        for id in ids {
+            out.push(stmt.query_row([id], |r| r.get(0))?);
+        }
+        Ok(out)
     }
 
     /// Attempts of a job: (attempt_no, outcome, reason).

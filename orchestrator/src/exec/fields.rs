@@ -109,6 +109,12 @@ pub fn list(run_dir: &Path) -> Vec<(f64, PathBuf)> {
 /// PNG paths (an SVG is written beside each).
 pub fn plot(run_dir: &Path, name: &str, times: &[f64], out: &Path) -> Result<Vec<PathBuf>, String> {
     let all = list(run_dir);
+    if !run_dir.is_dir() {
+        return Err(format!(
+            "{}: the job's run directory is gone (deleted or moved); `jellybatch retry` runs the job again",
+            run_dir.display()
+        ));
+    }
     if all.is_empty() {
         return Err(format!(
             "{}: the job saved no field snapshots (jobs run before snapshots existed have none)",

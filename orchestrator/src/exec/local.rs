@@ -25,7 +25,7 @@ pub fn prepare(claim: &Claim) -> Result<RunDir, String> {
         attempt: claim.attempt_no,
     };
     let text = serde_json::to_vec_pretty(&spec).map_err(|e| e.to_string())?;
-    write_atomically(&rd.spec(), &text).map_err(|e| format!("{}: {e}", rd.spec().display()))?;
+    write_atomically(&rd.spec(), &text).map_err(|e| e.to_string())?;
     match std::fs::remove_file(rd.exit_code()) {
         Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
             return Err(format!("{}: {e}", rd.exit_code().display()))

@@ -64,6 +64,8 @@ pub struct RunSummary {
     pub interrupted: bool,
     /// Slurm tasks left running when it stopped (the next `run` follows them).
     pub left_in_slurm: usize,
+    /// Jobs it ran that ended without success (failed or diverged, retries spent).
+    pub unsuccessful: usize,
 }
 
 struct Running {
@@ -133,6 +135,8 @@ struct Dispatcher {
     slurm: Option<SlurmExecutor>,
     summary: RunSummary,
     outcomes: HashMap<String, usize>,
+    /// The jobs this run claimed.
+    touched: std::collections::BTreeSet<i64>,
 }
 
 async fn dispatch(
@@ -151,6 +155,7 @@ async fn dispatch(
         slurm,
         summary: RunSummary::default(),
         outcomes: HashMap::new(),
+        touched: Default::default(),
     };
     d.recover().await?;
     let mut sigint = signal(SignalKind::interrupt()).map_err(|e| e.to_string())?;
@@ -223,6 +228,13 @@ async fn dispatch(
         }
     }
     d.db.stop_worker(d.worker).map_err(|e| e.to_string())?;
+    let ids: Vec<i64> = d.touched.iter().copied().collect();
+    d.summary.unsuccessful =
+        d.db.job_states(&ids)
+            .map_err(|e| e.to_string())?
+            .iter()
+            .filter(|s| matches!(s.as_str(), "failed" | "diverged"))
+            .count();
     d.display.done();
     let mut o: Vec<(String, usize)> = d.outcomes.into_iter().collect();
     o.sort();
@@ -250,6 +262,7 @@ impl Dispatcher {
                 break;
             };
             self.summary.started += 1;
+            self.touched.insert(claim.job_id);
             if self.slurm.is_some() {
                 match local::prepare(&claim) {
                     Ok(_) => batch.push(claim),
@@ -316,6 +329,7 @@ impl Dispatcher {
                 Usage::default(),
             )
             .map_err(|e| e.to_string())?;
+        *self.outcomes.entry("could not start".into()).or_default() += 1;
         self.display
             .line(&format!("cannot start job {}: {e}", &claim.key[..12]));
         Ok(())

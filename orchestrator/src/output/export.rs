@@ -3,9 +3,12 @@
 //! Columns, in order (stable; README "Export"):
 //! `study, sub, key, state, reason, scene, mode, cycles, attempts`, then every scene
 //! parameter under its own name (arrays as JSON text; dependent values as resolved), then
-//! the physics metrics of succeeded jobs (`vibration.*`, `cycleN.*`, `window.*`,
-//! `conservation.*`, `time`, `dt`) in natural order, then cost columns `cost.*`
-//! (wall seconds and the like, which differ between runs of the same job).
+//! `asked.dt_fraction`, `asked.dt` (what was submitted; the parameter columns hold what the
+//! job ran with, which differs after a diverged retry at a smaller step) and `dt_factor`,
+//! then the physics metrics of succeeded jobs (`vibration.*`, `cycleN.*`, `window.*`,
+//! `conservation.*`, `time`, `dt_used`: a metric named as a parameter takes `_used`) in
+//! natural order, then cost columns `cost.*` (wall seconds and the like, which differ
+//! between runs of the same job). Every column name is unique.
 
 use crate::db::{Db, JobRow};
 use serde_json::Value;
@@ -99,7 +102,23 @@ pub fn csv_text(db: &Db, studies: &[String]) -> Result<String, String> {
     .map(|s| s.to_string())
     .collect();
     header.extend(params.iter().cloned());
-    header.extend(metrics.iter().map(|(_, n)| n.clone()));
+    // What was asked where a diverged retry ran at a smaller step (the columns before
+    // hold what it ran with), and by how much it was scaled.
+    let asked: Vec<&str> = ["dt_fraction", "dt"]
+        .into_iter()
+        .filter(|k| params.iter().any(|p| p == k))
+        .collect();
+    header.extend(asked.iter().map(|k| format!("asked.{k}")));
+    header.push("dt_factor".into());
+    // A metric named as a parameter (the step the run used, `dt`) gets a column of its
+    // own: every column name is unique.
+    header.extend(metrics.iter().map(|(_, n)| {
+        if params.contains(n) {
+            format!("{n}_used")
+        } else {
+            n.clone()
+        }
+    }));
     header.extend(costs.iter().map(|c| format!("cost.{c}")));
     w.write_record(&header).map_err(|e| e.to_string())?;
     for (study, j) in &rows {
@@ -122,6 +141,14 @@ pub fn csv_text(db: &Db, studies: &[String]) -> Result<String, String> {
                 other => cell(&other),
             });
         }
+        for k in &asked {
+            let v = j.spec.params.get(*k).cloned().unwrap_or(Value::Null);
+            rec.push(match v {
+                Value::Number(n) if n.is_f64() => fmt_f64(n.as_f64().unwrap_or(f64::NAN)),
+                other => cell(&other),
+            });
+        }
+        rec.push(fmt_f64(j.dt_factor));
         let ok = j.state == "succeeded";
         for (_, m) in &metrics {
             let v = j.metrics.iter().find(|(n, _, k)| n == m && k == "physics");

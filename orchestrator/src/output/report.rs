@@ -783,6 +783,7 @@ mod tests {
             heartbeat_age: None,
             series: None,
             slurm: None,
+            dt_factor: 1.0,
         }
     }
 

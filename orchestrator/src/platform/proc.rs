@@ -80,3 +80,11 @@ pub fn signal_group(pgid: i64, signal: i32) {
         }
     }
 }
+
+/// This machine's memory, MiB (`MemTotal` of `/proc/meminfo`); None where it is unknown.
+pub fn memory_total_mb() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}

@@ -17,6 +17,10 @@ pub(super) struct Subs<'a> {
     pub(super) modes: &'a BTreeMap<String, String>,
 }
 
+/// Where each link of a job stands in the file: (parameter, span of its `result_of`), in
+/// the order of the job's `upstream`.
+pub(super) type LinkSpans = Vec<Vec<(String, std::ops::Range<usize>)>>;
+
 /// Links each job's dependencies (`pending[i]`: parameter and reference, per job) to the
 /// one upstream job each selects.
 pub(super) fn link(
@@ -26,8 +30,9 @@ pub(super) fn link(
     jobs: &mut [PlannedJob],
     pending: &[Vec<(String, DepRef)>],
     subs: &Subs,
-) -> Result<(), StudyError> {
+) -> Result<LinkSpans, StudyError> {
     let (sub_names, sub_modes) = (subs.names, subs.modes);
+    let mut spans: LinkSpans = vec![Vec::new(); jobs.len()];
     for (i, deps) in pending.iter().enumerate() {
         for (param, d) in deps {
             let key = format!("sub.{}.sweep.{param}", jobs[i].sub);
@@ -83,6 +88,7 @@ pub(super) fn link(
             match candidates.as_slice() {
                 [j] => {
                     jobs[i].upstream.push(*j);
+                    spans[i].push((param.clone(), d.span.clone()));
                     jobs[i].spec.deps.push(DepSpec {
                         param: param.clone(),
                         upstream_key: String::new(),
@@ -113,7 +119,7 @@ pub(super) fn link(
             }
         }
     }
-    Ok(())
+    Ok(spans)
 }
 
 /// Puts upstream jobs first (a cycle is an error) and fills in upstream keys, which are part
@@ -121,32 +127,42 @@ pub(super) fn link(
 pub(super) fn order_and_key(
     cx: &Ctx,
     jobs: Vec<PlannedJob>,
+    spans: &LinkSpans,
 ) -> Result<Vec<PlannedJob>, StudyError> {
     let n = jobs.len();
     let mut order = Vec::with_capacity(n);
     let mut state = vec![0u8; n];
-    fn visit(i: usize, jobs: &[PlannedJob], state: &mut [u8], order: &mut Vec<usize>) -> bool {
-        match state[i] {
-            2 => return true,
-            1 => return false,
-            _ => {}
+    /// Depth-first; a link back into the path is the cycle: (job, index of its link).
+    fn visit(
+        i: usize,
+        jobs: &[PlannedJob],
+        state: &mut [u8],
+        order: &mut Vec<usize>,
+    ) -> Result<(), (usize, usize)> {
+        if state[i] == 2 {
+            return Ok(());
         }
         state[i] = 1;
-        for &u in &jobs[i].upstream {
-            if !visit(u, jobs, state, order) {
-                return false;
+        for (k, &u) in jobs[i].upstream.iter().enumerate() {
+            if state[u] == 1 {
+                return Err((i, k));
             }
+            visit(u, jobs, state, order)?;
         }
         state[i] = 2;
         order.push(i);
-        true
+        Ok(())
     }
     for i in 0..n {
-        if !visit(i, &jobs, &mut state, &mut order) {
+        if let Err((j, k)) = visit(i, &jobs, &mut state, &mut order) {
+            let (param, span) = spans[j][k].clone();
             return Err(cx.err(
-                0..0,
-                &format!("sub.{}", jobs[i].sub),
-                "the dependencies between sub-studies form a cycle",
+                span,
+                &format!("sub.{}.sweep.{param}", jobs[j].sub),
+                format!(
+                    "result_of = \"{}\" closes a cycle: the sub-studies depend on each other",
+                    jobs[jobs[j].upstream[k]].sub
+                ),
             ));
         }
     }

@@ -53,6 +53,16 @@ pub(super) fn line_col(text: &str, offset: usize) -> (usize, usize) {
 
 /// The key a TOML error points at: the word under the span, or the key of its line.
 pub(super) fn key_at(text: &str, offset: usize) -> String {
+    let key = key_at_full(text, offset);
+    // A line of garbage is not a key to echo whole.
+    if key.chars().count() > 60 {
+        format!("{}…", key.chars().take(60).collect::<String>())
+    } else {
+        key
+    }
+}
+
+fn key_at_full(text: &str, offset: usize) -> String {
     let offset = offset.min(text.len());
     let start = text[..offset].rfind('\n').map(|i| i + 1).unwrap_or(0);
     let end = text[offset..]

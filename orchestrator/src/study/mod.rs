@@ -113,7 +113,7 @@ pub fn parse_profile(path: &Path, text: &str, profile: Option<&str>) -> Result<S
         names: &sub_names,
         modes: &sub_modes,
     };
-    dependencies::link(&cx, header.scene, &params.keys, &mut jobs, &pending, &subs)?;
+    let links = dependencies::link(&cx, header.scene, &params.keys, &mut jobs, &pending, &subs)?;
     analyses::check(
         &cx,
         header.scene,
@@ -128,7 +128,7 @@ pub fn parse_profile(path: &Path, text: &str, profile: Option<&str>) -> Result<S
         .as_ref()
         .map(|t| slurm::read(&cx, t.get_ref()))
         .transpose()?;
-    let jobs = dependencies::order_and_key(&cx, jobs)?;
+    let jobs = dependencies::order_and_key(&cx, jobs, &links)?;
     let (name, description) = match &profile {
         Some(p) => (
             p.study_name(&header.name),

@@ -116,6 +116,10 @@ pub(super) fn expand(
             ));
         }
         let cycles = cycles.min(max_cycles);
+        params
+            .scene
+            .check_cycles(cycles)
+            .map_err(|e| cx.err(s.cycles.span(), &ctx_key("cycles"), e.to_string()))?;
         let combine = match &s.combine {
             None => "grid".to_string(),
             Some(c) if c.get_ref() == "grid" || c.get_ref() == "zip" => c.get_ref().clone(),

@@ -12,6 +12,7 @@
 
 pub mod driver;
 pub mod job;
+pub mod limits;
 pub mod metrics;
 pub mod oblate_bell;
 pub mod overrides;

@@ -17,8 +17,8 @@ use crate::grid::Grid;
 use crate::guard::Diverged;
 use crate::guard::Divergence;
 use crate::integrator::{DtEstimate, PowerIteration, Simulation, StepParams, POWER_ITERATIONS};
-use crate::scenes::metrics;
 use crate::scenes::overrides::{self, OverrideError};
+use crate::scenes::{limits, metrics};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -326,6 +326,8 @@ impl OblateBell {
             ));
         }
         self.shape.validate()?;
+        limits::check_box(&self.domain, self.cells_per_length)?;
+        limits::check_step(self.dt, self.dt_fraction, self.frequency)?;
         if self.symmetry == Symmetry::Quarter && self.wave_travel != 0.0 {
             return Err((
                 "symmetry",

@@ -22,8 +22,8 @@ use crate::guard::Diverged;
 use crate::integrator::{
     Coupling, DtEstimate, ImplicitSettings, ImplicitStats, Observer, Simulation, StepParams,
 };
-use crate::scenes::metrics;
 use crate::scenes::overrides::{self, OverrideError};
+use crate::scenes::{limits, metrics};
 use crate::{Advection, FluidParams, Grid};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -352,6 +352,9 @@ impl ProlateBell {
         if !self.center.iter().all(|c| (0.0..=1.0).contains(c)) {
             return Err(("center", "fractions of the box must lie in [0, 1]".into()));
         }
+        limits::check_box(&self.domain, self.cells_per_length)?;
+        // Free vibration runs cycles of 1/f_ref, a driven job of 1/f.
+        limits::check_step(self.dt, self.dt_fraction, self.f.min(self.f_ref))?;
         Ok(())
     }
 

@@ -210,10 +210,8 @@ impl SlurmExecutor {
             .iter()
             .map(|c| format!("{}\n", absolute(&c.run_dir).display()))
             .collect();
-        write_atomically(&manifest, lines.as_bytes())
-            .map_err(|e| format!("{}: {e}", manifest.display()))?;
-        write_atomically(&script_path, script.as_bytes())
-            .map_err(|e| format!("{}: {e}", script_path.display()))?;
+        write_atomically(&manifest, lines.as_bytes()).map_err(|e| e.to_string())?;
+        write_atomically(&script_path, script.as_bytes()).map_err(|e| e.to_string())?;
         let args = script::sbatch_args(
             &o,
             &name,
