@@ -379,3 +379,151 @@ f = [{ result_of = "a", metric = "window.mean_speed" }]
         err.len()
     );
 }
+
+/// A deterministic generator of malformed study files: syntax, types, ranges and references
+/// broken in a real study (studies/tiny.toml).
+struct Mutator {
+    state: u64,
+}
+
+impl Mutator {
+    fn next(&mut self) -> u64 {
+        // xorshift64*: the same variants on every run.
+        self.state ^= self.state >> 12;
+        self.state ^= self.state << 25;
+        self.state ^= self.state >> 27;
+        self.state.wrapping_mul(0x2545_f491_4f6c_dd1d)
+    }
+    fn pick<'a, T>(&mut self, items: &'a [T]) -> &'a T {
+        &items[(self.next() % items.len() as u64) as usize]
+    }
+    fn variant(&mut self, base: &str) -> String {
+        let lines: Vec<&str> = base.lines().collect();
+        let assignments: Vec<usize> = (0..lines.len())
+            .filter(|&i| lines[i].contains(" = ") && !lines[i].starts_with('#'))
+            .collect();
+        let mut out: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
+        match self.next() % 6 {
+            // Syntax: a character inserted, a character deleted, the text cut short.
+            0 => {
+                let i = *self.pick(&assignments);
+                let c = *self.pick(&['[', ']', '{', '}', '=', '"', '\'', ',', '.', '\\']);
+                let at = (self.next() as usize) % (out[i].len() + 1);
+                out[i].insert(at, c);
+            }
+            1 => {
+                let i = *self.pick(&assignments);
+                let (k, _) = out[i].split_once(" = ").unwrap();
+                out[i] = format!("{k} = ");
+            }
+            // Types and ranges: a value replaced by one of the wrong kind or size.
+            2 | 3 => {
+                let i = *self.pick(&assignments);
+                let (k, _) = out[i].split_once(" = ").unwrap();
+                let k = k.to_string();
+                let v = *self.pick(&[
+                    "\"text\"",
+                    "true",
+                    "[1, 2]",
+                    "{ a = 1 }",
+                    "1e999",
+                    "-1",
+                    "0",
+                    "nan",
+                    "inf",
+                    "-inf",
+                    "99999999999999999999",
+                    "1e300",
+                    "-1e-300",
+                    "\"\"",
+                    "[]",
+                    "{}",
+                    "0.0",
+                    "1e-320",
+                    "[\"a\", 1]",
+                    "{ pow = -2, from = 0, to = 3 }",
+                    "{ start = 1, stop = 0, n = 3 }",
+                    "{ start = 0, stop = 1, step = 0 }",
+                    "{ values = 3 }",
+                    "{ pow = 2, from = 0.5, to = 3 }",
+                ]);
+                out[i] = format!("{k} = {v}");
+            }
+            // References: a dependent value to nowhere.
+            4 => {
+                let i = lines.iter().position(|l| l.contains("result_of")).unwrap();
+                let broken = *self.pick(&[
+                    ("result_of = \"fv\"", "result_of = \"nope\""),
+                    (
+                        "metric = \"vibration.natural_frequency\"",
+                        "metric = \"nope\"",
+                    ),
+                    ("where = { kb_scale = 1 }", "where = { kb_scale = 7 }"),
+                    ("where = { kb_scale = 1 }", "where = { nope = 1 }"),
+                    ("where = { kb_scale = 1 }", "match = [\"nope\"]"),
+                    (
+                        "where = { kb_scale = 1 }",
+                        "where = { kb_scale = 1 }, extra = 2",
+                    ),
+                    ("where = { kb_scale = 1 }", ""),
+                ]);
+                out[i] = out[i].replace(broken.0, broken.1);
+            }
+            // Structure: a key or table that does not exist, a table twice.
+            _ => {
+                let i = *self.pick(&assignments);
+                let what = *self.pick(&[
+                    "nonsense = 1",
+                    "[study]",
+                    "[[sub]]",
+                    "[slurm]\npartition = 3",
+                    "[profile.quick]\nmax_cycles = -1",
+                    "[[ladder]]\nsub = \"nope\"",
+                ]);
+                out.insert(i + 1, what.to_string());
+            }
+        }
+        out.join("\n") + "\n"
+    }
+}
+
+#[test]
+fn hundreds_of_malformed_study_files_are_each_one_clear_error_and_change_nothing() {
+    let s = Scratch::new("hard", "fuzz");
+    let base =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../studies/tiny.toml"))
+            .unwrap();
+    let mut m = Mutator {
+        state: 0x9e37_79b9_7f4a_7c15,
+    };
+    let (mut malformed, mut valid) = (0, 0);
+    for n in 0..400 {
+        let text = m.variant(&base);
+        let f = s.file(&format!("variant{n}.toml"), &text);
+        let out = s.jb(&["submit", f.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        if out.status.success() {
+            // Still a valid study (a change that kept it well formed): start afresh.
+            valid += 1;
+            std::fs::remove_dir_all(s.0.join("results")).unwrap();
+            continue;
+        }
+        malformed += 1;
+        let file = format!("variant{n}.toml:");
+        assert_eq!(out.status.code(), Some(2), "variant {n}:\n{text}\n{err}");
+        assert!(
+            err.lines().count() == 1 && err.len() < 500 && err.contains(&file),
+            "variant {n}: {err}\n{text}"
+        );
+        assert!(!err.contains("panicked"), "variant {n}: {err}");
+        assert!(
+            !s.db().exists() || s.query::<i64>("SELECT COUNT(*) FROM studies") == 0,
+            "variant {n} changed the database"
+        );
+    }
+    eprintln!("{malformed} malformed variants, each one clear error; {valid} still valid");
+    assert!(
+        malformed >= 300,
+        "{malformed} malformed, {valid} valid variants"
+    );
+}
