@@ -8,8 +8,9 @@ use serde_json::Value;
 use solver::scenes::job::SceneJob;
 use solver::scenes::oblate_bell::{OblateBell, OblateJob, Symmetry};
 use solver::scenes::overrides::{self, OverrideError};
-use solver::scenes::prolate_bell::{BellRun, Mode, ProlateBell};
+use solver::scenes::prolate_bell::{BellRun, Mode, ProlateBell, STEP_ONLY_KEYS};
 use solver::Diverged;
+use std::collections::HashMap;
 use std::path::Path;
 
 /// The scenes, with a one-line description each.
@@ -274,27 +275,28 @@ impl Scene {
     /// the measured cost per grid cell and marker (README, "ch. 3 benchmark").
     pub fn estimate_seconds(self, params: &Value, mode: &str, cycles: f64) -> f64 {
         match self {
-            Scene::Ch3 => match ch3_setup(params, mode, cycles) {
-                Ok(run) => {
-                    let d = run.derived();
-                    let cells = (d.grid[0] * d.grid[1]) as f64;
-                    // 2.77 ms/step at 192x320 with 319 markers (~4.5e-8 s per cell-step),
-                    // 0.12 ms/step at 32x40: a fixed ~6e-5 s per step on small grids.
-                    let mut per_step = 6e-5 + 4.5e-8 * cells + 2e-7 * d.markers as f64;
-                    if !d.coupling.is_explicit() {
-                        // The dense Lagrangian mobility, its block preconditioner and the
-                        // Krylov products grow as markers²: 32 ms/step at 319 markers,
-                        // averaged over 10 cycles of the reference job. Past that the
-                        // mobility (8·(2N)² bytes) leaves the cache and the blocks grow
-                        // as √N: measured 0.23–0.35 s/step at 637 markers (L/128) and
-                        // 2.5–3.9 s at 1275 (L/256), two jobs sharing two cores.
-                        let n = d.markers as f64;
-                        per_step += 2.9e-7 * n * n * (n / 319.0).max(1.0);
-                    }
-                    d.steps as f64 * per_step
+            Scene::Ch3 => {
+                let Some((p, mode, basis)) = ch3_basis(params, mode, cycles) else {
+                    return 0.0;
+                };
+                let Ok(plan) = p.plan_steps(mode, cycles, basis.omega_max, basis.h_min) else {
+                    return 0.0;
+                };
+                // 2.77 ms/step at 192x320 with 319 markers (~4.5e-8 s per cell-step),
+                // 0.12 ms/step at 32x40: a fixed ~6e-5 s per step on small grids.
+                let mut per_step = 6e-5 + 4.5e-8 * basis.cells + 2e-7 * basis.markers;
+                if !p.coupling.is_explicit() {
+                    // The dense Lagrangian mobility, its block preconditioner and the
+                    // Krylov products grow as markers²: 32 ms/step at 319 markers,
+                    // averaged over 10 cycles of the reference job. Past that the
+                    // mobility (8·(2N)² bytes) leaves the cache and the blocks grow
+                    // as √N: measured 0.23–0.35 s/step at 637 markers (L/128) and
+                    // 2.5–3.9 s at 1275 (L/256), two jobs sharing two cores.
+                    let n = basis.markers;
+                    per_step += 2.9e-7 * n * n * (n / 319.0).max(1.0);
                 }
-                Err(_) => 0.0,
-            },
+                plan.steps as f64 * per_step
+            }
             _ => {
                 let Ok(p) = serde_json::from_value::<OblateBell>(params.clone()) else {
                     return 0.0;
@@ -431,6 +433,52 @@ fn checked<T: serde::Serialize + serde::de::DeserializeOwned>(
     Ok(serde_json::to_value(&p).expect("parameters serialise"))
 }
 
+/// What planning needs of a ch. 3 job's structure and grid: its largest coupled frequency
+/// (the costly part: a power iteration on the built simulation), grid spacing, cells and
+/// markers.
+#[derive(Clone, Copy, Debug)]
+struct Ch3Basis {
+    omega_max: f64,
+    h_min: f64,
+    cells: f64,
+    markers: f64,
+}
+
+/// The bases of the ch. 3 structures planned so far, by their parameters without the
+/// step-only ones: a study of 10⁵ jobs sweeping drive, force or step builds one
+/// simulation per structure, not one per job.
+static CH3_BASES: std::sync::LazyLock<std::sync::Mutex<HashMap<String, Ch3Basis>>> =
+    std::sync::LazyLock::new(Default::default);
+
+fn ch3_basis(params: &Value, mode: &str, cycles: f64) -> Option<(ProlateBell, Mode, Ch3Basis)> {
+    let p: ProlateBell = serde_json::from_value(params.clone()).ok()?;
+    let parsed: Mode = mode.parse().ok()?;
+    let mut structure = params.clone();
+    if let Some(m) = structure.as_object_mut() {
+        for k in STEP_ONLY_KEYS {
+            m.remove(*k);
+        }
+    }
+    let key = format!("{mode} {structure}");
+    let cached = CH3_BASES.lock().ok()?.get(&key).copied();
+    let basis = match cached {
+        Some(b) => b,
+        None => {
+            let run = ch3_setup(params, mode, cycles).ok()?;
+            let d = run.derived();
+            let b = Ch3Basis {
+                omega_max: d.dt_estimate.omega_max,
+                h_min: d.h,
+                cells: (d.grid[0] * d.grid[1]) as f64,
+                markers: d.markers as f64,
+            };
+            CH3_BASES.lock().ok()?.insert(key, b);
+            b
+        }
+    };
+    Some((p, parsed, basis))
+}
+
 fn ch3_setup(params: &Value, mode: &str, cycles: f64) -> Result<BellRun, SceneError> {
     let p: ProlateBell = serde_json::from_value(params.clone())
         .map_err(|e| SceneError::Invalid(format!("parameters: {e}")))?;
@@ -536,6 +584,41 @@ pub fn series_text<R: AsRef<[f64]>>(columns: &[&str], rows: &[R]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_ch3_structure_planned_once_gives_every_job_the_steps_building_it_would() {
+        let base = [("cells_per_length", "16"), ("domain", "[2, 2.5]")];
+        let variants: [&[(&str, &str)]; 5] = [
+            &[("f", "1.0")],
+            &[("f", "1.5"), ("force_scale", "0.5")],
+            &[
+                ("f", "0.6"),
+                ("dt_fraction", "0.5"),
+                ("drive_fraction", "0.3"),
+            ],
+            &[("coupling", "\"implicit\""), ("dt_fraction", "0.5")],
+            &[
+                ("dt", "1e-3"),
+                ("f_mag_bar", "0.08"),
+                ("samples_per_cycle", "20"),
+            ],
+        ];
+        for v in variants {
+            let sets: Vec<(String, Value)> = base
+                .iter()
+                .chain(v.iter())
+                .map(|(k, x)| (k.to_string(), serde_json::from_str(x).unwrap()))
+                .collect();
+            let params = Scene::Ch3.resolve(&sets).unwrap();
+            let (p, mode, basis) = ch3_basis(&params, "driven", 2.0).unwrap();
+            let plan = p
+                .plan_steps(mode, 2.0, basis.omega_max, basis.h_min)
+                .unwrap();
+            let built = ch3_setup(&params, "driven", 2.0).unwrap();
+            assert_eq!(plan.steps, built.derived().steps, "{v:?}");
+            assert_eq!(plan.dt, built.derived().dt, "{v:?}");
+        }
+    }
 
     #[test]
     fn series_are_plain_csv_in_shortest_exponent_form() {

@@ -56,7 +56,7 @@ impl Db {
             finished: 0,
         };
         for (ord, job) in study.jobs.iter().enumerate() {
-            let key = job.spec.key();
+            let key = job.key.clone();
             let spec_json = serde_json::to_string(&job.spec).expect("spec serialises");
             let state = if job.spec.deps.is_empty() {
                 "queued"

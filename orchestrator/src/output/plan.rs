@@ -12,7 +12,7 @@ pub fn distinct_costs(study: &Study) -> Vec<f64> {
         .jobs
         .iter()
         .map(|j| {
-            if seen.insert(j.spec.key()) {
+            if seen.insert(j.key.clone()) {
                 j.cost_seconds
             } else {
                 0.0
@@ -76,8 +76,8 @@ pub fn print(study: &Study, slots: usize, as_json: bool) {
             .iter()
             .map(|j| {
                 serde_json::json!({
-                    "key": j.spec.key(), "sub": j.sub, "mode": j.spec.mode, "cycles": j.spec.cycles,
-                    "labels": j.labels, "depends_on": j.upstream.iter().map(|&u| study.jobs[u].spec.key()).collect::<Vec<_>>(),
+                    "key": j.key, "sub": j.sub, "mode": j.spec.mode, "cycles": j.spec.cycles,
+                    "labels": j.labels, "depends_on": j.upstream.iter().map(|&u| study.jobs[u].key.clone()).collect::<Vec<_>>(),
                     "estimated_seconds": j.cost_seconds,
                 })
             })
@@ -132,14 +132,14 @@ pub fn print(study: &Study, slots: usize, as_json: bool) {
                     "  waits for {}",
                     j.upstream
                         .iter()
-                        .map(|&u| study.jobs[u].spec.key()[..10].to_string())
+                        .map(|&u| study.jobs[u].key[..10].to_string())
                         .collect::<Vec<_>>()
                         .join(", ")
                 )
             };
             println!(
                 "    {} {} {} cycles {:<40} ~{}{deps}{shared}",
-                &j.spec.key()[..10],
+                &j.key[..10],
                 j.spec.mode,
                 j.spec.cycles,
                 labels.join(" "),

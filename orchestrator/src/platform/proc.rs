@@ -81,8 +81,14 @@ pub fn signal_group(pgid: i64, signal: i32) {
     }
 }
 
-/// This machine's memory, MiB (`MemTotal` of `/proc/meminfo`); None where it is unknown.
+/// This machine's memory, MiB (`MemTotal` of `/proc/meminfo`, read once); None where it is
+/// unknown.
 pub fn memory_total_mb() -> Option<f64> {
+    static TOTAL: std::sync::OnceLock<Option<f64>> = std::sync::OnceLock::new();
+    *TOTAL.get_or_init(read_memory_total_mb)
+}
+
+fn read_memory_total_mb() -> Option<f64> {
     let text = std::fs::read_to_string("/proc/meminfo").ok()?;
     let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
     let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;

@@ -176,8 +176,10 @@ pub(super) fn order_and_key(
         let mut job = slots[old].take().expect("each job once");
         job.upstream = job.upstream.iter().map(|&u| new_index[u]).collect();
         for (d, &u) in job.spec.deps.iter_mut().zip(&job.upstream) {
-            d.upstream_key = out[u].spec.key();
+            d.upstream_key = out[u].key.clone();
         }
+        // Its identity is complete now: computed once, read by plan and submit.
+        job.key = job.spec.key();
         out.push(job);
     }
     Ok(out)

@@ -55,6 +55,8 @@ pub struct PlannedJob {
     pub labels: BTreeMap<String, Value>,
     /// What runs.
     pub spec: JobSpec,
+    /// Its key (`spec.key()`, computed once its dependencies are known).
+    pub key: String,
     /// Index (into `jobs`) of each upstream job, per dependency in `spec.deps`.
     pub upstream: Vec<usize>,
     /// Estimated wall seconds on one core.

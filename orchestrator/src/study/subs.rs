@@ -205,6 +205,7 @@ pub(super) fn expand(
                     params: resolved,
                     deps: Vec::new(),
                 },
+                key: String::new(),
                 upstream: Vec::new(),
                 cost_seconds,
             });

@@ -315,6 +315,24 @@ pub struct DtEstimate {
 }
 
 impl DtEstimate {
+    /// The limits for the largest coupled frequency `omega_max` on a grid of smallest
+    /// spacing `h_min`, at an expected peak `speed` and Courant number `cfl`.
+    pub fn new(omega_max: f64, h_min: f64, speed: f64, cfl: f64) -> DtEstimate {
+        DtEstimate {
+            structural: if omega_max > 0.0 {
+                STRUCTURAL_SAFETY * 2.0 / omega_max
+            } else {
+                f64::INFINITY
+            },
+            advective: if speed > 0.0 {
+                cfl * h_min / speed
+            } else {
+                f64::INFINITY
+            },
+            omega_max,
+        }
+    }
+
     /// The binding limit.
     pub fn limit(&self) -> f64 {
         self.structural.min(self.advective)
@@ -376,20 +394,7 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
 
     /// The estimate for a known `ω_max` and expected peak speed.
     pub fn dt_estimate_from(&self, omega_max: f64, speed: f64, cfl: f64) -> DtEstimate {
-        let advective = if speed > 0.0 {
-            cfl * self.fluid.grid().h_min() / speed
-        } else {
-            f64::INFINITY
-        };
-        DtEstimate {
-            structural: if omega_max > 0.0 {
-                STRUCTURAL_SAFETY * 2.0 / omega_max
-            } else {
-                f64::INFINITY
-            },
-            advective,
-            omega_max,
-        }
+        DtEstimate::new(omega_max, self.fluid.grid().h_min(), speed, cfl)
     }
 }
 

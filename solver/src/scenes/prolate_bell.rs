@@ -203,6 +203,36 @@ impl std::str::FromStr for Mode {
     }
 }
 
+/// The parameters that change a job's step count but not its grid, its structure or the
+/// structure's stiffness, hence not `ω_max`: jobs that differ only in these share one
+/// stable-step estimate ([`ProlateBell::plan_steps`]). The drive's frequency and size act
+/// on the markers from outside (no force derivative), the coupling is chosen after the
+/// estimate, the rest scale or sample the step.
+pub const STEP_ONLY_KEYS: &[&str] = &[
+    "f",
+    "force_scale",
+    "f_mag_bar",
+    "drive_fraction",
+    "dt",
+    "dt_fraction",
+    "dt_basis",
+    "samples_per_cycle",
+    "coupling",
+];
+
+/// A job's step and step counts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepPlan {
+    /// The step: a whole number of steps per cycle.
+    pub dt: f64,
+    /// Steps per cycle.
+    pub steps_per_cycle: u64,
+    /// Steps in all.
+    pub steps: u64,
+    /// The limits it came from.
+    pub estimate: DtEstimate,
+}
+
 /// Model values in the units of the run, derived from the parameters.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Derived {
@@ -356,6 +386,55 @@ impl ProlateBell {
         // Free vibration runs cycles of 1/f_ref, a driven job of 1/f.
         limits::check_step(self.dt, self.dt_fraction, self.f.min(self.f_ref))?;
         Ok(())
+    }
+
+    /// The frequency of the job's cycles: the drive's, or the reference for a free
+    /// vibration.
+    pub fn frequency(&self, mode: Mode) -> f64 {
+        match mode {
+            Mode::Driven => self.f,
+            Mode::FreeVibration => self.f_ref,
+        }
+    }
+
+    /// Peak speeds stay well below a few diameters per period; the structure binds the
+    /// explicit rule, the advective limit an implicit coupling. Driven below its
+    /// resonance the bell still snaps at its own frequency, so the expected speed follows
+    /// the larger of the two.
+    fn expected_speed(&self, mode: Mode) -> f64 {
+        2.0 * self.frequency(mode).max(self.f_ref)
+    }
+
+    /// The step and step counts of a job whose structure's largest coupled frequency is
+    /// `omega_max` on a grid of smallest spacing `h_min` (what [`BellRun::new`] computes,
+    /// without building anything: a planner that knows `omega_max` for the job's
+    /// structure, see [`STEP_ONLY_KEYS`], plans thousands of jobs a second).
+    pub fn plan_steps(
+        &self,
+        mode: Mode,
+        cycles: f64,
+        omega_max: f64,
+        h_min: f64,
+    ) -> Result<StepPlan, String> {
+        let period = 1.0 / self.frequency(mode);
+        let estimate = DtEstimate::new(omega_max, h_min, self.expected_speed(mode), 0.5);
+        let dt_target = if self.dt > 0.0 {
+            self.dt
+        } else if self.coupling.is_explicit() || self.dt_basis == DtBasis::Explicit {
+            self.dt_fraction * estimate.limit()
+        } else {
+            self.dt_fraction * estimate.advective
+        };
+        if !(dt_target.is_finite() && dt_target > 0.0) {
+            return Err(format!("no usable time step (estimate {dt_target})"));
+        }
+        let steps_per_cycle = (period / dt_target).ceil().max(1.0) as u64;
+        Ok(StepPlan {
+            dt: period / steps_per_cycle as f64,
+            steps_per_cycle,
+            steps: (cycles * steps_per_cycle as f64).round().max(1.0) as u64,
+            estimate,
+        })
     }
 
     fn table_factor(&self) -> f64 {
@@ -975,31 +1054,13 @@ impl BellRun {
             geom.start.clone(),
             StepParams::new(0.0),
         );
-        let frequency = match mode {
-            Mode::Driven => params.f,
-            Mode::FreeVibration => params.f_ref,
-        };
+        let frequency = params.frequency(mode);
         let period = 1.0 / frequency;
-        // Peak speeds stay well below a few diameters per period; the structure binds
-        // the explicit rule, the advective limit an implicit coupling. Driven below its
-        // resonance the bell still snaps at its own frequency, so the expected speed
-        // follows the larger of the two.
-        let estimate = sim.estimate_dt(2.0 * frequency.max(params.f_ref), 0.5);
+        let estimate = sim.estimate_dt(params.expected_speed(mode), 0.5);
         sim.set_coupling(params.coupling, ImplicitSettings::default())?;
-        let dt_target = if params.dt > 0.0 {
-            params.dt
-        } else if params.coupling.is_explicit() || params.dt_basis == DtBasis::Explicit {
-            params.dt_fraction * estimate.limit()
-        } else {
-            params.dt_fraction * estimate.advective
-        };
-        if !(dt_target.is_finite() && dt_target > 0.0) {
-            return Err(format!("no usable time step (estimate {dt_target})"));
-        }
-        let steps_per_cycle = (period / dt_target).ceil().max(1.0) as u64;
-        let dt = period / steps_per_cycle as f64;
+        let plan = params.plan_steps(mode, cycles, estimate.omega_max, grid.h_min())?;
+        let (dt, steps_per_cycle, steps) = (plan.dt, plan.steps_per_cycle, plan.steps);
         sim.set_dt(dt);
-        let steps = (cycles * steps_per_cycle as f64).round().max(1.0) as u64;
         let sample_every = (steps_per_cycle / params.samples_per_cycle as u64).max(1);
         let waveform = (mode == Mode::Driven).then(|| params.waveform());
         let probe = BellProbe::new(&geom, waveform, frequency, (steps_per_cycle, sample_every));
