@@ -527,3 +527,99 @@ fn hundreds_of_malformed_study_files_are_each_one_clear_error_and_change_nothing
         "{malformed} malformed, {valid} valid variants"
     );
 }
+
+/// A tmpfs of `mb` MiB mounted at `dir` (root only), unmounted on drop.
+struct SmallDisk(std::path::PathBuf);
+
+impl SmallDisk {
+    fn mount(dir: &Path, mb: usize) -> SmallDisk {
+        std::fs::create_dir_all(dir).unwrap();
+        let out = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={mb}m"), "tmpfs"])
+            .arg(dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "mounting a small disk needs root: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        SmallDisk(dir.to_path_buf())
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).output();
+    }
+}
+
+#[test]
+fn a_full_disk_stops_the_run_like_ctrl_c_and_the_next_run_finishes_the_jobs() {
+    let s = Scratch::new("hard", "full");
+    let disk = SmallDisk::mount(&s.0.join("results"), 24);
+    let text = SMALL
+        .replace("f = [0.8, 1.0, 1.2]", "f = [0.8, 1.0]")
+        .replace("cells_per_length = 32", "cells_per_length = 48")
+        .replace("checkpoint_seconds = 0.3", "checkpoint_seconds = 0.2");
+    let f = s.file("small.toml", &text);
+    s.ok(&["submit", f.to_str().unwrap()]);
+    let child = Command::new(BIN)
+        .arg("--db")
+        .arg(s.db())
+        .args(["run", "--jobs", "2", "--heartbeat", "0.2"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for("both jobs to checkpoint", Duration::from_secs(60), || {
+        let dirs = s.rows("SELECT run_dir FROM attempts WHERE outcome IS NULL");
+        dirs.len() == 2
+            && dirs
+                .iter()
+                .all(|d| Path::new(d).join("checkpoint.bin").exists())
+    });
+    // Fill the disk to the last byte.
+    let out = Command::new("dd")
+        .args(["if=/dev/zero", "bs=64k"])
+        .arg(format!("of={}", disk.0.join("filler").display()))
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("No space left"));
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{err}");
+    no_panic(&out, "run on a full disk");
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("stopping:") && err.contains("recorded"),
+        "{err}"
+    );
+    assert!(!err.contains("could not be"), "{err}");
+    // Nothing stays running: every attempt ended, interrupted (it resumes) or failed
+    // with the reason.
+    let open: i64 = s.query("SELECT COUNT(*) FROM attempts WHERE outcome IS NULL");
+    assert_eq!(open, 0, "{err}");
+    let running: i64 = s.query("SELECT COUNT(*) FROM jobs WHERE state = 'running'");
+    assert_eq!(running, 0, "{err}");
+    let outcomes = s.rows("SELECT outcome FROM attempts");
+    assert!(
+        outcomes
+            .iter()
+            .all(|o| o == "interrupted" || o == "succeeded" || o == "lost"),
+        "{outcomes:?}\n{err}"
+    );
+    // With room again, the next run resumes from the checkpoints and finishes.
+    std::fs::remove_file(disk.0.join("filler")).unwrap();
+    s.ok(&["run", "--jobs", "2"]);
+    assert_eq!(s.rows("SELECT state FROM jobs"), ["succeeded", "succeeded"]);
+    let logs: Vec<String> = s
+        .rows("SELECT DISTINCT run_dir FROM attempts")
+        .iter()
+        .map(|d| std::fs::read_to_string(Path::new(d).join("log.txt")).unwrap_or_default())
+        .collect();
+    assert!(
+        logs.iter().any(|l| l.contains("resumed at step")),
+        "{logs:?}"
+    );
+}

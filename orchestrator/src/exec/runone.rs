@@ -116,6 +116,13 @@ pub fn run_one(dir: &Path, threads: usize) -> ExitCode {
     }
     match pool.install(|| attempt(&rd, &spec, &mut log)) {
         Ok(code) => code,
+        Err(e) if crate::platform::proc::is_disk_full(&e) => {
+            // Every file is written whole or not at all: the last checkpoint stands, and
+            // the job resumes from it once there is room (interrupted, not failed).
+            log.line(&format!("disk full, stopped at the last checkpoint: {e}"));
+            say!("jellybatch run-one: disk full, stopped at the last checkpoint: {e}");
+            ExitCode::from(EXIT_INTERRUPTED)
+        }
         Err(e) => {
             log.line(&format!("error: {e}"));
             say!("jellybatch run-one: {e}");

@@ -157,76 +157,16 @@ async fn dispatch(
         outcomes: HashMap::new(),
         touched: Default::default(),
     };
+    // Released when the disk fills, so that the end of every attempt can be recorded.
+    let reserve = crate::platform::proc::Reserve::hold(d.opts.db.with_extension("reserve"));
     d.recover().await?;
-    let mut sigint = signal(SignalKind::interrupt()).map_err(|e| e.to_string())?;
-    let mut sigterm = signal(SignalKind::terminate()).map_err(|e| e.to_string())?;
-    // The terminal going away (ssh dropped, the tmux window killed) is no reason to stop:
-    // the run goes on, silently (its record is the database and the run directories).
-    let mut sighup = signal(SignalKind::hangup()).map_err(|e| e.to_string())?;
-    let mut ticker = tokio::time::interval(d.opts.heartbeat);
-    let mut stop_at: Option<Instant> = None;
-    let mut idle_since: Option<Instant> = None;
-    loop {
-        let stopping = stop_at.is_some();
-        if !stopping {
-            d.fill()?;
+    if let Err(e) = d.serve().await {
+        if let Some(r) = &reserve {
+            r.release();
         }
-        if d.in_flight() == 0 {
-            let (waiting, elsewhere) = d.db.pending().map_err(|e| e.to_string())?;
-            let limit_reached = d.limit_reached();
-            // Blocked jobs may wait on jobs another supervisor runs; wait for those a while.
-            if stopping || limit_reached || waiting == 0 || elsewhere == 0 {
-                break;
-            }
-            let since = *idle_since.get_or_insert_with(Instant::now);
-            if since.elapsed() > Duration::from_secs(3600) {
-                break;
-            }
-        } else {
-            idle_since = None;
-        }
-        tokio::select! {
-            Some(joined) = d.exits.join_next(), if !d.exits.is_empty() => {
-                let (attempt, status) = joined.map_err(|e| e.to_string())?;
-                let Some(r) = d.running.remove(&attempt) else { continue };
-                let (finish, usage) = local::conclude(&r.claim.run_dir, r.started, status, stopping);
-                d.record(&r.claim, finish, usage, r.started.elapsed())?;
-            }
-            _ = sigint.recv() => {
-                d.summary.interrupted = true;
-                stop_at = d.on_stop_signal(stop_at, "interrupt");
-            }
-            _ = sigterm.recv() => {
-                d.summary.interrupted = true;
-                stop_at = d.on_stop_signal(stop_at, "terminate");
-            }
-            _ = sighup.recv() => {
-                d.display.line("hangup: the terminal went away; running on without it");
-                crate::platform::console::terminal_gone();
-                d.display.terminal_gone();
-            }
-            _ = ticker.tick() => {
-                d.tick()?;
-                if stop_at.is_some_and(|t| t.elapsed() > d.opts.grace) {
-                    local::signal_all(d.running.values().map(|r| r.pid), libc::SIGKILL);
-                }
-            }
-        }
-        if stop_at.is_some() {
-            if let Some(s) = d.slurm.as_mut() {
-                // Slurm's tasks do not need us: leave them to the next supervisor.
-                let left = s.release();
-                d.summary.left_in_slurm = left.len();
-                if !left.is_empty() {
-                    d.display.line(&format!(
-                        "left {} Slurm tasks running ({}); `jellybatch run --executor slurm` follows them",
-                        left.len(),
-                        left.iter().map(|t| t.label()).collect::<Vec<_>>().join(", ")
-                    ));
-                }
-            }
-        }
+        return Err(d.abort(e).await);
     }
+    drop(reserve);
     d.db.stop_worker(d.worker).map_err(|e| e.to_string())?;
     let ids: Vec<i64> = d.touched.iter().copied().collect();
     d.summary.unsuccessful =
@@ -243,6 +183,139 @@ async fn dispatch(
 }
 
 impl Dispatcher {
+    /// The dispatch loop: claim, start, wait for exits, signals and the heartbeat, until
+    /// nothing is left or a signal stopped it. An error (the database cannot be written:
+    /// a full disk) ends it; the caller then stops what runs ([`Dispatcher::abort`]).
+    async fn serve(&mut self) -> Result<(), String> {
+        let d = self;
+        let mut sigint = signal(SignalKind::interrupt()).map_err(|e| e.to_string())?;
+        let mut sigterm = signal(SignalKind::terminate()).map_err(|e| e.to_string())?;
+        // The terminal going away (ssh dropped, the tmux window killed) is no reason to stop:
+        // the run goes on, silently (its record is the database and the run directories).
+        let mut sighup = signal(SignalKind::hangup()).map_err(|e| e.to_string())?;
+        let mut ticker = tokio::time::interval(d.opts.heartbeat);
+        let mut stop_at: Option<Instant> = None;
+        let mut idle_since: Option<Instant> = None;
+        loop {
+            let stopping = stop_at.is_some();
+            if !stopping {
+                d.fill()?;
+            }
+            if d.in_flight() == 0 {
+                let (waiting, elsewhere) = d.db.pending().map_err(|e| e.to_string())?;
+                let limit_reached = d.limit_reached();
+                // Blocked jobs may wait on jobs another supervisor runs; wait for those a while.
+                if stopping || limit_reached || waiting == 0 || elsewhere == 0 {
+                    break;
+                }
+                let since = *idle_since.get_or_insert_with(Instant::now);
+                if since.elapsed() > Duration::from_secs(3600) {
+                    break;
+                }
+            } else {
+                idle_since = None;
+            }
+            tokio::select! {
+                Some(joined) = d.exits.join_next(), if !d.exits.is_empty() => {
+                    let (attempt, status) = joined.map_err(|e| e.to_string())?;
+                    let Some(r) = d.running.remove(&attempt) else { continue };
+                    let (finish, usage) = local::conclude(&r.claim.run_dir, r.started, status, stopping);
+                    d.record(&r.claim, finish, usage, r.started.elapsed())?;
+                }
+                _ = sigint.recv() => {
+                    d.summary.interrupted = true;
+                    stop_at = d.on_stop_signal(stop_at, "interrupt");
+                }
+                _ = sigterm.recv() => {
+                    d.summary.interrupted = true;
+                    stop_at = d.on_stop_signal(stop_at, "terminate");
+                }
+                _ = sighup.recv() => {
+                    d.display.line("hangup: the terminal went away; running on without it");
+                    crate::platform::console::terminal_gone();
+                    d.display.terminal_gone();
+                }
+                _ = ticker.tick() => {
+                    d.tick()?;
+                    if stop_at.is_some_and(|t| t.elapsed() > d.opts.grace) {
+                        local::signal_all(d.running.values().map(|r| r.pid), libc::SIGKILL);
+                    }
+                }
+            }
+            if stop_at.is_some() {
+                if let Some(s) = d.slurm.as_mut() {
+                    // Slurm's tasks do not need us: leave them to the next supervisor.
+                    let left = s.release();
+                    d.summary.left_in_slurm = left.len();
+                    if !left.is_empty() {
+                        d.display.line(&format!(
+                            "left {} Slurm tasks running ({}); `jellybatch run --executor slurm` follows them",
+                            left.len(),
+                            left.iter().map(|t| t.label()).collect::<Vec<_>>().join(", ")
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// After an error in the loop: stops like Ctrl-C — children are asked to checkpoint
+    /// and stop, and how each ended is recorded if the database takes it (a few tries, a
+    /// second apart: a full disk may free the space their checkpoints held) — and returns
+    /// the error with what became of them. What could not be recorded is recovered by the
+    /// next `run`, as after a `kill -9`.
+    async fn abort(&mut self, error: String) -> String {
+        self.display.line(&format!(
+            "stopping: {error}; asking running jobs to checkpoint and stop"
+        ));
+        local::signal_all(self.running.values().map(|r| r.pid), libc::SIGTERM);
+        let deadline = Instant::now() + self.opts.grace + Duration::from_secs(5);
+        let (mut recorded, mut lost) = (0, 0);
+        while !self.exits.is_empty() {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let joined = match tokio::time::timeout(left, self.exits.join_next()).await {
+                Ok(Some(Ok(j))) => j,
+                Ok(_) => break,
+                Err(_) => {
+                    local::signal_all(self.running.values().map(|r| r.pid), libc::SIGKILL);
+                    continue;
+                }
+            };
+            let (attempt, status) = joined;
+            let Some(r) = self.running.remove(&attempt) else {
+                continue;
+            };
+            let (finish, usage) = local::conclude(&r.claim.run_dir, r.started, status, true);
+            let mut done = false;
+            for _ in 0..3 {
+                if self.db.finish(attempt, &finish, usage).is_ok() {
+                    done = true;
+                    break;
+                }
+                tokio::time::sleep(Duration::from_secs(1)).await;
+            }
+            if done {
+                recorded += 1;
+            } else {
+                lost += 1;
+            }
+        }
+        if let Some(s) = self.slurm.as_mut() {
+            s.release();
+        }
+        let _ = self.db.stop_worker(self.worker);
+        self.display.done();
+        format!(
+            "{error} (stopped: {recorded} running attempts recorded{})",
+            if lost > 0 {
+                format!(", {lost} could not be; the next `jellybatch run` recovers them")
+            } else {
+                String::new()
+            }
+        )
+    }
+
     fn in_flight(&self) -> usize {
         self.running.len() + self.slurm.as_ref().map_or(0, |s| s.in_flight())
     }
@@ -322,6 +395,13 @@ impl Dispatcher {
     }
 
     fn cannot_start(&mut self, claim: &Claim, e: String) -> Result<(), String> {
+        if crate::platform::proc::is_disk_full(&e) {
+            // Not the job's fault: it goes back to the queue, and the run stops.
+            self.db
+                .finish(claim.attempt_id, &Finish::Lost, Usage::default())
+                .map_err(|e| e.to_string())?;
+            return Err(format!("cannot start job {}: {e}", &claim.key[..12]));
+        }
         self.db
             .finish(
                 claim.attempt_id,

@@ -94,3 +94,48 @@ fn read_memory_total_mb() -> Option<f64> {
     let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb / 1024.0)
 }
+
+/// Whether an error's message is a full disk or a spent quota (ENOSPC, EDQUOT; SQLite's
+/// "database or disk is full").
+pub fn is_disk_full(message: &str) -> bool {
+    message.contains("database or disk is full")
+        || [libc::ENOSPC, libc::EDQUOT]
+            .iter()
+            .any(|code| message.contains(&format!("(os error {code})")))
+}
+
+/// Space kept free beside the database: deleted when the disk fills, so that the
+/// supervisor can still record how its attempts ended (SQLite needs room for its log).
+pub struct Reserve(std::path::PathBuf);
+
+impl Reserve {
+    /// Bytes held.
+    pub const BYTES: usize = 4 << 20;
+
+    /// Writes the reserve file `path` (an error leaves none: a run without a reserve).
+    pub fn hold(path: std::path::PathBuf) -> Option<Reserve> {
+        use std::io::Write;
+        let mut f = std::fs::File::create(&path).ok()?;
+        let chunk = vec![0u8; 1 << 20];
+        for _ in 0..Self::BYTES / chunk.len() {
+            if f.write_all(&chunk).is_err() {
+                drop(f);
+                let _ = std::fs::remove_file(&path);
+                return None;
+            }
+        }
+        f.sync_all().ok()?;
+        Some(Reserve(path))
+    }
+
+    /// Gives the space back.
+    pub fn release(&self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+impl Drop for Reserve {
+    fn drop(&mut self) {
+        self.release();
+    }
+}
