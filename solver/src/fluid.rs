@@ -284,7 +284,8 @@ impl FluidSolver {
         }
     }
 
-    /// The mean-zero cell-centred pressure of the last step, if enabled.
+    /// The mean-zero cell-centred pressure of the last step, if enabled: the pressure of
+    /// the time-discrete momentum equation (not smoothed by the Crank–Nicolson factor).
     pub fn pressure(&self) -> Option<&[f64]> {
         self.pressure.as_ref().map(|(_, p)| p.as_slice())
     }
@@ -636,7 +637,11 @@ impl ProjectRow<'_> {
                 r2[i] = a2 + self.dz.conj() * phi;
             }
             if PRESSURE {
-                rp[i] = phi * self.p_scale;
+                // φ projects the velocity already divided by the Crank–Nicolson factor
+                // A = 1 − νΔt/2 λ; the pressure of the momentum equation, A û = r̂ − Δt/ρ Ĝp̂,
+                // is A times (ρ/Δt) φ. Without A it would be (I − νΔt/2 Δ_h)⁻¹ p: the
+                // pressure smoothed over a width that grows with νΔt.
+                rp[i] = phi * (self.p_scale / inv_a);
             }
         }
     }

@@ -109,3 +109,26 @@ pub(crate) fn pressure_plateaus(grid: &Grid, p: &[f64], inside: f64, outside: f6
     }
     (sin / nin as f64, sout / nout as f64)
 }
+
+/// Least-squares line `p ≈ a + b ρ` through the cell-centred values of `p` whose distance
+/// `ρ` from the box centre lies in `[lo, hi]`: returns `(a, b)`.
+pub(crate) fn radial_fit(grid: &Grid, p: &[f64], lo: f64, hi: f64) -> (f64, f64) {
+    let [nx, ny, _] = grid.n();
+    let (mut n, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for j in 0..ny {
+        for i in 0..nx {
+            let x = grid.position(None, i, j, 0);
+            let d = ((x[0] - 0.5).powi(2) + (x[1] - 0.5).powi(2)).sqrt();
+            if (lo..=hi).contains(&d) {
+                let v = p[grid.index(i, j, 0)];
+                n += 1.0;
+                sx += d;
+                sy += v;
+                sxx += d * d;
+                sxy += d * v;
+            }
+        }
+    }
+    let b = (n * sxy - sx * sy) / (n * sxx - sx * sx);
+    ((sy - b * sx) / n, b)
+}

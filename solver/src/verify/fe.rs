@@ -396,20 +396,21 @@ pub fn thick_shell(ns: &[usize], steps: u64) -> Vec<Check> {
             return checks;
         }
         let p = sim.fluid().pressure().expect("pressure enabled");
-        // The spurious grid-scale flow, times μ = 1, bends p over a few cells on both
-        // sides of the ring: sample the centre and the box corners.
         let (p_in, p_out) = super::check::pressure_plateaus(&grid, p, 0.25 * r, 0.6);
         let jump = p_in - p_out;
+        if n >= 128 {
+            checks.extend(shell_profile(&grid, p, (p_in, p_out), n));
+        }
         let s = sim.fluid().max_speed();
         let speed = s[0].max(s[1]);
         speeds.push(speed);
-        if n == *ns.last().expect("grids") {
+        if n >= 128 {
             checks.push(
                 Check::within(
                     &format!("N = {n}: (p_in - p_out) / 0.8"),
                     jump / exact,
-                    0.95,
-                    1.05,
+                    0.99,
+                    1.01,
                 )
                 .reference(1.0),
             );
@@ -428,6 +429,46 @@ pub fn thick_shell(ns: &[usize], steps: u64) -> Vec<Check> {
         ));
     }
     checks
+}
+
+/// The pressure profile of the pressurised thick ring (`P = F/w`, reference strip of
+/// length 2πR wrapped onto the annulus R ≤ ρ ≤ R + w, so the hoop stretch is ρ/R). The
+/// solid's Cauchy stress is `σ_θθ = ρ/(wR)`, `σ_ρρ = R/(wρ)`; radial balance of the total
+/// stress `σ − p I` gives `p' = −1/(wR)` through the shell, and continuity of the total
+/// radial traction gives jumps of `+1/w` at the inner surface and `−R/(w(R + w))` at the
+/// outer one: net `p_in − p_out = w/(R(R + w)) = 0.8`. Measured: a straight-line fit of `p`
+/// against ρ over the shell's interior (2.5 cells in from each surface, clear of the
+/// kernel's smearing), extrapolated to the surfaces and compared with the plateaus.
+fn shell_profile(grid: &Grid, p: &[f64], (p_in, p_out): (f64, f64), n: usize) -> Vec<Check> {
+    let (r, w) = (0.25f64, 0.0625f64);
+    let h = 1.0 / n as f64;
+    let (a, b) = super::check::radial_fit(grid, p, r + 2.5 * h, r + w - 2.5 * h);
+    let slope = -1.0 / (w * r);
+    let inner = 1.0 / w;
+    let outer = -r / (w * (r + w));
+    vec![
+        Check::within(
+            &format!("N = {n}: slope of p through the shell / exact -1/(wR) = {slope}"),
+            b / slope,
+            0.98,
+            1.02,
+        )
+        .reference(1.0),
+        Check::within(
+            &format!("N = {n}: jump of p at the inner surface / exact 1/w = {inner}"),
+            (a + b * r - p_in) / inner,
+            0.98,
+            1.02,
+        )
+        .reference(1.0),
+        Check::within(
+            &format!("N = {n}: jump of p at the outer surface / exact -R/(w(R+w)) = {outer}"),
+            (p_out - (a + b * (r + w))) / outer,
+            0.98,
+            1.02,
+        )
+        .reference(1.0),
+    ]
 }
 
 /// The `shell-relax` case (IBAMR IBFE ex1): the thick ring stretched along y by

@@ -88,7 +88,7 @@ pub const CASES: &[(&str, &str)] = &[
     ),
     (
         "thick-shell",
-        "IBFE ex0: pressurised thick ring, u = 0 and p_in - p_out = 0.8 at N = 128; spurious speed falls with N",
+        "IBFE ex0: pressurised thick ring, u = 0 and the exact pressure profile (slope in the shell, both jumps, net 0.8) at N = 128, 256; spurious speed falls with N",
     ),
     (
         "shell-relax",
@@ -133,7 +133,7 @@ pub fn run(name: &str) -> Result<CaseReport, String> {
         "momentum" => momentum(64, 400),
         "stability" => stability(64, 0.5).checks,
         "fe-forces" => fe::fe_forces(),
-        "thick-shell" => fe::thick_shell(&[32, 64, 128], 100),
+        "thick-shell" => fe::thick_shell(&[32, 64, 128, 256], 100),
         "shell-relax" => fe::shell_relax(&[32, 64, 128], 1.5).0,
         "implicit-ellipse" => implicit::implicit_ellipse(128, 1.5, &[1.0, 2.0, 3.0]),
         "implicit-order" => implicit::implicit_order(
