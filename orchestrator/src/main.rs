@@ -266,56 +266,34 @@ impl SlurmFlags {
 
     fn options(&self) -> Result<orchestrator::model::slurm::SlurmOptions, String> {
         use orchestrator::model::slurm as s;
-        fn flag(name: &'static str) -> impl Fn(String) -> String {
-            move |e| format!("--{name}: {e}")
+        /// A flag's value read by `parse`, its error naming the flag.
+        fn read<V: Copy, T>(
+            name: &str,
+            value: Option<V>,
+            parse: impl Fn(V) -> Result<T, String>,
+        ) -> Result<Option<T>, String> {
+            value
+                .map(parse)
+                .transpose()
+                .map_err(|e| format!("--{name}: {e}"))
         }
         Ok(s::SlurmOptions {
-            partition: self
-                .partition
-                .as_deref()
-                .map(s::parse_name)
-                .transpose()
-                .map_err(flag("partition"))?,
-            account: self
-                .account
-                .as_deref()
-                .map(s::parse_name)
-                .transpose()
-                .map_err(flag("account"))?,
-            qos: self
-                .qos
-                .as_deref()
-                .map(s::parse_name)
-                .transpose()
-                .map_err(flag("qos"))?,
-            time_minutes: self
-                .time
-                .as_deref()
-                .map(s::parse_time)
-                .transpose()
-                .map_err(flag("time"))?,
-            cpus_per_task: self
-                .cpus_per_task
-                .map(s::check_cpus)
-                .transpose()
-                .map_err(flag("cpus-per-task"))?,
-            mem_mb: self
-                .mem
-                .as_deref()
-                .map(s::parse_mem)
-                .transpose()
-                .map_err(flag("mem"))?,
-            signal_seconds: self
-                .signal_seconds
-                .map(s::check_signal_seconds)
-                .transpose()
-                .map_err(flag("signal-seconds"))?,
+            partition: read("partition", self.partition.as_deref(), s::parse_name)?,
+            account: read("account", self.account.as_deref(), s::parse_name)?,
+            qos: read("qos", self.qos.as_deref(), s::parse_name)?,
+            time_minutes: read("time", self.time.as_deref(), s::parse_time)?,
+            cpus_per_task: read("cpus-per-task", self.cpus_per_task, s::check_cpus)?,
+            mem_mb: read("mem", self.mem.as_deref(), s::parse_mem)?,
+            signal_seconds: read(
+                "signal-seconds",
+                self.signal_seconds,
+                s::check_signal_seconds,
+            )?,
             sbatch_args: self
                 .sbatch_args
                 .iter()
-                .map(|a| s::check_sbatch_arg(a))
-                .collect::<Result<_, _>>()
-                .map_err(flag("sbatch-arg"))?,
+                .map(|a| s::check_sbatch_arg(a).map_err(|e| format!("--sbatch-arg: {e}")))
+                .collect::<Result<_, _>>()?,
         })
     }
 }

@@ -163,16 +163,6 @@ impl Db {
         Ok(())
     }
 
-    /// Number of `sbatch` submissions that Slurm accepted, and the tasks they held.
-    pub fn slurm_submissions(&self) -> Result<(i64, i64)> {
-        Ok(self.conn.query_row(
-            "SELECT COUNT(*), COALESCE(SUM(tasks), 0) FROM slurm_submissions
-             WHERE slurm_job_id IS NOT NULL",
-            [],
-            |r| Ok((r.get(0)?, r.get(1)?)),
-        )?)
-    }
-
     /// The `[slurm]` table of the job's study (of the first study that holds it).
     pub fn study_slurm_options(&self, job_id: i64) -> Result<SlurmOptions> {
         let text: Option<String> = self

@@ -28,11 +28,6 @@ pub fn terminal_gone() {
     GONE.store(true, Ordering::Relaxed);
 }
 
-/// Whether writes to stderr stopped (a hang-up, or a write that failed).
-pub fn is_gone() -> bool {
-    GONE.load(Ordering::Relaxed)
-}
-
 /// Lets a closed stdout end the process by SIGPIPE, as `cat` or `grep` end, instead of the
 /// panic Rust's ignored SIGPIPE leads `println!` to. For commands that only print.
 pub fn quit_on_closed_pipe() {
