@@ -12,6 +12,7 @@ mod simulate;
 
 use orchestrator::db;
 use orchestrator::exec::{fields, rundir, runone, supervisor};
+use orchestrator::model::filter::Filter;
 use orchestrator::output::{export, plan, report, status};
 use orchestrator::study;
 use std::path::{Path, PathBuf};
@@ -58,6 +59,10 @@ enum Command {
         /// sweeps on its coarser numerics, as study `<name>-<profile>`.
         #[arg(long)]
         profile: Option<String>,
+        /// Keep the queued jobs that an edit of a submitted study dropped (they are not run
+        /// while no study holds them); without it they are cancelled.
+        #[arg(long)]
+        keep_removed: bool,
     },
     /// Print the jobs a study file would create and their estimated cost; writes nothing.
     Plan {
@@ -112,6 +117,10 @@ enum Command {
     Status {
         /// Only this study.
         study: Option<String>,
+        /// Only the jobs matching this expression, listed one by one, e.g.
+        /// `--where 'f>1 and force_scale=1'` (parameters as run, metrics, state, sub).
+        #[arg(long = "where", value_name = "EXPR")]
+        filter: Option<String>,
         /// Print as JSON.
         #[arg(long)]
         json: bool,
@@ -123,9 +132,13 @@ enum Command {
         csv: bool,
         /// Only these studies.
         studies: Vec<String>,
-        /// Output file (default: standard output).
+        /// Output file (default: standard output); `NAME.columns.json` (unit and meaning
+        /// of each column, the cell markers) is written beside it.
         #[arg(short, long)]
         output: Option<PathBuf>,
+        /// Only the jobs matching this expression (as `status --where`).
+        #[arg(long = "where", value_name = "EXPR")]
+        filter: Option<String>,
     },
     /// Tables in the terminal and charts (PNG and SVG) in results/reports/.
     Report {
@@ -334,7 +347,16 @@ fn main() -> ExitCode {
     }
     let db = cli.db.clone();
     match cli.command {
-        Command::Submit { files, profile } => submit(&db, &files, profile.as_deref()),
+        Command::Submit {
+            files,
+            profile,
+            keep_removed,
+        } => submit(
+            &db,
+            &files,
+            profile.as_deref(),
+            db::SubmitOptions { keep_removed },
+        ),
         Command::Plan {
             file,
             profile,
@@ -368,24 +390,27 @@ fn main() -> ExitCode {
             },
         ),
         Command::RunOne { dir, threads } => runone::run_one(&dir, threads),
-        Command::Status { study, json } => {
-            with_reader(&db, |d| status::print(d, study.as_deref(), json))
-        }
+        Command::Status {
+            study,
+            filter,
+            json,
+        } => match parse_filter(filter.as_deref()) {
+            Ok(f) => with_reader(&db, |d| {
+                status::print(d, study.as_deref(), f.as_ref(), json)
+            }),
+            Err(code) => code,
+        },
         Command::Export {
             csv: _,
             studies,
             output,
-        } => with_reader(&db, |d| {
-            let text = export::csv_text(d, &studies)?;
-            match &output {
-                Some(p) => solver::checkpoint::write_atomically(p, text.as_bytes())
-                    .map_err(|e| e.to_string()),
-                None => {
-                    print!("{text}");
-                    Ok(())
-                }
-            }
-        }),
+            filter,
+        } => match parse_filter(filter.as_deref()) {
+            Ok(f) => with_reader(&db, |d| {
+                export_csv(d, &studies, f.as_ref(), output.as_deref())
+            }),
+            Err(code) => code,
+        },
         Command::Report { study, out } => {
             with_reader(&db, |d| report::run(d, study.as_deref(), &out).map(|_| ()))
         }
@@ -538,6 +563,41 @@ fn print_report(r: &solver::verify::CaseReport) {
     }
 }
 
+/// A `--where` expression parsed, or the exit of a command given a bad one.
+fn parse_filter(text: Option<&str>) -> Result<Option<Filter>, ExitCode> {
+    text.map(Filter::parse)
+        .transpose()
+        .map_err(|e| bad_input(&format!("--where: {e}")))
+}
+
+/// `export --csv`: the table to a file (with its `columns.json` beside it) or to stdout.
+fn export_csv(
+    d: &db::Db,
+    studies: &[String],
+    filter: Option<&Filter>,
+    output: Option<&Path>,
+) -> Result<(), String> {
+    let table = export::table(d, studies, filter)?;
+    match output {
+        Some(p) => {
+            solver::checkpoint::write_atomically(p, table.csv.as_bytes())
+                .map_err(|e| e.to_string())?;
+            // `ch4.csv` → `ch4.columns.json`: exports side by side keep their own.
+            let columns = p.with_extension("columns.json");
+            solver::checkpoint::write_atomically(&columns, table.columns_json().as_bytes())
+                .map_err(|e| e.to_string())?;
+            say(&format!(
+                "{} rows to {} (columns: {})",
+                table.rows,
+                p.display(),
+                columns.display()
+            ));
+        }
+        None => print!("{}", table.csv),
+    }
+    Ok(())
+}
+
 fn bad_input(msg: &str) -> ExitCode {
     say(&format!("jellybatch: {msg}"));
     ExitCode::from(2)
@@ -569,7 +629,12 @@ fn with_writer(path: &Path, f: impl FnOnce(&mut db::Db) -> Result<(), String>) -
     )
 }
 
-fn submit(db_path: &Path, files: &[PathBuf], profile: Option<&str>) -> ExitCode {
+fn submit(
+    db_path: &Path,
+    files: &[PathBuf],
+    profile: Option<&str>,
+    opts: db::SubmitOptions,
+) -> ExitCode {
     // Every file is checked before the database is opened: one bad file changes nothing.
     let mut studies = Vec::new();
     for f in files {
@@ -590,7 +655,7 @@ fn submit(db_path: &Path, files: &[PathBuf], profile: Option<&str>) -> ExitCode 
     }
     with_writer(db_path, |d| {
         for s in &studies {
-            let r = d.submit(s).map_err(|e| e.to_string())?;
+            let r = d.submit_with(s, opts).map_err(|e| e.to_string())?;
             println!(
                 "{}: {} jobs ({} new, {} already in the database, {} of them finished)",
                 s.name,
@@ -599,6 +664,9 @@ fn submit(db_path: &Path, files: &[PathBuf], profile: Option<&str>) -> ExitCode 
                 r.existing,
                 r.finished
             );
+            for line in orchestrator::output::submitted::edit_lines(&s.name, &r) {
+                println!("  {line}");
+            }
         }
         Ok(())
     })

@@ -12,8 +12,8 @@ mod slurm;
 mod store;
 mod submit;
 
-pub use queries::{AttemptSummary, JobRow, StudyRow};
+pub use queries::{AttemptSummary, JobRow, Provenance, StudyRow};
 pub use queue::{Claim, Finish, StaleAttempt, Usage};
 pub use slurm::SlurmTask;
 pub use store::{now, Db, DbError, SCHEMA_VERSION};
-pub use submit::SubmitSummary;
+pub use submit::{SubmitOptions, SubmitSummary};

@@ -48,6 +48,20 @@ pub struct JobRow {
     pub series: Option<PathBuf>,
     /// The Slurm task of a running attempt and its last state (`1234_5 RUNNING`).
     pub slurm: Option<String>,
+    /// Who made the accepted result: code version, build profile and host.
+    pub provenance: Option<Provenance>,
+}
+
+/// The code, build and machine an attempt ran with.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Provenance {
+    /// Git commit (`-dirty` with uncommitted changes) or crate version; empty for an
+    /// attempt made before versions were recorded.
+    pub code_version: String,
+    /// Cargo build profile.
+    pub build_profile: String,
+    /// Host name.
+    pub host: String,
 }
 
 impl JobRow {
@@ -188,8 +202,10 @@ impl Db {
                     (SELECT COALESCE(ss.slurm_job_id || '_' || a.slurm_index, ss.job_name)
                             || ' ' || COALESCE(a.slurm_state, '')
                      FROM attempts a JOIN slurm_submissions ss ON ss.id = a.slurm_submission
-                     WHERE a.job_id = j.id AND a.outcome IS NULL)
+                     WHERE a.job_id = j.id AND a.outcome IS NULL),
+                    pa.code_version, pa.build_profile, pa.host
              FROM study_jobs sj JOIN jobs j ON j.id = sj.job_id
+             LEFT JOIN attempts pa ON pa.id = j.accepted_attempt
              WHERE sj.study_id = ?1 ORDER BY sj.ord",
         )?;
         let rows = stmt.query_map([sid], |r| {
@@ -210,6 +226,11 @@ impl Db {
                 r.get::<_, Option<f64>>(13)?,
                 r.get::<_, Option<String>>(14)?,
                 r.get::<_, Option<String>>(15)?,
+                (
+                    r.get::<_, Option<String>>(16)?,
+                    r.get::<_, Option<String>>(17)?,
+                    r.get::<_, Option<String>>(18)?,
+                ),
             ))
         })?;
         // One statement for every job's metrics, not one prepared per job.
@@ -235,6 +256,7 @@ impl Db {
                 hb,
                 series,
                 slurm,
+                (code_version, build_profile, host),
             ) = row?;
             let bad = |e: serde_json::Error| DbError::Other(format!("job {key}: {e}"));
             let spec: JobSpec = serde_json::from_str(&spec).map_err(bad)?;
@@ -278,6 +300,11 @@ impl Db {
                 heartbeat_age: hb.map(|h| t - h),
                 series: series.map(PathBuf::from),
                 slurm: slurm.map(|s| s.trim().to_string()),
+                provenance: host.map(|host| Provenance {
+                    code_version: code_version.unwrap_or_default(),
+                    build_profile: build_profile.unwrap_or_default(),
+                    host,
+                }),
             });
         }
         Ok(out)
@@ -292,10 +319,20 @@ impl Db {
         Ok(rows.collect::<std::result::Result<_, _>>()?)
     }
 
+    /// Jobs that belong to no study, by state (an edit of their study dropped them).
+    pub fn outside_studies(&self) -> Result<Vec<(String, i64)>> {
+        let mut stmt = self.conn.prepare(&format!(
+            "SELECT state, COUNT(*) FROM jobs WHERE NOT {IN_A_STUDY} GROUP BY state ORDER BY state"
+        ))?;
+        let rows = stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?;
+        Ok(rows.collect::<std::result::Result<_, _>>()?)
+    }
+
     /// Number of jobs that could still be claimed or are running.
     pub fn pending(&self) -> Result<(i64, i64)> {
         Ok(self.conn.query_row(
-            "SELECT COALESCE(SUM(state IN ('queued','blocked')), 0), COALESCE(SUM(state = 'running'), 0) FROM jobs",
+            &format!("SELECT COALESCE(SUM(state IN ('queued','blocked')), 0), COALESCE(SUM(state = 'running'), 0)
+                      FROM jobs WHERE state = 'running' OR {IN_A_STUDY}"),
             [],
             |r| Ok((r.get(0)?, r.get(1)?)),
         )?)
@@ -305,9 +342,9 @@ impl Db {
     /// jobs whole, running ones by the fraction their attempt has left.
     pub fn remaining_work(&self) -> Result<(i64, f64)> {
         Ok(self.conn.query_row(
-            "SELECT COUNT(*), COALESCE(SUM(j.cost_estimate / j.dt_factor * (1 - COALESCE(
-                 (SELECT progress FROM attempts a WHERE a.job_id = j.id AND a.outcome IS NULL), 0))), 0)
-             FROM jobs j WHERE j.state IN ('queued','blocked','running')",
+            &format!("SELECT COUNT(*), COALESCE(SUM(cost_estimate / dt_factor * (1 - COALESCE(
+                 (SELECT progress FROM attempts a WHERE a.job_id = jobs.id AND a.outcome IS NULL), 0))), 0)
+             FROM jobs WHERE state = 'running' OR (state IN ('queued','blocked') AND {IN_A_STUDY})"),
             [],
             |r| Ok((r.get(0)?, r.get(1)?)),
         )?)

@@ -215,16 +215,18 @@ impl Db {
     }
 
     /// Claims the next job (highest priority, then longest expected first) for `worker`.
+    /// A job that belongs to no study (an edit of its study dropped it and it was kept) is
+    /// never claimed.
     pub fn claim(&mut self, worker: i64) -> Result<Option<Claim>> {
         let runs = self.runs_root();
         let tx = self.immediate()?;
         Self::unblock(&tx)?;
         let row: Option<ClaimedRow> = tx
             .query_row(
-                "UPDATE jobs SET state = 'running', updated_at = ?1
-                 WHERE id = (SELECT id FROM jobs WHERE state = 'queued'
+                &format!("UPDATE jobs SET state = 'running', updated_at = ?1
+                 WHERE id = (SELECT id FROM jobs WHERE state = 'queued' AND {IN_A_STUDY}
                              ORDER BY priority DESC, cost_estimate DESC, id LIMIT 1)
-                 RETURNING id, key, spec_json, resolved_json, checkpoint_seconds, cost_estimate, dt_factor",
+                 RETURNING id, key, spec_json, resolved_json, checkpoint_seconds, cost_estimate, dt_factor"),
                 [now()],
                 |r| r.try_into(),
             )
@@ -249,9 +251,19 @@ impl Db {
         let run_dir = runs.join(&key[..2]).join(&key);
         let t = now();
         tx.execute(
-            "INSERT INTO attempts (job_id, attempt_no, worker_id, host, run_dir, started_at, heartbeat_at)
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?6)",
-            params![job_id, attempt_no, worker, crate::platform::proc::hostname(), run_dir.display().to_string(), t],
+            "INSERT INTO attempts (job_id, attempt_no, worker_id, host, run_dir, started_at, heartbeat_at,
+                 code_version, build_profile)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?6, ?7, ?8)",
+            params![
+                job_id,
+                attempt_no,
+                worker,
+                crate::platform::proc::hostname(),
+                run_dir.display().to_string(),
+                t,
+                crate::platform::provenance::CODE_VERSION,
+                crate::platform::provenance::BUILD_PROFILE
+            ],
         )?;
         let attempt_id = tx.last_insert_rowid();
         event(

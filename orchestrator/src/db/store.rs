@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// The schema version this build writes (`PRAGMA user_version`).
-pub const SCHEMA_VERSION: i64 = 3;
+pub const SCHEMA_VERSION: i64 = 4;
 
 /// Errors of the database layer.
 #[derive(Debug, thiserror::Error)]
@@ -167,7 +167,22 @@ ALTER TABLE attempts ADD COLUMN slurm_index INTEGER;
 ALTER TABLE attempts ADD COLUMN slurm_state TEXT;
 ALTER TABLE studies ADD COLUMN slurm_json TEXT;
 "#,
+    // 4: provenance and edited studies. Each attempt records the code that ran it (git
+    // commit and dirty flag at build time, or the crate version) and the build profile; a
+    // job that an edit of its study dropped, and that no other study holds, is cancelled
+    // with `removed_by` naming the study, so that submitting the old file again brings it
+    // back.
+    r#"
+ALTER TABLE attempts ADD COLUMN code_version TEXT;
+ALTER TABLE attempts ADD COLUMN build_profile TEXT;
+ALTER TABLE jobs ADD COLUMN removed_by TEXT;
+"#,
 ];
+
+/// SQL condition on `jobs`: the job belongs to at least one study. Jobs outside every
+/// study are not run, counted as pending, or costed.
+pub(super) const IN_A_STUDY: &str =
+    "EXISTS (SELECT 1 FROM study_jobs sj WHERE sj.job_id = jobs.id)";
 
 /// Seconds since the Unix epoch.
 pub fn now() -> f64 {

@@ -2,12 +2,12 @@
 //! cancel and retry, each one transaction.
 
 use crate::study::Study;
-use rusqlite::params;
+use rusqlite::{params, OptionalExtension};
 
 use super::store::*;
 
 /// What `submit` did.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct SubmitSummary {
     /// Jobs created.
     pub new: usize,
@@ -15,12 +15,44 @@ pub struct SubmitSummary {
     pub existing: usize,
     /// Of those, already finished.
     pub finished: usize,
+    /// Of the finished ones, those whose accepted result another code version made.
+    pub other_code: Vec<(String, String)>,
+    /// Jobs the study held before and the file no longer has (an edit dropped them).
+    pub removed: usize,
+    /// Of those, jobs another study still holds (left as they are).
+    pub removed_shared: usize,
+    /// Of those, queued or blocked jobs that belong to no study now and were cancelled.
+    pub removed_cancelled: usize,
+    /// Of those, queued or blocked jobs kept (`keep_removed`): they stay in the database
+    /// but `run` does not run a job outside every study.
+    pub removed_kept: usize,
+    /// Of those, jobs running now: their attempt ends as it would, nothing follows it.
+    pub removed_running: usize,
+    /// Jobs an earlier edit had cancelled that the file holds again: queued again.
+    pub restored: usize,
+}
+
+/// How `submit` treats an edited study.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SubmitOptions {
+    /// Leave the queued jobs that the edit dropped (and no other study holds) queued
+    /// instead of cancelling them.
+    pub keep_removed: bool,
 }
 
 impl Db {
-    /// Adds a study and its jobs in one transaction. Jobs that exist are linked, not added.
-    /// Re-submitting a study replaces its list of jobs with the file's.
+    /// Adds a study and its jobs in one transaction, cancelling queued jobs that an edit of
+    /// the study dropped (see [`Db::submit_with`]).
     pub fn submit(&mut self, study: &Study) -> Result<SubmitSummary> {
+        self.submit_with(study, SubmitOptions::default())
+    }
+
+    /// Adds a study and its jobs in one transaction. Jobs that exist are linked, not added.
+    /// Re-submitting a study replaces its list of jobs with the file's: the jobs the edit
+    /// dropped that no other study holds are cancelled if still queued or blocked (unless
+    /// `keep_removed`), and jobs an earlier edit cancelled that the file holds again are
+    /// queued again.
+    pub fn submit_with(&mut self, study: &Study, opts: SubmitOptions) -> Result<SubmitSummary> {
         let t = now();
         let sha = crate::model::jobspec::sha256_hex(study.text.as_bytes());
         let tx = self.immediate()?;
@@ -48,13 +80,15 @@ impl Db {
             [&study.name],
             |r| r.get(0),
         )?;
+        let before: std::collections::BTreeSet<i64> = {
+            let mut stmt =
+                tx.prepare("SELECT DISTINCT job_id FROM study_jobs WHERE study_id = ?1")?;
+            let rows = stmt.query_map([study_id], |r| r.get(0))?;
+            rows.collect::<std::result::Result<_, _>>()?
+        };
         tx.execute("DELETE FROM study_jobs WHERE study_id = ?1", [study_id])?;
         let mut ids: Vec<i64> = Vec::with_capacity(study.jobs.len());
-        let mut summary = SubmitSummary {
-            new: 0,
-            existing: 0,
-            finished: 0,
-        };
+        let mut summary = SubmitSummary::default();
         for (ord, job) in study.jobs.iter().enumerate() {
             let key = job.key.clone();
             let spec_json = serde_json::to_string(&job.spec).expect("spec serialises");
@@ -102,6 +136,31 @@ impl Db {
                     "succeeded" | "diverged" | "failed" | "dep_failed"
                 ) {
                     summary.finished += 1;
+                    let made_by: Option<String> = tx
+                        .query_row(
+                            "SELECT a.code_version FROM jobs j JOIN attempts a ON a.id = j.accepted_attempt
+                             WHERE j.id = ?1",
+                            [id],
+                            |r| r.get(0),
+                        )
+                        .optional()?
+                        .flatten();
+                    if let Some(v) =
+                        made_by.filter(|v| v != crate::platform::provenance::CODE_VERSION)
+                    {
+                        summary.other_code.push((key.clone(), v));
+                    }
+                }
+                let restored = tx.execute(
+                    "UPDATE jobs SET state = CASE WHEN EXISTS (SELECT 1 FROM job_deps WHERE job_id = ?1)
+                                     THEN 'blocked' ELSE 'queued' END,
+                         reason = NULL, removed_by = NULL, updated_at = ?2
+                     WHERE id = ?1 AND state = 'cancelled' AND removed_by IS NOT NULL",
+                    params![id, t],
+                )?;
+                if restored == 1 {
+                    summary.restored += 1;
+                    event(&tx, Some(id), None, "restored", &study.name)?;
                 }
             }
             let labels = serde_json::to_string(&job.labels).expect("labels serialise");
@@ -110,6 +169,33 @@ impl Db {
                 params![study_id, id, job.sub, labels, ord as i64],
             )?;
             ids.push(id);
+        }
+        let kept: std::collections::BTreeSet<i64> = ids.iter().copied().collect();
+        for &id in before.difference(&kept) {
+            summary.removed += 1;
+            let (state, shared): (String, bool) = tx.query_row(
+                "SELECT state, EXISTS (SELECT 1 FROM study_jobs WHERE job_id = ?1) FROM jobs WHERE id = ?1",
+                [id],
+                |r| Ok((r.get(0)?, r.get(1)?)),
+            )?;
+            if shared {
+                summary.removed_shared += 1;
+            } else if state == "running" {
+                summary.removed_running += 1;
+            } else if matches!(state.as_str(), "queued" | "blocked") {
+                if opts.keep_removed {
+                    summary.removed_kept += 1;
+                } else {
+                    tx.execute(
+                        "UPDATE jobs SET state = 'cancelled', removed_by = ?2, updated_at = ?3,
+                             reason = 'dropped by an edit of study ' || ?2
+                         WHERE id = ?1",
+                        params![id, study.name, t],
+                    )?;
+                    event(&tx, Some(id), None, "removed", &study.name)?;
+                    summary.removed_cancelled += 1;
+                }
+            }
         }
         tx.commit()?;
         Ok(summary)

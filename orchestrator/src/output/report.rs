@@ -783,6 +783,7 @@ mod tests {
             heartbeat_age: None,
             series: None,
             slurm: None,
+            provenance: None,
             dt_factor: 1.0,
         }
     }

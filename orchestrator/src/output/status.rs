@@ -2,7 +2,9 @@
 //! and the expected time left. Opens the database read-only.
 
 use crate::db::{Db, JobRow};
+use crate::model::filter::Filter;
 use crate::model::number::human;
+use crate::output::select::jobs_where;
 use serde_json::json;
 
 const STATES: [&str; 8] = [
@@ -24,15 +26,22 @@ fn labels(j: &JobRow) -> String {
         .join(" ")
 }
 
-/// Prints the status (as text or JSON).
-pub fn print(db: &Db, study: Option<&str>, as_json: bool) -> Result<(), String> {
+/// Prints the status (as text or JSON) of one study or all, of the jobs that match
+/// `filter` (all without one); with a filter, each matching job is listed.
+pub fn print(
+    db: &Db,
+    study: Option<&str>,
+    filter: Option<&Filter>,
+    as_json: bool,
+) -> Result<(), String> {
     let studies = match study {
         Some(s) => vec![db.study(s).map_err(|e| e.to_string())?],
         None => db.studies().map_err(|e| e.to_string())?,
     };
+    let names: Vec<String> = studies.iter().map(|s| s.name.clone()).collect();
+    let selected = jobs_where(db, &names, filter)?;
     let mut out = Vec::new();
-    for s in &studies {
-        let mut jobs = db.jobs_of(&s.name).map_err(|e| e.to_string())?;
+    for (s, (_, mut jobs)) in studies.iter().zip(selected) {
         // A job in two sub-studies is one job.
         let mut seen = std::collections::HashSet::new();
         jobs.retain(|j| seen.insert(j.id));
@@ -64,15 +73,37 @@ pub fn print(db: &Db, study: Option<&str>, as_json: bool) -> Result<(), String> 
             .filter(|j| matches!(j.state.as_str(), "diverged" | "failed" | "dep_failed"))
             .map(|j| json!({"key": j.key, "sub": j.sub, "state": j.state, "labels": labels(j), "reason": j.reason}))
             .collect();
+        let listed: Vec<_> = if filter.is_some() {
+            jobs.iter()
+                .map(|j| json!({"key": j.key, "sub": j.sub, "state": j.state, "labels": labels(j), "reason": j.reason}))
+                .collect()
+        } else {
+            Vec::new()
+        };
         out.push(json!({
             "study": s.name, "scene": s.scene, "jobs": jobs.len(), "counts": counts,
             "running": running, "problems": problems, "estimated_seconds_left_one_core": left,
+            "matching": listed,
         }));
     }
+    let outside = if study.is_none() {
+        db.outside_studies().map_err(|e| e.to_string())?
+    } else {
+        Vec::new()
+    };
     if as_json {
+        let doc = if study.is_none() {
+            let outside: serde_json::Map<String, serde_json::Value> = outside
+                .iter()
+                .map(|(st, n)| (st.clone(), json!(n)))
+                .collect();
+            json!({"studies": out, "outside_studies": outside})
+        } else {
+            json!({"studies": out})
+        };
         println!(
             "{}",
-            serde_json::to_string_pretty(&out).expect("status serialises")
+            serde_json::to_string_pretty(&doc).expect("status serialises")
         );
         return Ok(());
     }
@@ -117,6 +148,17 @@ pub fn print(db: &Db, study: Option<&str>, as_json: bool) -> Result<(), String> 
                     .unwrap_or_default()
             );
         }
+        for m in s["matching"].as_array().into_iter().flatten() {
+            println!(
+                "  {:<10} {}{}",
+                m["state"].as_str().unwrap_or(""),
+                who(m),
+                m["reason"]
+                    .as_str()
+                    .map(|r| format!(": {r}"))
+                    .unwrap_or_default()
+            );
+        }
         for p in s["problems"].as_array().into_iter().flatten() {
             println!(
                 "  {} {}: {}",
@@ -135,6 +177,16 @@ pub fn print(db: &Db, study: Option<&str>, as_json: bool) -> Result<(), String> 
                 human(left / cores as f64)
             );
         }
+    }
+    let waiting: i64 = outside
+        .iter()
+        .filter(|(st, _)| matches!(st.as_str(), "queued" | "blocked"))
+        .map(|(_, n)| n)
+        .sum();
+    if waiting > 0 {
+        println!(
+            "{waiting} queued jobs belong to no study (an edit dropped them, `submit --keep-removed` kept them): `run` does not run them"
+        );
     }
     Ok(())
 }

@@ -107,6 +107,11 @@ impl SceneJob for BellRun {
         flatten_cycles(&value, &mut metrics);
         if let Some(v) = value.get("window") {
             flatten("window", v, &mut metrics);
+            // The cycles the window averages, so that an export can say which.
+            if let Some(w) = &report.window {
+                metrics.push(("window.first_cycle".into(), w.cycles[0] as f64));
+                metrics.push(("window.last_cycle".into(), w.cycles[1] as f64));
+            }
         }
         if let Some(v) = value.get("conservation") {
             flatten("conservation", v, &mut metrics);
