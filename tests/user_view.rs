@@ -84,8 +84,16 @@ fn an_edited_study_cancels_what_it_dropped_and_run_never_runs_a_job_outside_ever
         "{status}"
     );
 
-    // `run` runs the study's 3 jobs and nothing else.
-    s.ok(&["run", "--jobs", "2", "--heartbeat", "0.2"]);
+    // `run` runs the study's 3 jobs and nothing else, and counts jobs, not attempts.
+    let run = s.jb(&["run", "--jobs", "2", "--heartbeat", "0.2"]);
+    assert!(run.status.success());
+    let said = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        said.contains("jellybatch run: 3 jobs: 3 succeeded; 3 attempts: 3 succeeded"),
+        "{said}"
+    );
+    // Lines name the job's sub-study and swept values.
+    assert!(said.contains("fv kb_scale=1"), "{said}");
     let attempts: i64 = s.query("SELECT COUNT(*) FROM attempts");
     assert_eq!(attempts, 3, "only the study's jobs ran");
     assert_eq!(jobs_in(&s, "succeeded"), 3);
@@ -229,4 +237,34 @@ fn export_columns_are_unique_described_and_carry_provenance_and_where_selects() 
     let bad = s.jb(&["export", "--csv", "--where", "kb_scale >"]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--where"));
+}
+
+#[test]
+fn log_shows_a_jobs_history_in_utc_and_run_refuses_a_missing_database() {
+    let s = Scratch::new("view", "log");
+    let missing = s.jb(&["run"]);
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("no job database"));
+    assert!(!s.db().exists(), "run made no database");
+
+    let v1 = study(&s, "[1.0]");
+    s.ok(&["submit", &v1]);
+    s.ok(&["run", "--jobs", "2", "--heartbeat", "0.2"]);
+    let key: String = s.query("SELECT key FROM jobs ORDER BY id LIMIT 1");
+    let log = s.ok(&["log", &key[..8]]);
+    assert!(log.starts_with(&format!("job {key}: succeeded")), "{log}");
+    assert!(log.contains("in edit/fv {\"kb_scale\":1.0}"), "{log}");
+    let version: String = s.query("SELECT code_version FROM attempts LIMIT 1");
+    assert!(log.contains(&format!("code {version}")), "{log}");
+    // Time stamps are dates, not epoch seconds.
+    let year = log
+        .lines()
+        .find(|l| l.contains(" submitted: edit"))
+        .unwrap_or_else(|| panic!("{log}"));
+    assert!(
+        year.trim_start().starts_with("20") && year.contains('Z'),
+        "{year}"
+    );
+    assert!(log.contains(" claimed: attempt 1"), "{log}");
+    assert!(log.contains("log.txt (last "), "{log}");
 }

@@ -13,7 +13,7 @@ mod simulate;
 use orchestrator::db;
 use orchestrator::exec::{fields, rundir, runone, supervisor};
 use orchestrator::model::filter::Filter;
-use orchestrator::output::{export, plan, report, status};
+use orchestrator::output::{export, log, plan, report, status};
 use orchestrator::study;
 use std::path::{Path, PathBuf};
 
@@ -125,6 +125,15 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// One job's history: its studies, attempts (UTC times, outcome, resources, code
+    /// version), events and the end of its run log.
+    Log {
+        /// The job's key or a unique prefix of it.
+        job: String,
+        /// Lines of the run log to show.
+        #[arg(long, default_value_t = 20)]
+        lines: usize,
+    },
     /// Write finished jobs as CSV: one row per job, parameter columns then metric columns.
     Export {
         /// CSV (the only format so far).
@@ -140,13 +149,17 @@ enum Command {
         #[arg(long = "where", value_name = "EXPR")]
         filter: Option<String>,
     },
-    /// Tables in the terminal and charts (PNG and SVG) in results/reports/.
+    /// Tables in the terminal and charts (PNG and SVG) in reports/ beside the database.
     Report {
         /// Only this study.
         study: Option<String>,
-        /// Directory for the charts.
-        #[arg(long, default_value = "results/reports")]
-        out: PathBuf,
+        /// Directory for the charts (default: `reports/` beside the database).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Also write one self-contained HTML page (figures inline) of the study, or of
+        /// all studies (`report.html`), into the same directory.
+        #[arg(long)]
+        html: bool,
     },
     /// Print, for each resolution ladder of a study, the cheapest rung whose metrics are all
     /// within the ladder's tolerance of the finest rung, as the numerics to adopt.
@@ -162,9 +175,9 @@ enum Command {
         /// Simulation times (repeatable; the nearest saved snapshot is drawn).
         #[arg(long = "time", required = true)]
         times: Vec<f64>,
-        /// Directory for the charts.
-        #[arg(long, default_value = "results/reports")]
-        out: PathBuf,
+        /// Directory for the charts (default: `reports/` beside the database).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Cancel queued and blocked jobs of a study, or the jobs with the given key prefixes;
     /// a job whose attempt runs in Slurm is cancelled there too (`scancel`).
@@ -400,6 +413,7 @@ fn main() -> ExitCode {
             }),
             Err(code) => code,
         },
+        Command::Log { job, lines } => with_reader(&db, |d| log::print(d, &job, lines)),
         Command::Export {
             csv: _,
             studies,
@@ -411,9 +425,10 @@ fn main() -> ExitCode {
             }),
             Err(code) => code,
         },
-        Command::Report { study, out } => {
-            with_reader(&db, |d| report::run(d, study.as_deref(), &out).map(|_| ()))
-        }
+        Command::Report { study, out, html } => with_reader(&db, |d| {
+            let out = out.unwrap_or_else(|| reports_beside(&db));
+            report::run(d, study.as_deref(), &out, html).map(|_| ())
+        }),
         Command::Recommend { study } => with_reader(&db, |d| {
             let ladders = report::ladders(d, &study)?;
             if ladders.is_empty() {
@@ -426,6 +441,7 @@ fn main() -> ExitCode {
             Ok(())
         }),
         Command::PlotField { job, times, out } => with_reader(&db, |d| {
+            let out = out.unwrap_or_else(|| reports_beside(&db));
             let key = d.find_key(&job).map_err(|e| e.to_string())?;
             for png in fields::plot(&d.run_dir(&key), &key[..10], &times, &out)? {
                 println!("{} (and .svg)", png.display());
@@ -563,6 +579,14 @@ fn print_report(r: &solver::verify::CaseReport) {
     }
 }
 
+/// `reports/` beside the database, where `report` and `plot-field` write by default (as
+/// run output goes to `runs/` beside it).
+fn reports_beside(db: &Path) -> PathBuf {
+    db.parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .map_or_else(|| PathBuf::from("reports"), |p| p.join("reports"))
+}
+
 /// A `--where` expression parsed, or the exit of a command given a bad one.
 fn parse_filter(text: Option<&str>) -> Result<Option<Filter>, ExitCode> {
     text.map(Filter::parse)
@@ -694,6 +718,13 @@ fn run(db_path: &Path, a: RunArgs) -> ExitCode {
     if executor == supervisor::Executor::Local && a.slurm.any() {
         return bad_input("--partition, --account, --qos, --time, --cpus-per-task, --mem, --signal-seconds and --sbatch-arg need --executor slurm");
     }
+    if !db_path.exists() {
+        // An empty database made here would only hide a wrong --db or directory.
+        return bad_input(&format!(
+            "run: no job database at {} (submit a study first: jellybatch submit FILE, or pass --db)",
+            db_path.display()
+        ));
+    }
     let exe = match std::env::current_exe() {
         Ok(e) => e,
         Err(e) => return bad_input(&format!("cannot find my own executable: {e}")),
@@ -715,8 +746,19 @@ fn run(db_path: &Path, a: RunArgs) -> ExitCode {
                 .iter()
                 .map(|(k, n)| format!("{n} {k}"))
                 .collect();
+            let jobs: usize = summary.jobs.iter().map(|(_, n)| n).sum();
+            let job_parts: Vec<String> = summary
+                .jobs
+                .iter()
+                .map(|(k, n)| format!("{n} {k}"))
+                .collect();
             say(&format!(
-                "jellybatch run: {} attempts{}{}",
+                "jellybatch run: {jobs} jobs{}; {} attempts{}{}",
+                if job_parts.is_empty() {
+                    String::new()
+                } else {
+                    format!(": {}", job_parts.join(", "))
+                },
                 summary.started,
                 if parts.is_empty() {
                     String::new()

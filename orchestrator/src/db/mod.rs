@@ -12,7 +12,7 @@ mod slurm;
 mod store;
 mod submit;
 
-pub use queries::{AttemptSummary, JobRow, Provenance, StudyRow};
+pub use queries::{AttemptDetail, AttemptSummary, Eta, JobRow, Provenance, StudyRow};
 pub use queue::{Claim, Finish, StaleAttempt, Usage};
 pub use slurm::SlurmTask;
 pub use store::{now, Db, DbError, SCHEMA_VERSION};

@@ -87,6 +87,48 @@ impl JobRow {
     }
 }
 
+/// The time left ([`Db::eta`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Eta {
+    /// Jobs queued, blocked or running.
+    pub jobs_left: i64,
+    /// Seconds of one core they need, at the observed speed.
+    pub work_seconds: f64,
+    /// Wall seconds at the given parallelism (at least the longest running job's rest).
+    pub wall_seconds: f64,
+    /// Seconds taken per estimated second (1: as estimated).
+    pub speed: f64,
+    /// Where the speed comes from.
+    pub source: &'static str,
+}
+
+/// One attempt as `jellybatch log` shows it.
+#[derive(Clone, Debug)]
+pub struct AttemptDetail {
+    /// 1, 2, ...
+    pub attempt_no: i64,
+    /// Start, seconds since the epoch.
+    pub started_at: f64,
+    /// End, if it ended.
+    pub ended_at: Option<f64>,
+    /// How it ended.
+    pub outcome: Option<String>,
+    /// Why (diverged, failed).
+    pub reason: Option<String>,
+    /// Wall seconds.
+    pub wall_seconds: Option<f64>,
+    /// CPU seconds.
+    pub cpu_seconds: Option<f64>,
+    /// Peak resident memory, KiB.
+    pub peak_rss_kb: Option<i64>,
+    /// Host.
+    pub host: String,
+    /// Code version (absent before schema 4).
+    pub code_version: Option<String>,
+    /// Run directory.
+    pub run_dir: String,
+}
+
 /// A study row.
 #[derive(Clone, Debug)]
 pub struct StudyRow {
@@ -338,16 +380,88 @@ impl Db {
         )?)
     }
 
-    /// Jobs not finished and their expected wall seconds on one core: queued and blocked
-    /// jobs whole, running ones by the fraction their attempt has left.
-    pub fn remaining_work(&self) -> Result<(i64, f64)> {
-        Ok(self.conn.query_row(
-            &format!("SELECT COUNT(*), COALESCE(SUM(cost_estimate / dt_factor * (1 - COALESCE(
-                 (SELECT progress FROM attempts a WHERE a.job_id = jobs.id AND a.outcome IS NULL), 0))), 0)
-             FROM jobs WHERE state = 'running' OR (state IN ('queued','blocked') AND {IN_A_STUDY})"),
+    /// The time left, as `run` and `status` both show it: each job's estimate scaled by
+    /// how fast the jobs running now go against their estimates (failing those, the
+    /// attempts that ended in the last day), running jobs by the part they have left;
+    /// the wall time with `jobs_at_once` jobs at once. `study` limits it to one study.
+    pub fn eta(&self, jobs_at_once: usize, study: Option<&str>) -> Result<Eta> {
+        let t = now();
+        let in_study = match study {
+            Some(name) => format!(
+                "EXISTS (SELECT 1 FROM study_jobs sj WHERE sj.job_id = jobs.id AND sj.study_id = {})",
+                self.study_id(name)?
+            ),
+            None => IN_A_STUDY.to_string(),
+        };
+        // (estimate, progress, progress at start, seconds since the start) of each running
+        // attempt; estimates at the step the job runs with.
+        let mut stmt = self.conn.prepare(&format!(
+            "SELECT jobs.cost_estimate / jobs.dt_factor, a.progress, a.progress_start, ?1 - a.started_at
+             FROM jobs JOIN attempts a ON a.job_id = jobs.id AND a.outcome IS NULL
+             WHERE jobs.state = 'running' AND {in_study}"
+        ))?;
+        let running: Vec<(f64, f64, f64, f64)> = stmt
+            .query_map([t], |r| r.try_into())?
+            .collect::<std::result::Result<_, _>>()?;
+        let (queued_n, queued_work): (i64, f64) = self.conn.query_row(
+            &format!(
+                "SELECT COUNT(*), COALESCE(SUM(cost_estimate / dt_factor), 0) FROM jobs
+                 WHERE state IN ('queued','blocked') AND {in_study}"
+            ),
             [],
             |r| Ok((r.get(0)?, r.get(1)?)),
-        )?)
+        )?;
+        // Seconds taken per estimated second, from attempts that have run long enough
+        // to tell (20 s and half a percent of their job).
+        let (mut took, mut expected) = (0.0, 0.0);
+        for &(est, p, p0, elapsed) in &running {
+            if elapsed > 20.0 && p - p0 > 0.005 && est > 0.0 {
+                took += elapsed;
+                expected += est * (p - p0);
+            }
+        }
+        let source = if expected > 0.0 {
+            "the running jobs"
+        } else {
+            let (w, e): (f64, f64) = self.conn.query_row(
+                "SELECT COALESCE(SUM(a.wall_seconds), 0),
+                        COALESCE(SUM(j.cost_estimate / j.dt_factor * (1 - a.progress_start)), 0)
+                 FROM attempts a JOIN jobs j ON j.id = a.job_id
+                 WHERE a.outcome = 'succeeded' AND a.ended_at > ?1 AND a.wall_seconds > 0",
+                [t - 86_400.0],
+                |r| Ok((r.get(0)?, r.get(1)?)),
+            )?;
+            took = w;
+            expected = e;
+            if e > 0.0 {
+                "the jobs finished in the last day"
+            } else {
+                "the estimates"
+            }
+        };
+        let speed = if expected > 0.0 { took / expected } else { 1.0 };
+        let running_left: Vec<f64> = running
+            .iter()
+            .map(|&(est, p, _, _)| est * (1.0 - p).max(0.0) * speed)
+            .collect();
+        let work = running_left.iter().sum::<f64>() + queued_work * speed;
+        let longest = running_left.iter().copied().fold(0.0, f64::max);
+        Ok(Eta {
+            jobs_left: queued_n + running.len() as i64,
+            work_seconds: work,
+            wall_seconds: (work / jobs_at_once.max(1) as f64).max(longest),
+            speed,
+            source,
+        })
+    }
+
+    /// Ids of the jobs a run has to do: queued, blocked or running, in a study.
+    pub fn pending_ids(&self) -> Result<Vec<i64>> {
+        let mut stmt = self.conn.prepare(&format!(
+            "SELECT id FROM jobs WHERE state = 'running' OR (state IN ('queued','blocked') AND {IN_A_STUDY})"
+        ))?;
+        let rows = stmt.query_map([], |r| r.get(0))?;
+        Ok(rows.collect::<std::result::Result<_, _>>()?)
     }
 
     /// The states of the jobs with these ids.
@@ -358,6 +472,58 @@ impl Db {
             out.push(stmt.query_row([id], |r| r.get(0))?);
         }
         Ok(out)
+    }
+
+    /// A job's id, state, reason and studies (`study/sub`) by its full key.
+    pub fn job_overview(&self, key: &str) -> Result<(i64, String, Option<String>, Vec<String>)> {
+        let (id, state, reason): (i64, String, Option<String>) = self.conn.query_row(
+            "SELECT id, state, reason FROM jobs WHERE key = ?1",
+            [key],
+            |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
+        )?;
+        let mut stmt = self.conn.prepare(
+            "SELECT s.name || '/' || sj.sub || CASE WHEN sj.labels_json = '{}' THEN ''
+                    ELSE ' ' || sj.labels_json END
+             FROM study_jobs sj JOIN studies s ON s.id = sj.study_id WHERE sj.job_id = ?1 ORDER BY s.id",
+        )?;
+        let studies = stmt
+            .query_map([id], |r| r.get(0))?
+            .collect::<std::result::Result<_, _>>()?;
+        Ok((id, state, reason, studies))
+    }
+
+    /// Every attempt of a job in order, with its times, resources and provenance.
+    pub fn attempt_details(&self, job_id: i64) -> Result<Vec<AttemptDetail>> {
+        let mut stmt = self.conn.prepare(
+            "SELECT attempt_no, started_at, ended_at, outcome, reason, wall_seconds, cpu_seconds,
+                    peak_rss_kb, host, code_version, run_dir
+             FROM attempts WHERE job_id = ?1 ORDER BY attempt_no",
+        )?;
+        let rows = stmt.query_map([job_id], |r| {
+            Ok(AttemptDetail {
+                attempt_no: r.get(0)?,
+                started_at: r.get(1)?,
+                ended_at: r.get(2)?,
+                outcome: r.get(3)?,
+                reason: r.get(4)?,
+                wall_seconds: r.get(5)?,
+                cpu_seconds: r.get(6)?,
+                peak_rss_kb: r.get(7)?,
+                host: r.get(8)?,
+                code_version: r.get(9)?,
+                run_dir: r.get(10)?,
+            })
+        })?;
+        Ok(rows.collect::<std::result::Result<_, _>>()?)
+    }
+
+    /// A job's events in order: (time, kind, detail).
+    pub fn events_of(&self, job_id: i64) -> Result<Vec<(f64, String, String)>> {
+        let mut stmt = self
+            .conn
+            .prepare("SELECT ts, kind, detail FROM events WHERE job_id = ?1 ORDER BY id")?;
+        let rows = stmt.query_map([job_id], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))?;
+        Ok(rows.collect::<std::result::Result<_, _>>()?)
     }
 
     /// Attempts of a job: (attempt_no, outcome, reason).

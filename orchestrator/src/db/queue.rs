@@ -32,6 +32,8 @@ pub struct Claim {
     pub cost_estimate: f64,
     /// The run directory.
     pub run_dir: PathBuf,
+    /// Its sub-study and swept values, for people (`drive f=0.86 force_scale=1`).
+    pub labels: String,
 }
 
 /// How an attempt ended.
@@ -71,6 +73,28 @@ pub struct Usage {
     pub peak_rss_kb: Option<i64>,
     /// Exit code.
     pub exit_code: Option<i64>,
+}
+
+/// A job's first sub-study and swept values, for people (`drive f=0.86 force_scale=1`).
+pub(super) fn labels_of(conn: &rusqlite::Connection, job_id: i64) -> Result<String> {
+    let row: Option<(String, String)> = conn
+        .query_row(
+            "SELECT sub, labels_json FROM study_jobs WHERE job_id = ?1 ORDER BY study_id, ord LIMIT 1",
+            [job_id],
+            |r| Ok((r.get(0)?, r.get(1)?)),
+        )
+        .optional()?;
+    Ok(row.map_or_else(String::new, |(sub, json)| {
+        let swept: Vec<String> = serde_json::from_str::<serde_json::Map<String, Value>>(&json)
+            .unwrap_or_default()
+            .iter()
+            .map(|(k, v)| format!("{k}={}", v.to_string().trim_matches('"')))
+            .collect();
+        std::iter::once(sub)
+            .chain(swept)
+            .collect::<Vec<_>>()
+            .join(" ")
+    }))
 }
 
 impl Db {
@@ -266,6 +290,7 @@ impl Db {
             ],
         )?;
         let attempt_id = tx.last_insert_rowid();
+        let labels = labels_of(&tx, job_id)?;
         event(
             &tx,
             Some(job_id),
@@ -284,6 +309,7 @@ impl Db {
             // A diverged retry at dt × dt_factor takes 1/dt_factor as many steps.
             cost_estimate: cost / dt_factor,
             run_dir,
+            labels,
         }))
     }
 
@@ -298,18 +324,20 @@ impl Db {
         Ok(())
     }
 
-    /// Heartbeat of the worker and its running attempts (with their progress).
-    pub fn heartbeat(&mut self, worker: i64, attempts: &[(i64, f64)]) -> Result<()> {
+    /// Heartbeat of the worker and its running attempts: (attempt, progress, the progress
+    /// it resumed from).
+    pub fn heartbeat(&mut self, worker: i64, attempts: &[(i64, f64, f64)]) -> Result<()> {
         let t = now();
         let tx = self.immediate()?;
         tx.execute(
             "UPDATE workers SET heartbeat_at = ?2 WHERE id = ?1",
             params![worker, t],
         )?;
-        for (a, p) in attempts {
+        for (a, p, start) in attempts {
             tx.execute(
-                "UPDATE attempts SET heartbeat_at = ?2, progress = ?3 WHERE id = ?1 AND outcome IS NULL",
-                params![a, t, p],
+                "UPDATE attempts SET heartbeat_at = ?2, progress = ?3, progress_start = ?4
+                 WHERE id = ?1 AND outcome IS NULL",
+                params![a, t, p, start],
             )?;
         }
         tx.commit()?;

@@ -304,6 +304,7 @@ impl Db {
             checkpoint_seconds,
             cost_estimate: cost / dt_factor,
             run_dir: std::path::PathBuf::from(run_dir),
+            labels: super::queue::labels_of(&self.conn, job_id)?,
         })
     }
 }

@@ -167,14 +167,16 @@ ALTER TABLE attempts ADD COLUMN slurm_index INTEGER;
 ALTER TABLE attempts ADD COLUMN slurm_state TEXT;
 ALTER TABLE studies ADD COLUMN slurm_json TEXT;
 "#,
-    // 4: provenance and edited studies. Each attempt records the code that ran it (git
+    // 4: provenance, edited studies and observed speed. Each attempt records the code that ran it (git
     // commit and dirty flag at build time, or the crate version) and the build profile; a
     // job that an edit of its study dropped, and that no other study holds, is cancelled
     // with `removed_by` naming the study, so that submitting the old file again brings it
-    // back.
+    // back; an attempt keeps the progress it resumed from, so that its speed can be
+    // measured while it runs.
     r#"
 ALTER TABLE attempts ADD COLUMN code_version TEXT;
 ALTER TABLE attempts ADD COLUMN build_profile TEXT;
+ALTER TABLE attempts ADD COLUMN progress_start REAL NOT NULL DEFAULT 0;
 ALTER TABLE jobs ADD COLUMN removed_by TEXT;
 "#,
 ];

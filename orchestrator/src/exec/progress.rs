@@ -1,7 +1,7 @@
 //! What `jellybatch run` shows while it works: a bar per running job and one for the
 //! session on a terminal, plain timestamped lines otherwise (logs stay clean).
 
-use crate::db::{Claim, Finish};
+use crate::db::{Claim, Eta, Finish};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::collections::HashMap;
 use std::io::IsTerminal;
@@ -11,17 +11,25 @@ use std::time::Duration;
 pub struct Display {
     bars: Option<(MultiProgress, ProgressBar)>,
     jobs: HashMap<i64, ProgressBar>,
-    done: u64,
-    started: u64,
+    /// Jobs this run brought to an end (succeeded, diverged, failed).
+    jobs_done: u64,
     last_line: std::time::Instant,
-    /// Measured over estimated wall time of the attempts finished so far.
-    actual: f64,
-    estimated: f64,
 }
 
+/// Key, scene, mode and the swept values (cut to a line's worth).
 fn short(claim: &Claim) -> String {
     let spec = &claim.spec;
-    format!("{} {} {}", &claim.key[..10], spec.scene, spec.mode)
+    let mut s = format!(
+        "{} {} {} {}",
+        &claim.key[..10],
+        spec.scene,
+        spec.mode,
+        claim.labels
+    );
+    if s.chars().count() > 72 {
+        s = s.chars().take(71).collect::<String>() + "…";
+    }
+    s.trim_end().to_string()
 }
 
 impl Display {
@@ -31,10 +39,8 @@ impl Display {
             let mp = MultiProgress::with_draw_target(ProgressDrawTarget::stderr());
             let total = mp.add(ProgressBar::new(0));
             total.set_style(
-                ProgressStyle::with_template(
-                    "{prefix:>12} {wide_bar} {pos}/{len} attempts done {msg}",
-                )
-                .expect("template is valid"),
+                ProgressStyle::with_template("{prefix:>12} {wide_bar} {pos}/{len} jobs done {msg}")
+                    .expect("template is valid"),
             );
             total.set_prefix("session");
             (mp, total)
@@ -42,11 +48,8 @@ impl Display {
         Display {
             bars,
             jobs: HashMap::new(),
-            done: 0,
-            started: 0,
+            jobs_done: 0,
             last_line: std::time::Instant::now(),
-            actual: 0.0,
-            estimated: 0.0,
         }
     }
 
@@ -63,7 +66,6 @@ impl Display {
 
     /// An attempt started.
     pub fn started(&mut self, claim: &Claim, threads: usize) {
-        self.started += 1;
         let on = if threads > 1 {
             format!(", {threads} threads")
         } else {
@@ -75,43 +77,40 @@ impl Display {
             claim.attempt_no,
             claim.cost_estimate
         );
-        if let Some((mp, total)) = &self.bars {
+        if let Some((mp, _)) = &self.bars {
             let bar = mp.add(ProgressBar::new(1000));
             bar.set_style(
                 ProgressStyle::with_template(
-                    "{prefix:>12} {bar:40} {percent:>3}% {elapsed_precise} eta {eta}",
+                    "{prefix:>12} {bar:30} {percent:>3}% {elapsed_precise} eta {eta} {msg}",
                 )
                 .expect("template is valid"),
             );
             bar.set_prefix(claim.key[..10].to_string());
+            bar.set_message(claim.labels.clone());
             bar.enable_steady_tick(Duration::from_millis(500));
             self.jobs.insert(claim.attempt_id, bar);
-            total.set_length(self.started);
         }
         self.line(&msg);
     }
 
-    /// An attempt ended, having run the fraction `ran` of its job: a resumed or diverged
-    /// attempt is compared with the estimate of the part it ran, not of the whole job.
+    /// An attempt ended; `job_ended`: its job reached its end (no retry, no resume
+    /// follows).
     pub fn finished(
         &mut self,
         claim: &Claim,
         label: &str,
         finish: &Finish,
         took: Duration,
-        ran: f64,
+        job_ended: bool,
     ) {
-        self.done += 1;
-        let share = ran.clamp(0.0, 1.0);
-        if matches!(finish, Finish::Result(_)) && claim.cost_estimate > 0.0 && share > 0.0 {
-            self.actual += took.as_secs_f64();
-            self.estimated += claim.cost_estimate * share;
+        if job_ended {
+            self.jobs_done += 1;
         }
         if let Some(bar) = self.jobs.remove(&claim.attempt_id) {
             bar.finish_and_clear();
         }
         if let Some((_, total)) = &self.bars {
-            total.set_position(self.done);
+            total.set_position(self.jobs_done);
         }
         let why = match finish {
             Finish::Result(r) => r
@@ -129,21 +128,19 @@ impl Display {
         ));
     }
 
-    /// Periodic update with each running attempt's progress, and the jobs left with their
-    /// expected wall seconds at the current parallelism (corrected by how the finished
-    /// attempts compared with their estimates).
-    pub fn tick(&mut self, running: &[(&Claim, f64)], left: i64, wall_left: f64) {
-        let scale = if self.estimated > 0.0 {
-            self.actual / self.estimated
-        } else {
-            1.0
-        };
+    /// Periodic update with each running attempt's progress, and the jobs left with the
+    /// wall time they need at the speed the running jobs show (as `status` says it).
+    pub fn tick(&mut self, running: &[(&Claim, f64)], eta: &Eta) {
+        let left = eta.jobs_left;
         let eta = format!(
             "{left} jobs left, about {}",
-            crate::model::number::human(wall_left * scale)
+            crate::model::number::human(eta.wall_seconds)
         );
         match &self.bars {
             Some((_, total)) => {
+                // Jobs done of those this run has done or has left.
+                total.set_length(self.jobs_done + left.max(0) as u64);
+                total.set_position(self.jobs_done);
                 total.set_message(eta);
                 for (c, p) in running {
                     if let Some(bar) = self.jobs.get(&c.attempt_id) {

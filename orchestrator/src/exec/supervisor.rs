@@ -66,6 +66,9 @@ pub struct RunSummary {
     pub left_in_slurm: usize,
     /// Jobs it ran that ended without success (failed or diverged, retries spent).
     pub unsuccessful: usize,
+    /// The jobs it had to do (queued, blocked or running in a study when it started, and
+    /// any it claimed), by their state when it stopped: `dep_failed` and `blocked` count.
+    pub jobs: Vec<(String, usize)>,
 }
 
 struct Running {
@@ -145,6 +148,7 @@ async fn dispatch(
     slurm: Option<SlurmExecutor>,
 ) -> Result<RunSummary, String> {
     let worker = db.register_worker().map_err(|e| e.to_string())?;
+    let to_do = db.pending_ids().map_err(|e| e.to_string())?;
     let mut d = Dispatcher {
         opts,
         db,
@@ -169,6 +173,16 @@ async fn dispatch(
     drop(reserve);
     d.db.stop_worker(d.worker).map_err(|e| e.to_string())?;
     let ids: Vec<i64> = d.touched.iter().copied().collect();
+    let mut all: std::collections::BTreeSet<i64> = to_do.into_iter().collect();
+    all.extend(&ids);
+    let all: Vec<i64> = all.into_iter().collect();
+    let mut by_state: HashMap<String, usize> = HashMap::new();
+    for st in d.db.job_states(&all).map_err(|e| e.to_string())? {
+        *by_state.entry(st).or_default() += 1;
+    }
+    let mut jobs: Vec<(String, usize)> = by_state.into_iter().collect();
+    jobs.sort();
+    d.summary.jobs = jobs;
     d.summary.unsuccessful =
         d.db.job_states(&ids)
             .map_err(|e| e.to_string())?
@@ -428,15 +442,15 @@ impl Dispatcher {
             .finish(claim.attempt_id, &finish, usage)
             .map_err(|e| e.to_string())?;
         let rd = RunDir(claim.run_dir.clone());
-        // The part of the job this attempt ran (read before a retry clears it).
-        let ran = rd.read_progress() - rd.read_progress_start();
         if state == "queued" && matches!(&finish, Finish::Result(x) if x.outcome == "diverged") {
             // A retry at a smaller dt starts from scratch.
             rd.clear_for_fresh_start();
         }
         let label = outcome_label(&finish);
         *self.outcomes.entry(label.clone()).or_default() += 1;
-        self.display.finished(claim, &label, &finish, elapsed, ran);
+        let ended = !matches!(state.as_str(), "queued" | "running" | "blocked");
+        self.display
+            .finished(claim, &label, &finish, elapsed, ended);
         Ok(())
     }
 
@@ -472,9 +486,12 @@ impl Dispatcher {
         if let Some(s) = self.slurm.as_ref() {
             claims.extend(s.tasks().map(|t| &t.claim));
         }
-        let beats: Vec<(i64, f64)> = claims
+        let beats: Vec<(i64, f64, f64)> = claims
             .iter()
-            .map(|c| (c.attempt_id, RunDir(c.run_dir.clone()).read_progress()))
+            .map(|c| {
+                let rd = RunDir(c.run_dir.clone());
+                (c.attempt_id, rd.read_progress(), rd.read_progress_start())
+            })
             .collect();
         self.db
             .heartbeat(self.worker, &beats)
@@ -484,9 +501,11 @@ impl Dispatcher {
             .copied()
             .zip(beats.iter().map(|b| b.1))
             .collect();
-        let (left, seconds) = self.db.remaining_work().map_err(|e| e.to_string())?;
-        self.display
-            .tick(&shown, left, seconds / self.opts.jobs as f64);
+        let eta = self
+            .db
+            .eta(self.opts.jobs, None)
+            .map_err(|e| e.to_string())?;
+        self.display.tick(&shown, &eta);
         Ok(())
     }
 

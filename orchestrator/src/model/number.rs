@@ -23,3 +23,35 @@ pub fn human(s: f64) -> String {
         format!("{s} s")
     }
 }
+
+/// Seconds since the Unix epoch as UTC `2026-12-23 20:40:35Z`, without a date-time crate
+/// (days to a civil date by Howard Hinnant's algorithm).
+pub fn utc(ts: f64) -> String {
+    let t = ts.max(0.0) as i64;
+    let (days, secs) = (t.div_euclid(86_400), t.rem_euclid(86_400));
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02} {:02}:{:02}:{:02}Z",
+        secs / 3600,
+        (secs / 60) % 60,
+        secs % 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn utc_dates() {
+        assert_eq!(super::utc(0.0), "1970-01-01 00:00:00Z");
+        assert_eq!(super::utc(951_782_400.0), "2000-02-29 00:00:00Z");
+        assert_eq!(super::utc(1_798_058_435.0), "2026-12-23 20:40:35Z");
+    }
+}

@@ -418,11 +418,15 @@ fn series_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> {
     })
 }
 
-fn print_table(sub: &str, jobs: &[&JobRow]) {
-    let Some(first) = jobs.first() else { return };
+/// A table row's cells and the reason of a job that did not succeed.
+type TableRow = (Vec<String>, Option<String>);
+
+/// A sub-study's table: key, swept values, state, the plotted metrics; and per row the
+/// reason of a job that did not succeed.
+fn table(jobs: &[&JobRow]) -> Option<(Vec<String>, Vec<TableRow>)> {
+    let first = jobs.first()?;
     let keys: Vec<String> = axes(jobs).into_iter().map(|a| a.0).collect();
     let metrics = plotted(&first.spec.mode);
-    println!("  {sub} ({}, {} jobs)", first.spec.mode, jobs.len());
     let mut header: Vec<String> = vec!["key".into()];
     header.extend(keys.iter().cloned());
     header.push("state".into());
@@ -431,15 +435,7 @@ fn print_table(sub: &str, jobs: &[&JobRow]) {
             .iter()
             .map(|m| metric_name(first, m.name).replace(".", " ")),
     );
-    let widths: Vec<usize> = header.iter().map(|h| h.len().max(10) + 2).collect();
-    let line = |cells: &[String]| -> String {
-        cells
-            .iter()
-            .zip(&widths)
-            .map(|(c, w)| format!("{c:>w$}"))
-            .collect()
-    };
-    println!("    {}", line(&header));
+    let mut rows = Vec::new();
     for j in jobs {
         let mut row: Vec<String> = vec![j.key[..10].to_string()];
         for k in &keys {
@@ -455,28 +451,62 @@ fn print_table(sub: &str, jobs: &[&JobRow]) {
                 _ => String::new(),
             });
         }
-        println!("    {}", line(&row));
-        if let (false, Some(r)) = (j.state == "succeeded", &j.reason) {
-            // A queued or running job's reason is that of the attempt it is retrying.
-            let earlier = matches!(j.state.as_str(), "queued" | "running");
-            let what = if earlier { "earlier attempt: " } else { "" };
-            println!("{:>18}{what}{r}", "");
+        let reason = match (j.state == "succeeded", &j.reason) {
+            (false, Some(r)) => {
+                // A queued or running job's reason is that of the attempt it is retrying.
+                let earlier = matches!(j.state.as_str(), "queued" | "running");
+                let what = if earlier { "earlier attempt: " } else { "" };
+                Some(format!("{what}{r}"))
+            }
+            _ => None,
+        };
+        rows.push((row, reason));
+    }
+    Some((header, rows))
+}
+
+fn print_table(sub: &str, jobs: &[&JobRow]) {
+    let Some((header, rows)) = table(jobs) else {
+        return;
+    };
+    println!("  {sub} ({}, {} jobs)", jobs[0].spec.mode, jobs.len());
+    let widths: Vec<usize> = header.iter().map(|h| h.len().max(10) + 2).collect();
+    let line = |cells: &[String]| -> String {
+        cells
+            .iter()
+            .zip(&widths)
+            .map(|(c, w)| format!("{c:>w$}"))
+            .collect()
+    };
+    println!("    {}", line(&header));
+    for (row, reason) in &rows {
+        println!("    {}", line(row));
+        if let Some(r) = reason {
+            println!("{:>18}{r}", "");
         }
     }
 }
 
 /// Prints a ladder's table: per rung its setting, cost, metric values and errors.
 pub fn print_ladder(e: &crate::analysis::ladder::Evaluated) {
+    for line in ladder_lines(e) {
+        println!("{line}");
+    }
+}
+
+/// A ladder's table as lines: per rung its setting, cost, metric values and errors.
+pub fn ladder_lines(e: &crate::analysis::ladder::Evaluated) -> Vec<String> {
+    let mut out = Vec::new();
     let l = &e.spec;
-    println!(
+    out.push(format!(
         "  ladder over {} in `{}` (finest: {}), tolerance {} %",
         l.by,
         l.sub,
         l.finest,
         fmt(100.0 * l.tolerance)
-    );
+    ));
     for (m, name) in l.metrics.iter().enumerate() {
-        println!("    {name}:");
+        out.push(format!("    {name}:"));
         for (i, r) in e.rungs.iter().enumerate() {
             let mark = if e.recommended == Some(i) {
                 "  <- recommended"
@@ -496,11 +526,11 @@ pub fn print_ladder(e: &crate::analysis::ladder::Evaluated) {
             } else {
                 format!("  ({})", r.state)
             };
-            println!(
+            out.push(format!(
                 "      {}={:<8} value {v:>12}  error vs finest {err:>8}  cost {cost:>8}{mark}{state}",
                 l.by,
                 r.label()
-            );
+            ));
         }
         // The cheapest rung that this metric alone would accept.
         let one: Vec<crate::analysis::ladder::Rung> = e
@@ -517,23 +547,24 @@ pub fn print_ladder(e: &crate::analysis::ladder::Evaluated) {
             .and_then(|i| Some((e.rungs[i].cost_seconds?, &e.rungs[i])));
         if let Some((w, r)) = alone {
             let finest = e.rungs.last().and_then(|f| f.cost_seconds).unwrap_or(w);
-            println!(
+            out.push(format!(
                 "      alone, this metric accepts {}={} ({:.1} % at 1/{:.1} of the finest rung's cost)",
                 l.by,
                 r.label(),
                 100.0 * r.errors[m].unwrap_or(0.0),
                 finest / w.max(1e-9)
-            );
+            ));
         }
         if let Some(rich) = &e.richardson[m] {
-            println!(
+            out.push(format!(
                 "      Richardson: order {:.2}, extrapolated {}, finest rung's error {:.1} %",
                 rich.order,
                 fmt(rich.value),
                 100.0 * rich.finest_error
-            );
+            ));
         }
     }
+    out
 }
 
 /// The error-vs-cost chart of a ladder: one curve per metric (relative error against the
@@ -660,16 +691,73 @@ pub fn ladders(db: &Db, study: &str) -> Result<Vec<crate::analysis::ladder::Eval
         .collect()
 }
 
+/// The provenance of a study's results: which code versions, builds and hosts made its
+/// accepted results, with counts.
+fn provenance_line(jobs: &[JobRow]) -> String {
+    let mut by: BTreeMap<String, usize> = BTreeMap::new();
+    let mut seen = std::collections::HashSet::new();
+    for j in jobs.iter().filter(|j| seen.insert(j.id)) {
+        if let Some(p) = &j.provenance {
+            let v = if p.code_version.is_empty() {
+                "a version not recorded".to_string()
+            } else {
+                p.code_version.clone()
+            };
+            *by.entry(format!("code {v} ({}) on {}", p.build_profile, p.host))
+                .or_default() += 1;
+        }
+    }
+    if by.is_empty() {
+        return "no results yet".into();
+    }
+    let parts: Vec<String> = by
+        .iter()
+        .map(|(k, n)| format!("{n} results by {k}"))
+        .collect();
+    let mixed = if by.len() > 1 {
+        " (mixed: compare with care)"
+    } else {
+        ""
+    };
+    format!("{}{mixed}", parts.join("; "))
+}
+
 /// Writes the report of one study (or all) and prints its tables; returns the chart files.
-pub fn run(db: &Db, study: Option<&str>, out: &Path) -> Result<Vec<PathBuf>, String> {
+/// With `html`, also one self-contained page, `<study>.html` (`report.html` for all),
+/// in `out`, which is the last file returned.
+pub fn run(db: &Db, study: Option<&str>, out: &Path, html: bool) -> Result<Vec<PathBuf>, String> {
+    use crate::output::html::{Block, Page};
     let studies = match study {
         Some(s) => vec![db.study(s).map_err(|e| e.to_string())?],
         None => db.studies().map_err(|e| e.to_string())?,
+    };
+    let mut page = Page {
+        title: match study {
+            Some(s) => format!("jellybatch report: {s}"),
+            None => "jellybatch report".into(),
+        },
+        blocks: vec![Block::Para(format!(
+            "Units: {}. Made by jellybatch {} ({}, {} build) from {}.",
+            crate::model::quantity::UNIT_SYSTEM,
+            env!("CARGO_PKG_VERSION"),
+            crate::platform::provenance::CODE_VERSION,
+            crate::platform::provenance::BUILD_PROFILE,
+            db_name(db)
+        ))],
     };
     let mut files = Vec::new();
     for s in &studies {
         let jobs = db.jobs_of(&s.name).map_err(|e| e.to_string())?;
         println!("{} ({}): {}", s.name, s.scene, s.description);
+        let prov = provenance_line(&jobs);
+        println!("  provenance: {prov}");
+        page.blocks.push(Block::Heading(2, s.name.clone()));
+        page.blocks.push(Block::Para(format!(
+            "{} (scene {}, from {}).",
+            s.description, s.scene, s.path
+        )));
+        page.blocks
+            .push(Block::Para(format!("Provenance: {prov}.")));
         let mut subs: Vec<String> = Vec::new();
         for j in &jobs {
             if !subs.contains(&j.sub) {
@@ -679,6 +767,28 @@ pub fn run(db: &Db, study: Option<&str>, out: &Path) -> Result<Vec<PathBuf>, Str
         for sub in &subs {
             let these: Vec<&JobRow> = jobs.iter().filter(|j| &j.sub == sub).collect();
             print_table(sub, &these);
+            page.blocks.push(Block::Heading(
+                3,
+                format!(
+                    "{} / {sub} ({}, {} jobs)",
+                    s.name,
+                    these[0].spec.mode,
+                    these.len()
+                ),
+            ));
+            if let Some((mut header, rows)) = table(&these) {
+                header.push("reason".into());
+                page.blocks.push(Block::Table {
+                    header,
+                    rows: rows
+                        .into_iter()
+                        .map(|(mut r, why)| {
+                            r.push(why.unwrap_or_default());
+                            r
+                        })
+                        .collect(),
+                });
+            }
             let figs = [
                 sub_figure(&s.name, sub, &these).map(|f| (f, format!("{}-{sub}", s.name))),
                 per_pulse_figure(&s.name, sub, &these)
@@ -689,58 +799,102 @@ pub fn run(db: &Db, study: Option<&str>, out: &Path) -> Result<Vec<PathBuf>, Str
             for (fig, stem) in figs.into_iter().flatten() {
                 let (png, svg) = render(&fig, &out.join(&stem)).map_err(|e| e.to_string())?;
                 println!("    chart: {} (and .svg)", png.display());
+                page.blocks.push(Block::Figure {
+                    svg: svg.clone(),
+                    caption: fig.title.clone(),
+                });
                 files.push(png);
                 files.push(svg);
             }
         }
         for (i, spec) in crate::study::analyses::maps_of(&s.text)?.iter().enumerate() {
             let map = crate::analysis::stability::evaluate(spec, &jobs);
-            println!(
+            let mut lines = vec![format!(
                 "  stability map of `{}`: {} against {} ({} finished jobs)",
                 spec.sub,
                 spec.y,
                 spec.x,
                 map.points.len()
-            );
+            )];
             for b in &map.boundaries {
                 let f = |v: Option<f64>| v.map(fmt).unwrap_or_else(|| "-".into());
-                println!(
+                lines.push(format!(
                     "    {}={:<8} largest stable {:>6}  smallest diverged {:>6}  (x the estimate)",
                     spec.x,
                     fmt(b.x),
                     f(b.stable),
                     f(b.diverged)
-                );
+                ));
             }
             for (x, y, kind, t) in map.points.iter().filter(|p| p.2 != "stable") {
                 let at = t.map(|t| format!(" at t = {}", fmt(t))).unwrap_or_default();
-                println!(
+                lines.push(format!(
                     "      {}={} {}={}: {kind}{at}",
                     spec.x,
                     fmt(*x),
                     spec.y,
                     fmt(*y)
-                );
+                ));
             }
-            let chart = map.chart(&format!("{}: stability of `{}`", s.name, spec.sub));
+            for l in &lines {
+                println!("{l}");
+            }
+            let title = format!("{}: stability of `{}`", s.name, spec.sub);
+            let chart = map.chart(&title);
             let stem = out.join(format!("{}-stability{}-{}", s.name, i + 1, spec.x));
             let (png, svg) = crate::chart::render_map(&chart, &stem).map_err(|e| e.to_string())?;
             println!("    chart: {} (and .svg)", png.display());
+            page.blocks.push(Block::Heading(3, title.clone()));
+            page.blocks.push(Block::Pre(lines));
+            page.blocks.push(Block::Figure {
+                svg: svg.clone(),
+                caption: title,
+            });
             files.push(png);
             files.push(svg);
         }
         for (i, e) in ladders(db, &s.name)?.iter().enumerate() {
-            print_ladder(e);
+            let mut lines = ladder_lines(e);
+            lines.push(recommendation(e));
+            for l in &lines[..lines.len() - 1] {
+                println!("{l}");
+            }
+            page.blocks.push(Block::Heading(
+                3,
+                format!("{}: ladder over {} (`{}`)", s.name, e.spec.by, e.spec.sub),
+            ));
+            page.blocks.push(Block::Pre(lines));
             if let Some(fig) = ladder_figure(&s.name, e) {
                 let stem = out.join(format!("{}-ladder{}-{}", s.name, i + 1, e.spec.by));
                 let (png, svg) = render(&fig, &stem).map_err(|e| e.to_string())?;
                 println!("    chart: {} (and .svg)", png.display());
+                page.blocks.push(Block::Figure {
+                    svg: svg.clone(),
+                    caption: fig.title.clone(),
+                });
                 files.push(png);
                 files.push(svg);
             }
         }
     }
+    if html {
+        let name = study.map_or("report".to_string(), str::to_string);
+        let path = out.join(format!("{name}.html"));
+        let text = page.render()?;
+        solver::checkpoint::write_atomically(&path, text.as_bytes())
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        println!("page: {}", path.display());
+        files.push(path);
+    }
     Ok(files)
+}
+
+/// The database's file name, for the page's header.
+fn db_name(db: &Db) -> String {
+    db.runs_root()
+        .parent()
+        .map(|p| p.display().to_string())
+        .unwrap_or_default()
 }
 
 #[cfg(test)]

@@ -80,10 +80,16 @@ pub fn print(
         } else {
             Vec::new()
         };
+        // As `run` would by default: one job per core; at the speed `run` shows.
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let eta = db.eta(cores, Some(&s.name)).map_err(|e| e.to_string())?;
         out.push(json!({
             "study": s.name, "scene": s.scene, "jobs": jobs.len(), "counts": counts,
             "running": running, "problems": problems, "estimated_seconds_left_one_core": left,
             "matching": listed,
+            "eta": {"jobs_left": eta.jobs_left, "work_seconds": eta.work_seconds,
+                    "wall_seconds": eta.wall_seconds, "speed": eta.speed, "source": eta.source,
+                    "jobs_at_once": cores},
         }));
     }
     let outside = if study.is_none() {
@@ -167,15 +173,17 @@ pub fn print(
                 p["reason"].as_str().unwrap_or("")
             );
         }
-        let left = s["estimated_seconds_left_one_core"].as_f64().unwrap_or(0.0);
-        if left > 0.0 {
-            // As `run` would by default: one job per core.
-            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-            println!(
-                "  about {} of work left on one core ({} with {cores} jobs at once)",
-                human(left),
-                human(left / cores as f64)
-            );
+        if let Some(eta) = s["eta"].as_object() {
+            if eta["jobs_left"].as_i64().unwrap_or(0) > 0 {
+                println!(
+                    "  about {} left with {} jobs at once ({} of one core; speed from {}: {:.2} × the estimates)",
+                    human(eta["wall_seconds"].as_f64().unwrap_or(0.0)),
+                    eta["jobs_at_once"],
+                    human(eta["work_seconds"].as_f64().unwrap_or(0.0)),
+                    eta["source"].as_str().unwrap_or(""),
+                    eta["speed"].as_f64().unwrap_or(1.0)
+                );
+            }
         }
     }
     let waiting: i64 = outside
