@@ -211,6 +211,46 @@ fn export_columns_are_unique_described_and_carry_provenance_and_where_selects() 
         assert!(!r[col("host")].is_empty());
     }
 
+    // plan against the database: the finished jobs cost nothing; a second file (one new
+    // k_b, the rest shared) costs only its new job; --calibrate compares estimates with
+    // the CPU the jobs took.
+    let planned = s.ok(&["plan", &v1]);
+    assert!(
+        planned.contains("estimated 0 s of work left (4 jobs finished in the database)"),
+        "{planned}"
+    );
+    let v2 = s
+        .file(
+            "other.toml",
+            &STUDY
+                .replace("{KB}", "[0.5, 1.0, 2.0]")
+                .replace("name = \"edit\"", "name = \"other\""),
+        )
+        .display()
+        .to_string();
+    let both = s.ok(&["plan", &v1, &v2, "--json"]);
+    let both: serde_json::Value = serde_json::from_str(&both).unwrap();
+    assert_eq!(both["studies"].as_array().unwrap().len(), 2);
+    assert_eq!(both["studies"][1]["finished_jobs"], 4, "{both}");
+    let new_cost: f64 = both["studies"][1]["jobs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|j| j["state"].is_null())
+        .map(|j| j["estimated_seconds"].as_f64().unwrap())
+        .sum();
+    let total = both["estimated_core_seconds"].as_f64().unwrap();
+    assert!(
+        (total - new_cost).abs() < 1e-9 && total > 0.0,
+        "{total} vs {new_cost}"
+    );
+    let cal = s.ok(&["plan", "--calibrate"]);
+    let row = cal
+        .lines()
+        .find(|l| l.starts_with("edit "))
+        .unwrap_or_else(|| panic!("{cal}"));
+    assert!(row.split_whitespace().nth(1) == Some("4"), "{row}");
+
     // --where: by parameter, by state and sub, by metric; a typo and bad syntax refused.
     let listed = s.ok(&["status", "--where", "kb_scale>=1 and sub=fv"]);
     assert!(
@@ -253,7 +293,7 @@ fn log_shows_a_jobs_history_in_utc_and_run_refuses_a_missing_database() {
     let key: String = s.query("SELECT key FROM jobs ORDER BY id LIMIT 1");
     let log = s.ok(&["log", &key[..8]]);
     assert!(log.starts_with(&format!("job {key}: succeeded")), "{log}");
-    assert!(log.contains("in edit/fv {\"kb_scale\":1.0}"), "{log}");
+    assert!(log.contains("in edit/fv kb_scale=1.0"), "{log}");
     let version: String = s.query("SELECT code_version FROM attempts LIMIT 1");
     assert!(log.contains(&format!("code {version}")), "{log}");
     // Time stamps are dates, not epoch seconds.

@@ -64,10 +64,16 @@ enum Command {
         #[arg(long)]
         keep_removed: bool,
     },
-    /// Print the jobs a study file would create and their estimated cost; writes nothing.
+    /// Print the jobs study files would create and their estimated cost, against the
+    /// database if it exists (finished jobs cost nothing); writes nothing.
     Plan {
-        /// The study file.
-        file: PathBuf,
+        /// Study files.
+        #[arg(required_unless_present = "calibrate")]
+        files: Vec<PathBuf>,
+        /// Instead: compare the estimates of every study's succeeded jobs in the database
+        /// with the CPU they took.
+        #[arg(long, conflicts_with = "files")]
+        calibrate: bool,
         /// Plan this profile of the file (`[profile.NAME]`).
         #[arg(long)]
         profile: Option<String>,
@@ -371,17 +377,40 @@ fn main() -> ExitCode {
             db::SubmitOptions { keep_removed },
         ),
         Command::Plan {
-            file,
+            files,
+            calibrate,
             profile,
             jobs,
             json,
-        } => match study::load_profile(&file, profile.as_deref()) {
-            Ok(s) => {
-                plan::print(&s, jobs, json);
-                ExitCode::SUCCESS
+        } => {
+            if calibrate {
+                return with_reader(&db, |d| {
+                    plan::print_calibration(&plan::calibrate(d)?);
+                    Ok(())
+                });
             }
-            Err(e) => bad_input(&e.to_string()),
-        },
+            let mut studies = Vec::new();
+            for f in &files {
+                match study::load_profile(f, profile.as_deref()) {
+                    Ok(s) => studies.push(s),
+                    Err(e) => return bad_input(&e.to_string()),
+                }
+            }
+            // Against the database when there is one; plan never creates it.
+            let known = if db.exists() {
+                match db::Db::open_read_only(&db)
+                    .map_err(|e| e.to_string())
+                    .and_then(|d| plan::known(&d, &studies))
+                {
+                    Ok(k) => k,
+                    Err(e) => return bad_input(&e),
+                }
+            } else {
+                Default::default()
+            };
+            plan::print_all(&studies, &known, jobs, json);
+            ExitCode::SUCCESS
+        }
         Command::Run {
             jobs,
             heartbeat,
@@ -443,7 +472,13 @@ fn main() -> ExitCode {
         Command::PlotField { job, times, out } => with_reader(&db, |d| {
             let out = out.unwrap_or_else(|| reports_beside(&db));
             let key = d.find_key(&job).map_err(|e| e.to_string())?;
-            for png in fields::plot(&d.run_dir(&key), &key[..10], &times, &out)? {
+            let (_, _, _, studies) = d.job_overview(&key).map_err(|e| e.to_string())?;
+            let about = format!(
+                "{} {}",
+                &key[..10],
+                studies.first().map(String::as_str).unwrap_or("")
+            );
+            for png in fields::plot(&d.run_dir(&key), &key[..10], about.trim(), &times, &out)? {
                 println!("{} (and .svg)", png.display());
             }
             Ok(())

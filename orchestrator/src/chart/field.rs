@@ -17,8 +17,8 @@ pub(super) const FIELD_MAX_H: f64 = 520.0;
 pub(super) const FIELD_MARGIN: u32 = 12;
 pub(super) const FIELD_X_AREA: u32 = 46;
 /// Tick marks and spacing left of the y tick labels.
-pub(super) const FIELD_Y_PAD: u32 = 20;
-pub(super) const FIELD_BAR_AREA: u32 = 100;
+pub(super) const FIELD_Y_PAD: u32 = 44;
+pub(super) const FIELD_BAR_AREA: u32 = 120;
 
 pub(super) fn check_field(p: &FieldPlot) -> Result<(), ChartError> {
     match p.nx.checked_mul(p.ny) {
@@ -87,8 +87,10 @@ impl FieldGeom {
     }
 }
 
-/// The colour limit: the caller's, else the 99th percentile of |value| so that a few
-/// singular cells (e.g. at the sharp bell margin) do not wash out the wake.
+/// The colour limit: the caller's, else the 95th percentile of |value| over the cells
+/// where the field is active (above 1 % of its largest magnitude), so that grid-scale
+/// peaks at the sharp bell margin do not wash out the wake, and a field that is quiet in
+/// most of the box is not scaled by its quiet part.
 pub(super) fn field_clip(p: &FieldPlot) -> f64 {
     if let Some(c) = p.clip.filter(|c| c.is_finite() && *c > 0.0) {
         return c;
@@ -102,7 +104,12 @@ pub(super) fn field_clip(p: &FieldPlot) -> f64 {
     if mags.is_empty() {
         return 1.0;
     }
-    let k = ((mags.len() - 1) as f64 * 0.99).round() as usize;
+    let top = mags.iter().copied().fold(0.0, f64::max);
+    mags.retain(|m| *m > 0.01 * top);
+    if mags.is_empty() {
+        return 1.0;
+    }
+    let k = ((mags.len() - 1) as f64 * 0.95).round() as usize;
     let (_, q, _) = mags.select_nth_unstable_by(k, f64::total_cmp);
     let q = *q;
     if q > 0.0 {
@@ -229,7 +236,7 @@ impl Job for FieldJob<'_> {
             target,
             (&xa, &xt),
             (&ya, &yt),
-            ("", ""),
+            (&p.x_label, &p.y_label),
             y_label_w,
         )?;
 
@@ -319,6 +326,11 @@ impl Job for FieldJob<'_> {
             .map_err(draw_err)?;
             let t = Txt::new(12.0, HPos::Left, VPos::Center);
             put_text(root, target, &fmt_sig(v), (bx1 + 8, y), t)?;
+        }
+        if !p.bar_label.is_empty() {
+            let t = Txt::new(14.0, HPos::Center, VPos::Top).vertical();
+            let mid = (yr.start + yr.end) / 2;
+            put_text(root, target, &p.bar_label, (bx1 + 70, mid), t)?;
         }
         Ok(embed)
     }

@@ -61,6 +61,10 @@ pub struct Chart {
     pub vlines: Vec<(f64, String)>,
     /// Text placed in whichever plot corner is least covered by data.
     pub note: Option<String>,
+    /// x positions where a job has no value `(x, why)` (diverged, failed, undefined):
+    /// hollow markers on the x axis, one legend entry per reason. The curves break there.
+    #[serde(default)]
+    pub marks: Vec<(f64, String)>,
 }
 
 /// A figure of panels laid out in `cols` columns (row-major; `cols == 0` means one column).
@@ -72,6 +76,9 @@ pub struct Figure {
     pub charts: Vec<Chart>,
     /// Number of panel columns.
     pub cols: usize,
+    /// Lines printed under the panels: what was averaged, the grid, the step, the units.
+    #[serde(default)]
+    pub footer: Vec<String>,
 }
 
 /// Categorical scatter map (for stability maps): each category gets a distinct
@@ -100,7 +107,7 @@ pub struct MapChart {
 
 /// A scalar field heat map on a uniform grid (e.g. vorticity) with overlaid polylines (the
 /// structure), a symmetric diverging colour map (blue-white-red) clipped at `clip` (if
-/// `None`: the 99th percentile of |value|), and a colour bar.
+/// `None`: the 95th percentile of |value| where the field is active), and a colour bar.
 ///
 /// `extent` gives the outer edges of the grid cells (like matplotlib's `imshow` extent), so
 /// cell `(i, j)` covers `x0 + i*dx .. x0 + (i+1)*dx`. Pixels keep the physical aspect ratio.
@@ -122,6 +129,15 @@ pub struct FieldPlot {
     pub clip: Option<f64>,
     /// Polylines in data coordinates drawn on top of the field (black).
     pub overlays: Vec<Vec<(f64, f64)>>,
+    /// Axis descriptions (`x [L]`, `z [L]`).
+    #[serde(default)]
+    pub x_label: String,
+    /// See `x_label`.
+    #[serde(default)]
+    pub y_label: String,
+    /// The colour bar's quantity and unit (`ω_y [1/s]`).
+    #[serde(default)]
+    pub bar_label: String,
 }
 
 /// Why a figure could not be written.

@@ -35,8 +35,23 @@ pub(super) struct Panel<'a> {
     pub(super) note: Option<&'a str>,
     /// Labelled layers needed before a legend is drawn.
     pub(super) legend_min: usize,
-    /// Legend to the right of the plot instead of in a corner (maps fill every corner).
+    /// Legend to the right of the plot instead of in a corner, where it cannot cover data.
     pub(super) legend_outside: bool,
+    /// x positions without a value, by reason (see [`Chart::marks`]).
+    pub(super) marks: &'a [(f64, String)],
+}
+
+/// Colours of the reasons a point has no value (diverged, failed, undefined).
+const MARK_COLORS: [RGBColor; 3] = [
+    RGBColor(200, 30, 30),
+    RGBColor(120, 120, 120),
+    RGBColor(230, 140, 0),
+];
+/// Their marker: an ×, in the reason's colour.
+const MARK_SHAPE: usize = 5;
+
+fn yr_end<DB: DrawingBackend>(pa: &DrawingArea<DB, Cartesian2d<AxisCoord, AxisCoord>>) -> i32 {
+    pa.get_pixel_range().1.end
 }
 
 pub(super) fn style_of(i: usize) -> (RGBColor, usize) {
@@ -83,7 +98,8 @@ impl<'a> Panel<'a> {
             vlines: &c.vlines,
             note: c.note.as_deref(),
             legend_min: 2,
-            legend_outside: false,
+            legend_outside: true,
+            marks: &c.marks,
         }
     }
 
@@ -112,6 +128,7 @@ impl<'a> Panel<'a> {
             note: None,
             legend_min: 1,
             legend_outside: true,
+            marks: &[],
         }
     }
 }
@@ -261,15 +278,44 @@ pub(super) fn draw_panel<DB: DrawingBackend>(
         .iter()
         .filter_map(|(x, _)| Axis::to_axis(p.log_x, *x))
         .collect();
+    let mark_xs: Vec<f64> = p
+        .marks
+        .iter()
+        .filter_map(|(x, _)| Axis::to_axis(p.log_x, *x))
+        .collect();
     let xa = Axis::fit(
         p.log_x,
-        chosen().map(|q| q.0).chain(vline_xs.iter().copied()),
+        chosen()
+            .map(|q| q.0)
+            .chain(vline_xs.iter().copied())
+            .chain(mark_xs.iter().copied()),
     );
     let ya = Axis::fit(p.log_y, chosen().map(|q| q.1));
     let (xt, yt) = (xa.ticks(), ya.ticks());
 
-    let entries: Vec<&Layer<'_>> = p.layers.iter().filter(|l| !l.label.is_empty()).collect();
-    let show_legend = !entries.is_empty() && entries.len() >= p.legend_min;
+    // One legend entry per reason a point has no value, drawn as a hollow marker.
+    let mut reasons: Vec<&str> = Vec::new();
+    for (_, why) in p.marks {
+        if !reasons.contains(&why.as_str()) {
+            reasons.push(why);
+        }
+    }
+    let mark_layers: Vec<Layer<'_>> = reasons
+        .iter()
+        .enumerate()
+        .map(|(k, why)| Layer {
+            label: why,
+            points: &[],
+            style: Style::Points,
+            color: MARK_COLORS[k % MARK_COLORS.len()],
+            marker: MARK_SHAPE,
+            ranges: false,
+        })
+        .collect();
+    let mut entries: Vec<&Layer<'_>> = p.layers.iter().filter(|l| !l.label.is_empty()).collect();
+    let curves = entries.len();
+    entries.extend(mark_layers.iter());
+    let show_legend = !entries.is_empty() && (curves >= p.legend_min || !mark_layers.is_empty());
     let legend = legend_size(&entries);
     let outside = show_legend && p.legend_outside;
 
@@ -368,6 +414,24 @@ pub(super) fn draw_panel<DB: DrawingBackend>(
                     .map_err(draw_err)?;
             }
         }
+    }
+
+    // Points without a value sit on the x axis, a little above it.
+    for (x, why) in p.marks {
+        let Some(a) = Axis::to_axis(p.log_x, *x).filter(|&a| xa.contains(a)) else {
+            continue;
+        };
+        let k = reasons.iter().position(|r| r == why).unwrap_or(0);
+        let (px, _) = pa.map_coordinate(&(a, ya.lo));
+        let py = yr_end(&pa) - 9;
+        plot.draw(&marker(
+            MARK_SHAPE,
+            (px - base.0, py - base.1),
+            5,
+            MARK_COLORS[k % MARK_COLORS.len()],
+        ))
+        .map_err(draw_err)?;
+        obstacles.push((px - base.0, py - base.1));
     }
 
     let mut reserved: Vec<Rect> = Vec::new();
@@ -520,11 +584,52 @@ pub(super) fn draw_box<DB: DrawingBackend>(
 
 pub(super) struct FigureJob<'a>(pub(super) &'a Figure);
 
+/// Height of a footer line.
+const FOOTER_ROW: u32 = 18;
+
+/// Width a panel's outside legend takes (0 without one), so that the figure widens by it
+/// and the plot keeps its size.
+fn legend_room(c: &Chart) -> u32 {
+    let labels: Vec<&str> = c
+        .series
+        .iter()
+        .map(|s| s.label.as_str())
+        .filter(|l| !l.is_empty())
+        .collect();
+    let mut names: Vec<&str> = if labels.len() >= 2 {
+        labels
+    } else {
+        Vec::new()
+    };
+    for (_, why) in &c.marks {
+        if !names.contains(&why.as_str()) {
+            names.push(why);
+        }
+    }
+    names
+        .iter()
+        .map(|l| text_width(l, LABEL_SIZE) + 52 + 30)
+        .max()
+        .unwrap_or(0)
+}
+
 impl FigureJob<'_> {
     pub(super) fn grid(&self) -> (usize, usize) {
         let n = self.0.charts.len().max(1);
         let cols = self.0.cols.clamp(1, n);
         (n.div_ceil(cols), cols)
+    }
+
+    fn panel_w(&self) -> u32 {
+        PANEL_W + self.0.charts.iter().map(legend_room).max().unwrap_or(0)
+    }
+
+    fn footer_h(&self) -> u32 {
+        if self.0.footer.is_empty() {
+            0
+        } else {
+            self.0.footer.len() as u32 * FOOTER_ROW + 12
+        }
     }
 }
 
@@ -534,11 +639,12 @@ impl Job for FigureJob<'_> {
         let title = if self.0.title.is_empty() { 0 } else { TITLE_H };
         let w = u32::try_from(cols)
             .unwrap_or(u32::MAX)
-            .saturating_mul(PANEL_W);
+            .saturating_mul(self.panel_w());
         let h = u32::try_from(rows)
             .unwrap_or(u32::MAX)
             .saturating_mul(PANEL_H)
-            .saturating_add(title);
+            .saturating_add(title)
+            .saturating_add(self.footer_h());
         Ok((w, h))
     }
 
@@ -548,6 +654,23 @@ impl Job for FigureJob<'_> {
         target: Target,
     ) -> Result<Option<Embed>, ChartError> {
         let body = caption(root, target, &self.0.title, TITLE_H, 23.0)?;
+        let body = if self.0.footer.is_empty() {
+            body
+        } else {
+            let (_, h) = body.dim_in_pixel();
+            let (top, foot) = body.split_vertically(h.saturating_sub(self.footer_h()));
+            for (k, line) in self.0.footer.iter().enumerate() {
+                let t = Txt::new(LABEL_SIZE, HPos::Left, VPos::Top).color(RGBColor(70, 70, 70));
+                put_text(
+                    &foot,
+                    target,
+                    line,
+                    (14, 4 + (k as u32 * FOOTER_ROW) as i32),
+                    t,
+                )?;
+            }
+            top
+        };
         let (rows, cols) = self.grid();
         let empty = Chart::default();
         let charts: Vec<&Chart> = if self.0.charts.is_empty() {

@@ -78,6 +78,7 @@ fn two_panel() -> Figure {
     Figure {
         title: "Resonance sweep".into(),
         cols: 2,
+        footer: vec!["averaged over cycles 20-25 · grid L/64".into()],
         charts: vec![
             Chart {
                 title: "Thrust vs frequency".into(),
@@ -91,6 +92,7 @@ fn two_panel() -> Figure {
                 ],
                 vlines: vec![(1.7, "natural frequency".into())],
                 note: Some("fitted exponent 0.49".into()),
+                marks: Vec::new(),
             },
             Chart {
                 title: "Efficiency".into(),
@@ -105,6 +107,7 @@ fn two_panel() -> Figure {
                 )],
                 vlines: vec![(1.7, String::new())],
                 note: None,
+                marks: Vec::new(),
             },
         ],
     }
@@ -124,6 +127,7 @@ fn renders_two_panel_loglog_figure_with_vline() {
             "measured",
             "natural frequency",
             "fitted exponent 0.49",
+            "averaged over cycles 20-25",
         ],
     );
 }
@@ -131,7 +135,9 @@ fn renders_two_panel_loglog_figure_with_vline() {
 #[test]
 fn rendered_figure_is_not_blank() {
     let (rgb, (w, h)) = render_rgb(&FigureJob(&two_panel())).unwrap();
-    assert_eq!((w, h), (2 * PANEL_W, PANEL_H + TITLE_H));
+    // Wider than two plain panels by the legends outside the plots; taller by the footer.
+    assert!(w > 2 * PANEL_W, "{w}");
+    assert_eq!(h, PANEL_H + TITLE_H + 30);
     let px: Vec<&[u8]> = rgb.chunks(3).collect();
     let non_white = px.iter().filter(|p| p.iter().any(|&c| c < 200)).count();
     let coloured = px
@@ -161,6 +167,7 @@ fn all_nan_and_bad_data_render() {
         )],
         vlines: vec![(-3.0, "negative".into()), (f64::NAN, "nan".into())],
         note: Some("".into()),
+        marks: vec![(1.0, "diverged".into())],
         ..Chart::default()
     };
     let single = Chart {
@@ -197,6 +204,7 @@ fn all_nan_and_bad_data_render() {
         title: String::new(),
         charts: vec![nan, single, flat, huge, Chart::default()],
         cols: 3,
+        footer: Vec::new(),
     };
     let (png, svg) = render(&fig, &dir.join("bad")).unwrap();
     assert_outputs(&png, &svg, &["no data", "single point"]);
@@ -254,6 +262,9 @@ fn vortex_field(n: usize) -> FieldPlot {
     }
     values[7] = f64::NAN;
     FieldPlot {
+        x_label: "x [L]".into(),
+        y_label: "y [L]".into(),
+        bar_label: "ω_z [1/s]".into(),
         title: "Vorticity".into(),
         nx: n,
         ny: n,

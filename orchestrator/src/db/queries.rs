@@ -455,6 +455,21 @@ impl Db {
         })
     }
 
+    /// A job's state, its running attempt's progress and its step factor, if it exists.
+    pub fn job_progress(&self, key: &str) -> Result<Option<(String, f64, f64)>> {
+        Ok(self
+            .conn
+            .query_row(
+                "SELECT state, COALESCE((SELECT progress FROM attempts a
+                                         WHERE a.job_id = jobs.id AND a.outcome IS NULL), 0),
+                        dt_factor
+                 FROM jobs WHERE key = ?1",
+                [key],
+                |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
+            )
+            .optional()?)
+    }
+
     /// Ids of the jobs a run has to do: queued, blocked or running, in a study.
     pub fn pending_ids(&self) -> Result<Vec<i64>> {
         let mut stmt = self.conn.prepare(&format!(
@@ -482,13 +497,24 @@ impl Db {
             |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
         )?;
         let mut stmt = self.conn.prepare(
-            "SELECT s.name || '/' || sj.sub || CASE WHEN sj.labels_json = '{}' THEN ''
-                    ELSE ' ' || sj.labels_json END
+            "SELECT s.name, sj.sub, sj.labels_json
              FROM study_jobs sj JOIN studies s ON s.id = sj.study_id WHERE sj.job_id = ?1 ORDER BY s.id",
         )?;
-        let studies = stmt
-            .query_map([id], |r| r.get(0))?
+        let rows: Vec<(String, String, String)> = stmt
+            .query_map([id], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))?
             .collect::<std::result::Result<_, _>>()?;
+        let studies = rows
+            .into_iter()
+            .map(|(study, sub, json)| {
+                let swept: Vec<String> =
+                    serde_json::from_str::<serde_json::Map<String, Value>>(&json)
+                        .unwrap_or_default()
+                        .iter()
+                        .map(|(k, v)| format!(" {k}={}", v.to_string().trim_matches('"')))
+                        .collect();
+                format!("{study}/{sub}{}", swept.concat())
+            })
+            .collect();
         Ok((id, state, reason, studies))
     }
 

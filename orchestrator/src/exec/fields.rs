@@ -105,9 +105,16 @@ pub fn list(run_dir: &Path) -> Vec<(f64, PathBuf)> {
     out
 }
 
-/// Draws the snapshot of `run_dir` nearest to each time in `times` into `out`; returns the
-/// PNG paths (an SVG is written beside each).
-pub fn plot(run_dir: &Path, name: &str, times: &[f64], out: &Path) -> Result<Vec<PathBuf>, String> {
+/// Draws the snapshot of `run_dir` nearest to each time in `times` into `out`, titled with
+/// `about` (the job's study, sub-study and parameters); returns the PNG paths (an SVG is
+/// written beside each).
+pub fn plot(
+    run_dir: &Path,
+    name: &str,
+    about: &str,
+    times: &[f64],
+    out: &Path,
+) -> Result<Vec<PathBuf>, String> {
     let all = list(run_dir);
     if !run_dir.is_dir() {
         return Err(format!(
@@ -128,8 +135,14 @@ pub fn plot(run_dir: &Path, name: &str, times: &[f64], out: &Path) -> Result<Vec
             .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
             .expect("not empty");
         let s = read(path)?;
+        // `ω_z` (2D: the xy-plane) or `ω_y at y = 1.25` (3D: the xz-plane through the bell).
+        let quantity = s.label.split_whitespace().next().unwrap_or("ω").to_string();
+        let vertical = if quantity == "ω_y" { "z [L]" } else { "y [L]" };
         let plot = FieldPlot {
-            title: format!("{}, t = {ts:.2}", s.label),
+            title: format!("{about}: {}, t = {ts:.2} s", s.label),
+            x_label: "x [L]".into(),
+            y_label: vertical.into(),
+            bar_label: format!("vorticity {quantity} [1/s]"),
             nx: s.na,
             ny: s.nb,
             extent: s.extent,

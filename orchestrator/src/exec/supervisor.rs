@@ -78,15 +78,17 @@ struct Running {
     threads: usize,
 }
 
-/// Threads for a job about to start: one while others wait behind it; with nothing left
-/// queued or blocked, every core the running jobs leave idle (so a study's tail, or a lone
-/// job, uses the machine).
-/// `busy` is the threads the running jobs hold.
-fn threads_for(cores: usize, busy: usize, waiting: i64) -> usize {
+/// Threads for a job about to start: its share of the cores (`cores / jobs`) while others
+/// wait behind it — one each with a job per core, all of them with `--jobs 1`; with nothing
+/// left queued or blocked, every core the running jobs leave idle (so a study's tail, or a
+/// lone job, uses the machine). `busy` is the threads the running jobs hold.
+fn threads_for(cores: usize, jobs: usize, busy: usize, waiting: i64) -> usize {
+    let idle = cores.saturating_sub(busy).max(1);
     if waiting > 0 {
-        return 1;
+        (cores / jobs.max(1)).clamp(1, idle)
+    } else {
+        idle
     }
-    cores.saturating_sub(busy).max(1)
 }
 
 /// Why `run` stopped with an error.
@@ -359,7 +361,7 @@ impl Dispatcher {
             }
             let (waiting, _) = self.db.pending().map_err(|e| e.to_string())?;
             let busy = self.running.values().map(|r| r.threads).sum();
-            let threads = threads_for(self.opts.cores, busy, waiting);
+            let threads = threads_for(self.opts.cores, self.opts.jobs, busy, waiting);
             match local::spawn(&self.opts.exe, &claim, threads, &mut self.exits) {
                 Ok(pid) => {
                     self.db
@@ -637,14 +639,18 @@ mod tests {
 
     #[test]
     fn the_last_job_gets_the_idle_cores() {
-        // Jobs waiting behind: one thread each.
-        assert_eq!(threads_for(2, 0, 3), 1);
+        // Jobs waiting behind, a job per core: one thread each.
+        assert_eq!(threads_for(2, 2, 0, 3), 1);
+        // One job at a time on two cores: both, even with others waiting.
+        assert_eq!(threads_for(2, 1, 0, 3), 2);
+        assert_eq!(threads_for(8, 2, 4, 3), 4);
         // The lone job of an empty queue: the machine.
-        assert_eq!(threads_for(2, 0, 0), 2);
+        assert_eq!(threads_for(2, 2, 0, 0), 2);
         // The last of a study while another runs: what that one leaves.
-        assert_eq!(threads_for(2, 1, 0), 1);
-        assert_eq!(threads_for(8, 3, 0), 5);
+        assert_eq!(threads_for(2, 2, 1, 0), 1);
+        assert_eq!(threads_for(8, 8, 3, 0), 5);
         // Never none.
-        assert_eq!(threads_for(2, 4, 0), 1);
+        assert_eq!(threads_for(2, 2, 4, 0), 1);
+        assert_eq!(threads_for(2, 1, 4, 3), 1);
     }
 }

@@ -8,6 +8,7 @@ use crate::chart::{render, Chart, Figure, Series, Style};
 use crate::db::{Db, JobRow};
 use crate::model::metric::{self, plotted};
 use crate::model::number::fmt;
+use crate::model::quantity;
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -54,11 +55,11 @@ fn param(j: &JobRow, key: &str) -> Option<f64> {
 }
 
 /// Whether an axis reads best on a log scale: a geometric ladder, or positive values that
-/// span more than two decades (Re = 1 … 5000).
+/// span more than a decade and a quarter (Re = 500 … 16 000).
 fn log_axis(xs: &[f64]) -> bool {
     let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = xs.iter().copied().fold(0.0, f64::max);
-    geometric(xs) || (lo > 0.0 && hi / lo >= 100.0)
+    geometric(xs) || (lo > 0.0 && hi / lo >= 20.0)
 }
 
 fn geometric(xs: &[f64]) -> bool {
@@ -135,82 +136,289 @@ fn follows(jobs: &[&JobRow], x: &str, key: &str) -> bool {
     true
 }
 
+/// `name [unit]`, or the name alone for a pure number.
+fn with_unit(name: &str, unit: &str) -> String {
+    if unit.is_empty() || unit == "1" {
+        name.to_string()
+    } else {
+        format!("{name} [{unit}]")
+    }
+}
+
+/// A parameter's symbol in the seed (`k_b / k_b,ref`, `Re`), or its key.
+fn symbol(scene: &str, key: &str) -> String {
+    quantity::parameter(scene, key)
+        .map(|q| q.symbol)
+        .filter(|s| !s.is_empty())
+        .map_or_else(|| key.to_string(), str::to_string)
+}
+
+/// The x-axis text of a swept parameter: its symbol and unit (`f [1/s]`).
+fn param_axis(scene: &str, key: &str) -> String {
+    let unit = quantity::parameter(scene, key).map_or("", |q| q.unit);
+    with_unit(&symbol(scene, key), unit)
+}
+
+/// The y-axis text of a plotted metric: its label and unit.
+fn metric_axis(scene: &str, label: &str, name: &str, inverse: bool) -> String {
+    let unit = quantity::metric(scene, name).map_or("", |q| q.unit);
+    match (inverse, unit) {
+        (true, "1") | (true, "") => label.to_string(),
+        (true, u) => format!("{label} [1/({u})]"),
+        (false, u) => with_unit(label, u),
+    }
+}
+
+/// The curves of one chart: label, the values that name it (for a numeric sort), points.
+type Curves = Vec<(Vec<f64>, String, Vec<(f64, f64)>)>;
+
+/// Adds a point to the curve of a job named by `others`' values (created on first use).
+fn add_point(curves: &mut Curves, scene: &str, j: &JobRow, others: &[String], p: (f64, f64)) {
+    let values: Vec<f64> = others
+        .iter()
+        .map(|k| param(j, k).unwrap_or(f64::NAN))
+        .collect();
+    let label: Vec<String> = others
+        .iter()
+        .filter_map(|k| param(j, k).map(|v| format!("{} = {}", symbol(scene, k), fmt(v))))
+        .collect();
+    let label = label.join(", ");
+    match curves.iter_mut().find(|c| c.1 == label) {
+        Some(c) => c.2.push(p),
+        None => curves.push((values, label, vec![p])),
+    }
+}
+
+/// Curves as series, sorted by the values that name them (0.5, 1, 2, 16 — not as text),
+/// each by x; a point with no value (NaN) breaks its line.
+fn sorted_series(mut curves: Curves, style: Style) -> Vec<Series> {
+    curves.sort_by(|a, b| {
+        a.0.iter()
+            .zip(&b.0)
+            .map(|(x, y)| x.total_cmp(y))
+            .find(|o| o.is_ne())
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    curves
+        .into_iter()
+        .map(|(_, label, mut pts)| {
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            Series {
+                label,
+                points: pts,
+                style,
+            }
+        })
+        .collect()
+}
+
+/// Why a job has no value of a metric at its x (None: it has one, or it is not done).
+fn missing(j: &JobRow, value: Option<f64>) -> Option<String> {
+    match j.state.as_str() {
+        "succeeded" if value.is_none() => Some("undefined".into()),
+        "diverged" | "failed" | "dep_failed" => Some(j.state.replace('_', " ")),
+        _ => None,
+    }
+}
+
+/// What a figure's numbers are, under its panels: the averaging window, the grid, the box,
+/// the step and the units.
+fn footer(jobs: &[&JobRow], marks: bool) -> Vec<String> {
+    let distinct = |f: &dyn Fn(&JobRow) -> Option<String>| -> String {
+        let mut v: Vec<String> = Vec::new();
+        for j in jobs {
+            if let Some(x) = f(j) {
+                if !v.contains(&x) {
+                    v.push(x);
+                }
+            }
+        }
+        v.join(" / ")
+    };
+    let mut parts = Vec::new();
+    let window = distinct(&|j| {
+        let a = j.metric("window.first_cycle", "physics")?;
+        let b = j.metric("window.last_cycle", "physics")?;
+        Some(format!("{a}-{b}"))
+    });
+    let mode = jobs.first().map(|j| j.spec.mode.as_str()).unwrap_or("");
+    if !window.is_empty() {
+        parts.push(format!("window: averages over cycles {window}"));
+    } else if matches!(mode, "swim" | "turn") {
+        let last = distinct(&|j| Some(format!("{}", j.spec.cycles.round())));
+        parts.push(format!("last cycle: cycle {last}"));
+    }
+    let grid = distinct(&|j| param(j, "cells_per_length").map(|n| format!("L/{n}")));
+    if !grid.is_empty() {
+        parts.push(format!("grid h = {grid}"));
+    }
+    let boxes = distinct(&|j| {
+        let d = j
+            .resolved
+            .as_ref()
+            .unwrap_or(&j.spec)
+            .params
+            .get("domain")?;
+        let v: Vec<String> = d
+            .as_array()?
+            .iter()
+            .filter_map(|x| x.as_f64())
+            .map(fmt)
+            .collect();
+        Some(format!("{} L", v.join(" x ")))
+    });
+    if !boxes.is_empty() {
+        parts.push(format!("box {boxes}"));
+    }
+    let step = distinct(&|j| {
+        let ps = &j.resolved.as_ref().unwrap_or(&j.spec).params;
+        match ps.get("dt").and_then(Value::as_f64).filter(|dt| *dt > 0.0) {
+            Some(dt) => Some(format!("dt = {}", fmt(dt))),
+            None => Some(format!(
+                "{} x the stable estimate{}",
+                fmt(ps.get("dt_fraction").and_then(Value::as_f64).unwrap_or(1.0)),
+                if ps.get("adaptive_dt").and_then(Value::as_bool) == Some(true) {
+                    ", re-estimated"
+                } else {
+                    ""
+                }
+            )),
+        }
+    });
+    parts.push(format!("step {step}"));
+    let mut lines = vec![parts.join("  ·  ")];
+    let mut units = "units: lengths in L, times in s (a cycle lasts 1/f), rho = 1".to_string();
+    if marks {
+        units.push_str(
+            "  ·  x on the axis: a job without a value there (diverged, failed, undefined)",
+        );
+    }
+    lines.push(units);
+    lines
+}
+
+/// A power law fitted to `pts` in log–log: the exponent and R² of the line.
+pub fn power_law_fit(points: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let pts: Vec<(f64, f64)> = points
+        .iter()
+        .filter(|(x, y)| *x > 0.0 && *y > 0.0 && x.is_finite() && y.is_finite())
+        .map(|(x, y)| (x.ln(), y.ln()))
+        .collect();
+    let e = power_law_exponent(points)?;
+    let n = pts.len() as f64;
+    let mx = pts.iter().map(|p| p.0).sum::<f64>() / n;
+    let my = pts.iter().map(|p| p.1).sum::<f64>() / n;
+    let ss_tot: f64 = pts.iter().map(|p| (p.1 - my).powi(2)).sum();
+    let ss_res: f64 = pts
+        .iter()
+        .map(|p| (p.1 - (my + e * (p.0 - mx))).powi(2))
+        .sum();
+    let r2 = if ss_tot > 0.0 {
+        1.0 - ss_res / ss_tot
+    } else {
+        1.0
+    };
+    Some((e, r2))
+}
+
 /// Builds the figure of one sub-study (None if it has nothing to draw).
 fn sub_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> {
     let mode = jobs.first()?.spec.mode.clone();
+    let scene = jobs.first()?.spec.scene.clone();
     let axes = axes(jobs);
     let (xkey, xs) = axes.first().filter(|a| a.1.len() >= 2)?.clone();
     let log_x = log_axis(&xs);
     let others = curve_keys(jobs, &xkey, &axes[1..]);
-    // A dependent value on the x axis (e.g. the measured natural frequency) gets a marker.
-    let mut vlines = Vec::new();
-    for j in jobs {
+    // A dependent value on the x axis (e.g. the measured natural frequency) gets a
+    // marker, from the jobs whose dependency delivered one (a dep_failed job keeps the
+    // default). Many (one per curve) are labelled once.
+    let mut vlines: Vec<(f64, String)> = Vec::new();
+    for j in jobs
+        .iter()
+        .filter(|j| j.state != "dep_failed" && j.resolved.is_some())
+    {
         if let Some(Value::String(s)) = j.labels.get(&xkey) {
             if let Some(x) = param(j, &xkey) {
-                if !vlines.iter().any(|(v, _): &(f64, String)| *v == x) {
+                if !vlines.iter().any(|(v, _)| *v == x) {
                     vlines.push((x, s.rsplit('.').next().unwrap_or(s).replace('_', " ")));
                 }
             }
         }
     }
-    let mut charts = Vec::new();
-    for m in plotted(&mode) {
-        let mut curves: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
-        for j in jobs.iter().filter(|j| j.state == "succeeded") {
-            let (Some(x), Some(mut y)) = (param(j, &xkey), metric(j, m.name)) else {
-                continue;
+    if vlines.len() > 2 {
+        for (k, v) in vlines.iter_mut().enumerate() {
+            v.1 = if k == 0 {
+                format!("{} (one per curve)", v.1)
+            } else {
+                String::new()
             };
-            if m.inverse {
-                y = 1.0 / y;
-            }
-            let name: Vec<String> = others
-                .iter()
-                .filter_map(|k| param(j, k).map(|v| format!("{k}={}", fmt(v))))
-                .collect();
-            curves.entry(name.join(", ")).or_default().push((x, y));
         }
+    }
+    let mut charts = Vec::new();
+    let mut any_marks = false;
+    for m in plotted(&mode) {
+        let mut curves: Curves = Vec::new();
+        let mut marks: Vec<(f64, String)> = Vec::new();
+        for j in jobs {
+            let Some(x) = param(j, &xkey) else { continue };
+            let y = metric(j, m.name)
+                .map(|y| if m.inverse { 1.0 / y } else { y })
+                .filter(|y| y.is_finite());
+            if let Some(why) = missing(j, y) {
+                // The curve breaks here rather than bridging the gap.
+                add_point(&mut curves, &scene, j, &others, (x, f64::NAN));
+                marks.push((x, why));
+            } else if let (Some(y), "succeeded") = (y, j.state.as_str()) {
+                add_point(&mut curves, &scene, j, &others, (x, y));
+            }
+        }
+        any_marks |= !marks.is_empty();
+        let series = sorted_series(curves, Style::LinePoints);
         let mut note = None;
-        let series: Vec<Series> = curves
-            .into_iter()
-            .map(|(label, mut pts)| {
-                pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-                if log_x && m.name == "vibration.natural_frequency" {
-                    if let Some(e) = power_law_exponent(&pts) {
-                        let prev: String = note.take().unwrap_or_default();
-                        let sep = if prev.is_empty() { "" } else { "; " };
-                        note = Some(format!("{prev}{sep}fitted exponent {e:.3}"));
+        if log_x && m.name == "vibration.natural_frequency" {
+            let fits: Vec<String> = series
+                .iter()
+                .filter_map(|s| power_law_fit(&s.points))
+                .map(|(e, r2)| {
+                    if r2 >= 0.98 {
+                        format!("fitted exponent {e:.3} (R² {r2:.3})")
+                    } else {
+                        format!("not a power law (R² {r2:.2} of a log-log line)")
                     }
-                }
-                Series {
-                    label,
-                    points: pts,
-                    style: Style::LinePoints,
-                }
-            })
+                })
+                .collect();
+            if !fits.is_empty() {
+                note = Some(fits.join("\n"));
+            }
+        }
+        let ys: Vec<f64> = series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|p| p.1))
+            .filter(|y| y.is_finite())
             .collect();
         charts.push(Chart {
             title: m.label.to_string(),
-            x_label: xkey.clone(),
-            y_label: m.label.to_string(),
+            x_label: param_axis(&scene, &xkey),
+            y_label: metric_axis(&scene, m.label, &metric_name(jobs[0], m.name), m.inverse),
             log_x,
-            // COT spans decades where a bell barely moves: a log axis keeps the rest readable.
+            // COT spans decades where a bell barely moves: a log axis keeps the rest
+            // readable, if every value is positive (else the non-positive would vanish).
             log_y: (log_x && m.name == "vibration.natural_frequency")
-                || (m.spans_decades && {
-                    let ys: Vec<f64> = series
-                        .iter()
-                        .flat_map(|s| s.points.iter().map(|p| p.1))
-                        .collect();
-                    !ys.is_empty() && log_axis(&ys)
-                }),
+                || (m.spans_decades
+                    && !ys.is_empty()
+                    && ys.iter().all(|y| *y > 0.0)
+                    && log_axis(&ys)),
             series,
             vlines: vlines.clone(),
             note,
+            marks,
         });
     }
     Some(Figure {
         title: format!("{study} / {sub} ({mode})"),
         cols: 2.min(charts.len()).max(1),
         charts,
+        footer: footer(jobs, any_marks),
     })
 }
 
@@ -221,6 +429,7 @@ fn per_pulse_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> 
     if first.spec.mode != "driven" {
         return None;
     }
+    let scene = first.spec.scene.clone();
     let axes = axes(jobs);
     let (xkey, xs) = axes.first().filter(|a| a.1.len() >= 2)?.clone();
     let others = curve_keys(jobs, &xkey, &axes[1..]);
@@ -233,43 +442,37 @@ fn per_pulse_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> 
         return None;
     }
     let mut charts = Vec::new();
+    let mut any_marks = false;
     for (what, label) in [
         ("amplitude", "amplitude D_s^P"),
         ("mean_speed", "speed U^P"),
         ("inverse_strouhal", "inverse Strouhal 1/St"),
     ] {
         for &p in &pulses {
-            let mut curves: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
-            for j in jobs.iter().filter(|j| j.state == "succeeded") {
-                if let (Some(x), Some(y)) =
-                    (param(j, &xkey), metric(j, &format!("cycle{p}.{what}")))
-                {
-                    let name: Vec<String> = others
-                        .iter()
-                        .filter_map(|k| param(j, k).map(|v| format!("{k}={}", fmt(v))))
-                        .collect();
-                    curves.entry(name.join(", ")).or_default().push((x, y));
+            let name = format!("cycle{p}.{what}");
+            let mut curves: Curves = Vec::new();
+            let mut marks = Vec::new();
+            for j in jobs {
+                let Some(x) = param(j, &xkey) else { continue };
+                let y = metric(j, &name);
+                if let Some(why) = missing(j, y) {
+                    add_point(&mut curves, &scene, j, &others, (x, f64::NAN));
+                    marks.push((x, why));
+                } else if let (Some(y), "succeeded") = (y, j.state.as_str()) {
+                    add_point(&mut curves, &scene, j, &others, (x, y));
                 }
             }
+            any_marks |= !marks.is_empty();
             charts.push(Chart {
                 title: format!("{label}, P = {p}"),
-                x_label: xkey.clone(),
-                y_label: label.to_string(),
+                x_label: param_axis(&scene, &xkey),
+                y_label: metric_axis(&scene, label, &name, false),
                 log_x: log_axis(&xs),
                 log_y: false,
-                series: curves
-                    .into_iter()
-                    .map(|(l, mut pts)| {
-                        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-                        Series {
-                            label: l,
-                            points: pts,
-                            style: Style::LinePoints,
-                        }
-                    })
-                    .collect(),
+                series: sorted_series(curves, Style::LinePoints),
                 vlines: Vec::new(),
                 note: None,
+                marks,
             });
         }
     }
@@ -277,6 +480,7 @@ fn per_pulse_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> 
         title: format!("{study} / {sub}: per pulse cycle"),
         cols: pulses.len(),
         charts,
+        footer: footer(jobs, any_marks),
     })
 }
 
@@ -329,19 +533,29 @@ fn series_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> {
     let mut panels: Vec<(&str, &str, &str, Vec<Series>)> = vec![
         (
             "apex displacement",
-            "t",
-            "z_apex(t) - z_apex(0)",
+            "t [s]",
+            "z_apex(t) - z_apex(0) [L]",
             Vec::new(),
         ),
-        ("mean margin radius", "t", "R", Vec::new()),
-        ("forward speed", "t", "dz_apex/dt", Vec::new()),
-        ("distance per cycle", "cycle", "U^P / f", Vec::new()),
+        ("mean margin radius", "t [s]", "R [L]", Vec::new()),
+        ("forward speed", "t [s]", "dz_apex/dt [L/s]", Vec::new()),
+        ("distance per cycle", "cycle", "U^P / f [L]", Vec::new()),
     ];
     if mode == "turn" {
-        panels.push(("offset angle (Fig. 6.3)", "t", "deg", Vec::new()));
-        panels.push(("axis tilt", "t", "deg", Vec::new()));
-        panels.push(("offset angle at cycle ends", "cycle", "deg", Vec::new()));
-        panels.push(("axis tilt at cycle ends", "cycle", "deg", Vec::new()));
+        panels.push((
+            "offset angle (Fig. 6.3)",
+            "t [s]",
+            "angle [deg]",
+            Vec::new(),
+        ));
+        panels.push(("axis tilt", "t [s]", "tilt [deg]", Vec::new()));
+        panels.push((
+            "offset angle at cycle ends",
+            "cycle",
+            "angle [deg]",
+            Vec::new(),
+        ));
+        panels.push(("axis tilt at cycle ends", "cycle", "tilt [deg]", Vec::new()));
     }
     let mut any = false;
     for j in jobs.iter().filter(|j| j.state == "succeeded") {
@@ -409,12 +623,14 @@ fn series_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> {
             series,
             vlines: Vec::new(),
             note: None,
+            marks: Vec::new(),
         })
         .collect();
     Some(Figure {
         title: format!("{study} / {sub} ({mode}): time series"),
         cols: if charts.len() > 4 { 4 } else { 2 },
         charts,
+        footer: footer(jobs, false),
     })
 }
 
@@ -643,7 +859,12 @@ fn ladder_figure(study: &str, e: &crate::analysis::ladder::Evaluated) -> Option<
             vlines,
             // One rung a line: five rungs with array settings overflow a single one.
             note: Some(labels.join("\n")),
+            marks: Vec::new(),
         }],
+        footer: vec![format!(
+            "cost: seconds of one core of each rung's accepted attempt; error: |value / finest - 1| of each metric; tolerance {} %",
+            fmt(100.0 * l.tolerance)
+        )],
     })
 }
 
