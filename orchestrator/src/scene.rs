@@ -126,6 +126,12 @@ const ADAPTIVE_MEAN_STEP: f64 = 0.75;
 /// one spread of the nodal force difference, a projection and an interpolation each (no
 /// fluid solve, no point placement); the bench measures eight at 5.2–6 steps.
 const ADAPTIVE_ESTIMATE_STEPS: f64 = 3.0;
+/// CPU seconds per step that do not shrink with the grid (the bell's minimum of layers
+/// through the thickness, the per-step probes and the observers): the quick profiles'
+/// L/16 jobs took 1.25–1.6 × their estimate, 27–33 ms of CPU per step against the model's
+/// 21 (`plan --calibrate`, 27 jobs of ch4-, ch5- and ch6-quick beside the ch3-quick jobs);
+/// at L/32 it is under 3 % of a step.
+const OBLATE_STEP_FLOOR_S: f64 = 7.0e-3;
 
 impl Scene {
     /// The scene called `name`.
@@ -325,7 +331,8 @@ impl Scene {
                 // and 2.25: L/48 rungs ran at about twice their estimate).
                 let per_step = (OBLATE_STRUCTURE_S * points * (n / 32.0).powi(3) * fold
                     + OBLATE_CELL_S * cells_grid * transform)
-                    / copies;
+                    / copies
+                    + OBLATE_STEP_FLOOR_S;
                 // The stable step scales as h: 7.8e-3 at L/16 for every bell we ran.
                 let dt = if p.dt > 0.0 {
                     p.dt

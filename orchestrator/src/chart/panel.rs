@@ -41,12 +41,16 @@ pub(super) struct Panel<'a> {
     pub(super) marks: &'a [(f64, String)],
 }
 
-/// Colours of the reasons a point has no value (diverged, failed, undefined).
-const MARK_COLORS: [RGBColor; 3] = [
-    RGBColor(200, 30, 30),
-    RGBColor(120, 120, 120),
-    RGBColor(230, 140, 0),
-];
+/// The colour of a reason a point has no value, the same in every panel: diverged red,
+/// failed dark red, dep failed grey, undefined (and anything else) orange.
+fn mark_color(why: &str) -> RGBColor {
+    match why {
+        "diverged" => RGBColor(200, 30, 30),
+        "failed" => RGBColor(120, 0, 60),
+        "dep failed" => RGBColor(120, 120, 120),
+        _ => RGBColor(230, 140, 0),
+    }
+}
 /// Their marker: an ×, in the reason's colour.
 const MARK_SHAPE: usize = 5;
 
@@ -302,12 +306,11 @@ pub(super) fn draw_panel<DB: DrawingBackend>(
     }
     let mark_layers: Vec<Layer<'_>> = reasons
         .iter()
-        .enumerate()
-        .map(|(k, why)| Layer {
+        .map(|why| Layer {
             label: why,
             points: &[],
             style: Style::Points,
-            color: MARK_COLORS[k % MARK_COLORS.len()],
+            color: mark_color(why),
             marker: MARK_SHAPE,
             ranges: false,
         })
@@ -421,14 +424,13 @@ pub(super) fn draw_panel<DB: DrawingBackend>(
         let Some(a) = Axis::to_axis(p.log_x, *x).filter(|&a| xa.contains(a)) else {
             continue;
         };
-        let k = reasons.iter().position(|r| r == why).unwrap_or(0);
         let (px, _) = pa.map_coordinate(&(a, ya.lo));
         let py = yr_end(&pa) - 9;
         plot.draw(&marker(
             MARK_SHAPE,
             (px - base.0, py - base.1),
             5,
-            MARK_COLORS[k % MARK_COLORS.len()],
+            mark_color(why),
         ))
         .map_err(draw_err)?;
         obstacles.push((px - base.0, py - base.1));

@@ -561,3 +561,65 @@ impl Db {
         Ok(rows.collect::<std::result::Result<_, _>>()?)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const STUDY: &str = r#"
+[study]
+name = "eta"
+scene = "ch3"
+[base]
+cells_per_length = 24
+domain = [2, 2.5]
+[[sub]]
+name = "fv"
+mode = "free-vibration"
+cycles = 1
+[sub.sweep]
+kb_scale = [0.5, 1.0, 2.0]
+"#;
+
+    /// `run` and `status` read the same ETA: the estimates scaled by the running jobs'
+    /// speed, the running job by what it has left, and the wall time at least its rest.
+    #[test]
+    fn the_eta_learns_from_the_running_jobs_speed() {
+        let dir = std::env::temp_dir().join(format!("jb-eta-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut db = Db::open(&dir.join("jb.db")).unwrap();
+        let study = crate::study::parse(std::path::Path::new("eta.toml"), STUDY).unwrap();
+        db.submit(&study).unwrap();
+        let before = db.eta(2, None).unwrap();
+        let estimates: f64 = study.jobs.iter().map(|j| j.cost_seconds).sum();
+        assert_eq!(before.source, "the estimates");
+        assert!((before.work_seconds - estimates).abs() < 1e-9 * estimates);
+        let worker = db.register_worker().unwrap();
+        let c = db.claim(worker).unwrap().unwrap();
+        // Half done in 100 s: it goes at 100 / (0.5 E) seconds per estimated second.
+        db.conn
+            .execute(
+                "UPDATE attempts SET started_at = ?2 WHERE id = ?1",
+                rusqlite::params![c.attempt_id, now() - 100.0],
+            )
+            .unwrap();
+        db.heartbeat(worker, &[(c.attempt_id, 0.5, 0.0)]).unwrap();
+        let eta = db.eta(2, None).unwrap();
+        let speed = 100.0 / (0.5 * c.cost_estimate);
+        assert_eq!(eta.source, "the running jobs");
+        assert!(
+            (eta.speed / speed - 1.0).abs() < 0.01,
+            "{} vs {speed}",
+            eta.speed
+        );
+        let work = speed * (estimates - 0.5 * c.cost_estimate);
+        assert!((eta.work_seconds / work - 1.0).abs() < 0.01, "{eta:?}");
+        // Its rest at that speed is 100 s more; two jobs at once share the rest.
+        let wall = (work / 2.0).max(100.0);
+        assert!((eta.wall_seconds / wall - 1.0).abs() < 0.01, "{eta:?}");
+        assert_eq!(eta.jobs_left, 3);
+        // The same study through its name.
+        assert_eq!(db.eta(2, Some("eta")).unwrap().jobs_left, 3);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -295,7 +295,7 @@ pub struct Calibration {
     pub study: String,
     /// Jobs measured.
     pub jobs: usize,
-    /// Their estimated seconds of one core, in all.
+    /// Their estimated seconds of one core, in all, by this build's cost model.
     pub estimated: f64,
     /// The CPU seconds they took, in all (every attempt since the last fresh start).
     pub measured: f64,
@@ -325,8 +325,18 @@ pub fn calibrate(db: &Db) -> Result<Vec<Calibration>, String> {
             let cpu = j
                 .metric("cpu_seconds_total", "cost")
                 .or_else(|| j.metric("cpu_seconds", "cost"));
+            // The model as this build has it, for the job as it ran (its step scaled by
+            // a diverged retry), so that a change of the model is judged on history.
+            let ran = j.resolved.as_ref().unwrap_or(&j.spec);
+            let now = crate::scene::Scene::by_name(&ran.scene)
+                .map(|sc| sc.estimate_seconds(&ran.params, &ran.mode, ran.cycles))
+                .unwrap_or(0.0);
             if let Some(cpu) = cpu.filter(|c| *c > 0.0) {
-                pairs.push((j.key.clone(), j.cost_estimate, cpu));
+                pairs.push((
+                    j.key.clone(),
+                    if now > 0.0 { now } else { j.cost_estimate },
+                    cpu,
+                ));
             }
         }
         if pairs.is_empty() {
@@ -374,5 +384,5 @@ pub fn print_calibration(rows: &[Calibration]) {
             r.worst.1
         );
     }
-    println!("(estimated: seconds of one core; measured: CPU seconds of the attempts since each job's last fresh start)");
+    println!("(estimated: seconds of one core by this build's cost model, for each job as it ran; measured: CPU seconds of its attempts since its last fresh start)");
 }
