@@ -276,10 +276,11 @@ fn print(
         human(wall)
     );
     if study.options.retry_diverged > 0 {
+        let r = study.options.retry_diverged;
         println!(
-            "  up to {} if every job diverged and spent its {} retries at half the step",
+            "  up to {} if every job diverged and spent its {r} {} at half the step",
             human(retry_bound(study, cost)),
-            study.options.retry_diverged
+            if r == 1 { "retry" } else { "retries" }
         );
     }
     if !study.profiles.is_empty() {

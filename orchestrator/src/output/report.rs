@@ -1185,4 +1185,76 @@ mod tests {
             assert_eq!(curve_keys(&refs, &axes[0].0, &axes[1..]).len(), want);
         }
     }
+
+    /// A driven ch. 3 job at (f, force_scale) with its window speed, or none.
+    fn driven(f: f64, force: f64, state: &str, speed: Option<f64>) -> JobRow {
+        let mut j = job(serde_json::json!({"f": f, "force_scale": force}));
+        j.spec.scene = "ch3".into();
+        j.spec.mode = "driven".into();
+        j.state = state.into();
+        j.metrics = speed
+            .map(|v| vec![("window.mean_speed".to_string(), v, "physics".to_string())])
+            .unwrap_or_default();
+        j
+    }
+
+    #[test]
+    fn a_point_without_a_value_is_marked_and_breaks_its_curve_and_legends_sort_by_value() {
+        let mut jobs = Vec::new();
+        for force in [16.0, 2.0, 0.5] {
+            for f in [0.5, 1.0, 1.5, 2.0] {
+                let (state, v) = match (force, f) {
+                    (2.0, 1.0) => ("diverged", None),
+                    (0.5, 1.5) => ("succeeded", None),
+                    _ => ("succeeded", Some(f * force)),
+                };
+                jobs.push(driven(f, force, state, v));
+            }
+        }
+        let refs: Vec<&JobRow> = jobs.iter().collect();
+        let fig = sub_figure("t", "drive", &refs).unwrap();
+        let speed = fig
+            .charts
+            .iter()
+            .find(|c| c.title == "mean forward speed U")
+            .unwrap();
+        assert_eq!(speed.x_label, "f [1/s]");
+        assert_eq!(speed.y_label, "mean forward speed U [L/s]");
+        let labels: Vec<&str> = speed.series.iter().map(|s| s.label.as_str()).collect();
+        assert_eq!(
+            labels,
+            [
+                "F_Mag / F_Mag,ref = 0.5",
+                "F_Mag / F_Mag,ref = 2",
+                "F_Mag / F_Mag,ref = 16"
+            ]
+        );
+        let mut marks = speed.marks.clone();
+        marks.sort_by(|a, b| a.0.total_cmp(&b.0));
+        assert_eq!(
+            marks,
+            [
+                (1.0, "diverged".to_string()),
+                (1.5, "undefined".to_string())
+            ]
+        );
+        // The diverged point is a gap in its curve, not bridged from 0.5 to 1.5.
+        let two = &speed.series[1].points;
+        assert_eq!(two.len(), 4);
+        assert!(two[1].0 == 1.0 && two[1].1.is_nan());
+        assert!(fig.footer.iter().any(|l| l.contains("units: lengths in L")));
+    }
+
+    #[test]
+    fn a_power_law_is_reported_only_where_one_fits() {
+        let straight: Vec<(f64, f64)> = (0..5)
+            .map(|k| (2f64.powi(k), 3.0 * 2f64.powi(k).powf(0.5)))
+            .collect();
+        let (e, r2) = power_law_fit(&straight).unwrap();
+        assert!((e - 0.5).abs() < 1e-12 && r2 > 0.999_999);
+        let curved: Vec<(f64, f64)> = (0..5)
+            .map(|k| (2f64.powi(k), 1.0 + (k as f64 - 2.0).powi(2)))
+            .collect();
+        assert!(power_law_fit(&curved).unwrap().1 < 0.98);
+    }
 }
