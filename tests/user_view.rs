@@ -162,6 +162,14 @@ fn export_columns_are_unique_described_and_carry_provenance_and_where_selects() 
         .map(|c| c["name"].as_str().unwrap())
         .collect();
     assert_eq!(names, header);
+    let unexplained: Vec<&str> = meta["columns"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|c| c["meaning"].is_null())
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    assert!(unexplained.is_empty(), "columns without a meaning: {unexplained:?}");
     let unit = |name: &str| {
         meta["columns"]
             .as_array()
@@ -250,6 +258,20 @@ fn export_columns_are_unique_described_and_carry_provenance_and_where_selects() 
         .find(|l| l.starts_with("edit "))
         .unwrap_or_else(|| panic!("{cal}"));
     assert!(row.split_whitespace().nth(1) == Some("4"), "{row}");
+
+    // Results made by another code version are pointed out when the study comes again.
+    let c = rusqlite::Connection::open(s.db()).unwrap();
+    c.execute(
+        "UPDATE attempts SET code_version = '0123456789ab' WHERE id = (SELECT MIN(id) FROM attempts)",
+        [],
+    )
+    .unwrap();
+    drop(c);
+    let again = s.ok(&["submit", &v1]);
+    assert!(
+        again.contains("warning: 1 finished jobs hold results made by another code version (0123456789ab; this is"),
+        "{again}"
+    );
 
     // --where: by parameter, by state and sub, by metric; a typo and bad syntax refused.
     let listed = s.ok(&["status", "--where", "kb_scale>=1 and sub=fv"]);

@@ -280,6 +280,11 @@ impl Db {
         })
     }
 
+    /// The database file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     /// Where run directories live: `runs/` beside the database.
     pub fn runs_root(&self) -> PathBuf {
         self.path

@@ -123,6 +123,43 @@ pub fn parameter(scene: &str, name: &str) -> Option<Quantity> {
         "convection" => q("", "", "convection scheme of the fluid (centred or cui)"),
         "symmetry" => q("", "", "mirror planes of the box (none, half, quarter)"),
         "coupling" => q("", "", "fibre-fluid coupling (explicit or implicit)"),
+        "dt_basis" => q(
+            "",
+            "",
+            "what dt_fraction multiplies (the coupling's or the explicit stable step)",
+        ),
+        "samples_per_cycle" => q("", "1", "time-series rows per cycle"),
+        "wave_periodic" => q(
+            "",
+            "",
+            "each margin point runs its own periodic activation (ch. 6)",
+        ),
+        "reestimate_radius" => q(
+            "",
+            "h",
+            "re-estimate the step once the margin moved this far",
+        ),
+        "shape.a_ex" => q("a_ex", "L", "exumbrellar horizontal semi-axis (Table 4.1)"),
+        "shape.a_sub" => q(
+            "a_sub",
+            "L",
+            "subumbrellar horizontal semi-axis (Table 4.1)",
+        ),
+        "shape.b_ex" => q("b_ex", "L", "exumbrellar vertical semi-axis (Table 4.1)"),
+        "shape.b_sub" => q("b_sub", "L", "subumbrellar vertical semi-axis (Table 4.1)"),
+        "shape.b_m" => q("b_m", "L", "vertical semi-axis of the margin (Table 4.1)"),
+        "shape.d" => q("d", "L", "margin length below the centre (Table 4.1)"),
+        "shape.edge_per_h" => q("", "h", "element edge along the surfaces"),
+        "shape.layers" => q(
+            "",
+            "1",
+            "element layers through the thickness (0: automatic)",
+        ),
+        "shape.mirrored" => q(
+            "",
+            "",
+            "mesh one quadrant and reflect it (exact mirror symmetry)",
+        ),
         _ => return None,
     })
 }
@@ -201,6 +238,7 @@ pub fn metric(scene: &str, name: &str) -> Option<Quantity> {
             q("", "cycle", "first / last cycle of the averaging window")
         }
         "time" => q("t", "s", "simulated time reached"),
+        "dt_min" | "dt_max" => q("dt", "s", "smallest / largest step an adaptive run took"),
         "dt" => q(
             "dt",
             "s",
@@ -217,6 +255,13 @@ pub fn cost(name: &str) -> Option<Quantity> {
         "steps" => q("", "1", "time steps taken"),
         "wall_seconds" => q("", "wall s", "wall-clock seconds of the stepping"),
         "ms_per_step" => q("", "wall ms", "wall-clock milliseconds per step"),
+        "cpu_seconds" => q("", "CPU s", "CPU seconds of the accepted attempt"),
+        "cpu_seconds_total" => q(
+            "",
+            "CPU s",
+            "CPU seconds of the attempts since the job's last fresh start",
+        ),
+        "peak_rss_kb" => q("", "KiB", "peak resident memory of the accepted attempt"),
         _ => return None,
     })
 }

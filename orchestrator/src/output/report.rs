@@ -1110,12 +1110,12 @@ pub fn run(db: &Db, study: Option<&str>, out: &Path, html: bool) -> Result<Vec<P
     Ok(files)
 }
 
-/// The database's file name, for the page's header.
+/// The database's path, for the page's header (absolute where it can be).
 fn db_name(db: &Db) -> String {
-    db.runs_root()
-        .parent()
-        .map(|p| p.display().to_string())
-        .unwrap_or_default()
+    std::fs::canonicalize(db.path())
+        .unwrap_or_else(|_| db.path().to_path_buf())
+        .display()
+        .to_string()
 }
 
 #[cfg(test)]
