@@ -169,7 +169,10 @@ fn export_columns_are_unique_described_and_carry_provenance_and_where_selects() 
         .filter(|c| c["meaning"].is_null())
         .map(|c| c["name"].as_str().unwrap())
         .collect();
-    assert!(unexplained.is_empty(), "columns without a meaning: {unexplained:?}");
+    assert!(
+        unexplained.is_empty(),
+        "columns without a meaning: {unexplained:?}"
+    );
     let unit = |name: &str| {
         meta["columns"]
             .as_array()
