@@ -293,7 +293,7 @@ fn export_columns_are_unique_described_and_carry_provenance_and_where_selects() 
     let none = s.ok(&["export", "--csv", "--where", "state=failed"]);
     assert_eq!(none.lines().count(), 1);
     let typo = s.jb(&["status", "--where", "kb_scal>1"]);
-    assert!(!typo.status.success());
+    assert_eq!(typo.status.code(), Some(2), "a typo is bad input");
     let err = String::from_utf8_lossy(&typo.stderr);
     assert!(
         err.contains("no job has a parameter or metric `kb_scal`"),

@@ -436,7 +436,7 @@ fn main() -> ExitCode {
             study,
             filter,
             json,
-        } => match parse_filter(filter.as_deref()) {
+        } => match checked_filter(&db, filter.as_deref(), study.as_slice()) {
             Ok(f) => with_reader(&db, |d| {
                 status::print(d, study.as_deref(), f.as_ref(), json)
             }),
@@ -448,7 +448,7 @@ fn main() -> ExitCode {
             studies,
             output,
             filter,
-        } => match parse_filter(filter.as_deref()) {
+        } => match checked_filter(&db, filter.as_deref(), &studies) {
             Ok(f) => with_reader(&db, |d| {
                 export_csv(d, &studies, f.as_ref(), output.as_deref())
             }),
@@ -627,6 +627,34 @@ fn parse_filter(text: Option<&str>) -> Result<Option<Filter>, ExitCode> {
     text.map(Filter::parse)
         .transpose()
         .map_err(|e| bad_input(&format!("--where: {e}")))
+}
+
+/// A `--where` expression parsed and its names checked against the jobs of `studies`
+/// (all when empty): a name no job has is bad input (exit 2), like a syntax error.
+fn checked_filter(
+    db_path: &Path,
+    text: Option<&str>,
+    studies: &[String],
+) -> Result<Option<Filter>, ExitCode> {
+    let filter = parse_filter(text)?;
+    let Some(f) = &filter else {
+        return Ok(None);
+    };
+    // A missing or unreadable database is reported by the command itself.
+    let Ok(d) = db::Db::open_read_only(db_path) else {
+        return Ok(filter);
+    };
+    let names: Vec<String> = if studies.is_empty() {
+        d.studies()
+            .map(|v| v.into_iter().map(|s| s.name).collect())
+            .unwrap_or_default()
+    } else {
+        studies.to_vec()
+    };
+    match orchestrator::output::select::jobs_where(&d, &names, Some(f)) {
+        Err(e) if e.starts_with("--where") => Err(bad_input(&e)),
+        _ => Ok(filter),
+    }
 }
 
 /// `export --csv`: the table to a file (with its `columns.json` beside it) or to stdout.
