@@ -436,8 +436,8 @@ fn main() -> ExitCode {
             study,
             filter,
             json,
-        } => match checked_filter(&db, filter.as_deref(), study.as_slice()) {
-            Ok(f) => with_reader(&db, |d| {
+        } => match parse_filter(filter.as_deref()) {
+            Ok(f) => with_selection(&db, |d| {
                 status::print(d, study.as_deref(), f.as_ref(), json)
             }),
             Err(code) => code,
@@ -448,8 +448,8 @@ fn main() -> ExitCode {
             studies,
             output,
             filter,
-        } => match checked_filter(&db, filter.as_deref(), &studies) {
-            Ok(f) => with_reader(&db, |d| {
+        } => match parse_filter(filter.as_deref()) {
+            Ok(f) => with_selection(&db, |d| {
                 export_csv(d, &studies, f.as_ref(), output.as_deref())
             }),
             Err(code) => code,
@@ -629,34 +629,6 @@ fn parse_filter(text: Option<&str>) -> Result<Option<Filter>, ExitCode> {
         .map_err(|e| bad_input(&format!("--where: {e}")))
 }
 
-/// A `--where` expression parsed and its names checked against the jobs of `studies`
-/// (all when empty): a name no job has is bad input (exit 2), like a syntax error.
-fn checked_filter(
-    db_path: &Path,
-    text: Option<&str>,
-    studies: &[String],
-) -> Result<Option<Filter>, ExitCode> {
-    let filter = parse_filter(text)?;
-    let Some(f) = &filter else {
-        return Ok(None);
-    };
-    // A missing or unreadable database is reported by the command itself.
-    let Ok(d) = db::Db::open_read_only(db_path) else {
-        return Ok(filter);
-    };
-    let names: Vec<String> = if studies.is_empty() {
-        d.studies()
-            .map(|v| v.into_iter().map(|s| s.name).collect())
-            .unwrap_or_default()
-    } else {
-        studies.to_vec()
-    };
-    match orchestrator::output::select::jobs_where(&d, &names, Some(f)) {
-        Err(e) if e.starts_with("--where") => Err(bad_input(&e)),
-        _ => Ok(filter),
-    }
-}
-
 /// `export --csv`: the table to a file (with its `columns.json` beside it) or to stdout.
 fn export_csv(
     d: &db::Db,
@@ -706,6 +678,18 @@ fn with_reader(path: &Path, f: impl FnOnce(&db::Db) -> Result<(), String>) -> Ex
             .map_err(|e| e.to_string())
             .and_then(|d| f(&d)),
     )
+}
+
+/// [`with_reader`] for a command that selects jobs with `--where`: a name no job has is
+/// bad input (exit 2), like a syntax error.
+fn with_selection(path: &Path, f: impl FnOnce(&db::Db) -> Result<(), String>) -> ExitCode {
+    match db::Db::open_read_only(path)
+        .map_err(|e| e.to_string())
+        .and_then(|d| f(&d))
+    {
+        Err(e) if e.starts_with(orchestrator::output::select::UNKNOWN_NAME) => bad_input(&e),
+        r => outcome(r),
+    }
 }
 
 fn with_writer(path: &Path, f: impl FnOnce(&mut db::Db) -> Result<(), String>) -> ExitCode {

@@ -506,13 +506,14 @@ impl Db {
         let studies = rows
             .into_iter()
             .map(|(study, sub, json)| {
-                let swept: Vec<String> =
-                    serde_json::from_str::<serde_json::Map<String, Value>>(&json)
-                        .unwrap_or_default()
-                        .iter()
-                        .map(|(k, v)| format!(" {k}={}", v.to_string().trim_matches('"')))
-                        .collect();
-                format!("{study}/{sub}{}", swept.concat())
+                let swept = serde_json::from_str::<serde_json::Map<String, Value>>(&json)
+                    .unwrap_or_default();
+                format!(
+                    "{study}/{sub} {}",
+                    crate::model::jobspec::swept_text(&swept)
+                )
+                .trim_end()
+                .to_string()
             })
             .collect();
         Ok((id, state, reason, studies))

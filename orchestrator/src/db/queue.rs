@@ -85,15 +85,11 @@ pub(super) fn labels_of(conn: &rusqlite::Connection, job_id: i64) -> Result<Stri
         )
         .optional()?;
     Ok(row.map_or_else(String::new, |(sub, json)| {
-        let swept: Vec<String> = serde_json::from_str::<serde_json::Map<String, Value>>(&json)
-            .unwrap_or_default()
-            .iter()
-            .map(|(k, v)| format!("{k}={}", v.to_string().trim_matches('"')))
-            .collect();
-        std::iter::once(sub)
-            .chain(swept)
-            .collect::<Vec<_>>()
-            .join(" ")
+        let swept =
+            serde_json::from_str::<serde_json::Map<String, Value>>(&json).unwrap_or_default();
+        format!("{sub} {}", crate::model::jobspec::swept_text(&swept))
+            .trim_end()
+            .to_string()
     }))
 }
 

@@ -81,6 +81,15 @@ fn write_canonical(v: &Value, out: &mut String) {
     }
 }
 
+/// A job's swept values for people: `f=0.86 force_scale=1.0` (strings unquoted).
+pub fn swept_text<'a>(labels: impl IntoIterator<Item = (&'a String, &'a Value)>) -> String {
+    labels
+        .into_iter()
+        .map(|(k, v)| format!("{k}={}", v.to_string().trim_matches('"')))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 /// Hex SHA-256 of bytes.
 pub fn sha256_hex(bytes: &[u8]) -> String {
     Sha256::digest(bytes)

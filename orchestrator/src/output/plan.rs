@@ -238,11 +238,7 @@ fn print(
                 _ if cost[i] == 0.0 && j.cost_seconds > 0.0 => "  (also above: runs once)".into(),
                 _ => String::new(),
             };
-            let labels: Vec<String> = j
-                .labels
-                .iter()
-                .map(|(k, v)| format!("{k}={}", v.to_string().trim_matches('"')))
-                .collect();
+            let labels = crate::model::jobspec::swept_text(&j.labels);
             let deps = if j.upstream.is_empty() {
                 String::new()
             } else {
@@ -260,7 +256,7 @@ fn print(
                 &j.key[..10],
                 j.spec.mode,
                 j.spec.cycles,
-                labels.join(" "),
+                labels,
                 human(j.cost_seconds)
             );
         }

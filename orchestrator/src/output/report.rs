@@ -221,6 +221,31 @@ fn missing(j: &JobRow, value: Option<f64>) -> Option<String> {
     }
 }
 
+/// The curves of one chart, the value of each job at its `xkey` by `value`, and the marks
+/// of the jobs without one: such a job puts a NaN into its curve, which breaks there
+/// rather than bridging the gap.
+fn points(
+    jobs: &[&JobRow],
+    scene: &str,
+    xkey: &str,
+    others: &[String],
+    value: impl Fn(&JobRow) -> Option<f64>,
+) -> (Curves, Vec<(f64, String)>) {
+    let mut curves: Curves = Vec::new();
+    let mut marks = Vec::new();
+    for j in jobs {
+        let Some(x) = param(j, xkey) else { continue };
+        let y = value(j);
+        if let Some(why) = missing(j, y) {
+            add_point(&mut curves, scene, j, others, (x, f64::NAN));
+            marks.push((x, why));
+        } else if let (Some(y), "succeeded") = (y, j.state.as_str()) {
+            add_point(&mut curves, scene, j, others, (x, y));
+        }
+    }
+    (curves, marks)
+}
+
 /// What a figure's numbers are, under its panels: the averaging window, the grid, the box,
 /// the step and the units.
 fn footer(jobs: &[&JobRow], marks: bool) -> Vec<String> {
@@ -357,21 +382,11 @@ fn sub_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> {
     let mut charts = Vec::new();
     let mut any_marks = false;
     for m in plotted(&mode) {
-        let mut curves: Curves = Vec::new();
-        let mut marks: Vec<(f64, String)> = Vec::new();
-        for j in jobs {
-            let Some(x) = param(j, &xkey) else { continue };
-            let y = metric(j, m.name)
+        let (curves, marks) = points(jobs, &scene, &xkey, &others, |j| {
+            metric(j, m.name)
                 .map(|y| if m.inverse { 1.0 / y } else { y })
-                .filter(|y| y.is_finite());
-            if let Some(why) = missing(j, y) {
-                // The curve breaks here rather than bridging the gap.
-                add_point(&mut curves, &scene, j, &others, (x, f64::NAN));
-                marks.push((x, why));
-            } else if let (Some(y), "succeeded") = (y, j.state.as_str()) {
-                add_point(&mut curves, &scene, j, &others, (x, y));
-            }
-        }
+                .filter(|y| y.is_finite())
+        });
         any_marks |= !marks.is_empty();
         let series = sorted_series(curves, Style::LinePoints);
         let mut note = None;
@@ -450,18 +465,7 @@ fn per_pulse_figure(study: &str, sub: &str, jobs: &[&JobRow]) -> Option<Figure> 
     ] {
         for &p in &pulses {
             let name = format!("cycle{p}.{what}");
-            let mut curves: Curves = Vec::new();
-            let mut marks = Vec::new();
-            for j in jobs {
-                let Some(x) = param(j, &xkey) else { continue };
-                let y = metric(j, &name);
-                if let Some(why) = missing(j, y) {
-                    add_point(&mut curves, &scene, j, &others, (x, f64::NAN));
-                    marks.push((x, why));
-                } else if let (Some(y), "succeeded") = (y, j.state.as_str()) {
-                    add_point(&mut curves, &scene, j, &others, (x, y));
-                }
-            }
+            let (curves, marks) = points(jobs, &scene, &xkey, &others, |j| metric(j, &name));
             any_marks |= !marks.is_empty();
             charts.push(Chart {
                 title: format!("{label}, P = {p}"),

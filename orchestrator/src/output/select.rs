@@ -6,6 +6,10 @@ use crate::db::{Db, JobRow};
 use crate::model::filter::{Field, Filter};
 use serde_json::Value;
 
+/// How the error about a `--where` name that no job has begins (the CLI answers it as
+/// bad input).
+pub const UNKNOWN_NAME: &str = "--where: no job has";
+
 /// The component names of a parameter that is an array (a box size or a centre).
 pub const AXES: [&str; 3] = ["x", "y", "z"];
 
@@ -92,7 +96,7 @@ pub fn check_names(filter: &Filter, studies: &[(String, Vec<JobRow>)]) -> Result
             params.sort_unstable();
             params.dedup();
             return Err(format!(
-                "--where: no job has a parameter or metric `{name}` (state, sub, key, mode and the parameters: {})",
+                "{UNKNOWN_NAME} a parameter or metric `{name}` (state, sub, key, mode and the parameters: {})",
                 params.join(", ")
             ));
         }

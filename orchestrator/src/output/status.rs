@@ -19,11 +19,7 @@ const STATES: [&str; 8] = [
 ];
 
 fn labels(j: &JobRow) -> String {
-    j.labels
-        .iter()
-        .map(|(k, v)| format!("{k}={}", v.to_string().trim_matches('"')))
-        .collect::<Vec<_>>()
-        .join(" ")
+    crate::model::jobspec::swept_text(&j.labels)
 }
 
 /// Prints the status (as text or JSON) of one study or all, of the jobs that match
