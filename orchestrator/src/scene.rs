@@ -132,6 +132,15 @@ const ADAPTIVE_ESTIMATE_STEPS: f64 = 3.0;
 /// 21 (`plan --calibrate`, 27 jobs of ch4-, ch5- and ch6-quick beside the ch3-quick jobs);
 /// at L/32 it is under 3 % of a step.
 const OBLATE_STEP_FLOOR_S: f64 = 7.0e-3;
+/// Cost per grid cell of the bell scene's fluid step with the upwinded (CUI) convection
+/// over the centred one: the ch. 5 jobs at Re = 1000 in the quarter box at L/32, one
+/// thread each beside another job, took 950.7 s of CPU with CUI against 453.5 s centred
+/// (2.10× the job); with the Lagrangian work unchanged that is 3.5× the fluid's share
+/// (the limiter branches per face and reads a 5-point stencil per axis).
+const OBLATE_CUI_CELL_FACTOR: f64 = 3.5;
+/// The same for the 2D bell's fluid step: the shear-layer runs took 1.7× and 2.2× the
+/// centred scheme's time at N = 64 and 128 (docs/model-notes.md, "Upwinded convection").
+const PROLATE_CUI_CELL_FACTOR: f64 = 2.0;
 
 impl Scene {
     /// The scene called `name`.
@@ -290,7 +299,12 @@ impl Scene {
                 };
                 // 2.77 ms/step at 192x320 with 319 markers (~4.5e-8 s per cell-step),
                 // 0.12 ms/step at 32x40: a fixed ~6e-5 s per step on small grids.
-                let mut per_step = 6e-5 + 4.5e-8 * basis.cells + 2e-7 * basis.markers;
+                let convection = if p.convection.is_centred() {
+                    1.0
+                } else {
+                    PROLATE_CUI_CELL_FACTOR
+                };
+                let mut per_step = 6e-5 + 4.5e-8 * basis.cells * convection + 2e-7 * basis.markers;
                 if !p.coupling.is_explicit() {
                     // The dense Lagrangian mobility, its block preconditioner and the
                     // Krylov products grow as markers²: 32 ms/step at 319 markers,
@@ -329,8 +343,13 @@ impl Scene {
                 // bisection adapts): 172 032, 318 680 and 1 306 932 points at L/24, 32, 48
                 // (the ch. 4 bell), against 0.42, 1 and 3.4 × L/32's from n³ (n² gave 0.56
                 // and 2.25: L/48 rungs ran at about twice their estimate).
+                let convection = if p.convection.is_centred() {
+                    1.0
+                } else {
+                    OBLATE_CUI_CELL_FACTOR
+                };
                 let per_step = (OBLATE_STRUCTURE_S * points * (n / 32.0).powi(3) * fold
-                    + OBLATE_CELL_S * cells_grid * transform)
+                    + OBLATE_CELL_S * cells_grid * transform * convection)
                     / copies
                     + OBLATE_STEP_FLOOR_S;
                 // The stable step scales as h: 7.8e-3 at L/16 for every bell we ran.
@@ -631,6 +650,36 @@ mod tests {
     fn series_are_plain_csv_in_shortest_exponent_form() {
         let text = series_text(&["t", "x"], &[[0.0, 2.5], [1e-3, -4.0]]);
         assert_eq!(text, "t,x\n0e0,2.5e0\n1e-3,-4e0\n");
+    }
+
+    #[test]
+    fn the_upwinded_convection_is_planned_at_its_measured_cost() {
+        // ch. 5 at Re = 1000, quarter box, L/32: CUI took 2.10x the centred job's CPU.
+        let set = |cui: bool| {
+            let mut kv: Vec<(String, Value)> = vec![
+                ("cells_per_length".into(), Value::from(32)),
+                ("adaptive_dt".into(), Value::from(true)),
+                ("dt_fraction".into(), Value::from(0.8)),
+                ("domain".into(), serde_json::json!([2.5, 2.5, 5.0])),
+                ("center".into(), serde_json::json!([1.25, 1.25, 1.0])),
+                ("symmetry".into(), Value::from("quarter")),
+                ("re".into(), Value::from(1000)),
+            ];
+            if cui {
+                kv.push(("convection".into(), Value::from("cui")));
+            }
+            Scene::Ch4.estimate_seconds(&Scene::Ch4.resolve(&kv).unwrap(), "swim", 8.0)
+        };
+        let ratio = set(true) / set(false);
+        assert!((1.9..2.3).contains(&ratio), "CUI over centred {ratio}");
+        let ch3 = |cui: &str| {
+            let kv = [
+                ("cells_per_length".into(), Value::from(16)),
+                ("convection".into(), Value::from(cui)),
+            ];
+            Scene::Ch3.estimate_seconds(&Scene::Ch3.resolve(&kv).unwrap(), "driven", 2.0)
+        };
+        assert!(ch3("cui") > 1.5 * ch3("centred"));
     }
 
     #[test]
