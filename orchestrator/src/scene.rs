@@ -299,11 +299,7 @@ impl Scene {
                 };
                 // 2.77 ms/step at 192x320 with 319 markers (~4.5e-8 s per cell-step),
                 // 0.12 ms/step at 32x40: a fixed ~6e-5 s per step on small grids.
-                let convection = if p.convection.is_centred() {
-                    1.0
-                } else {
-                    PROLATE_CUI_CELL_FACTOR
-                };
+                let convection = fluid_cost_factor(p.convection, PROLATE_CUI_CELL_FACTOR);
                 let mut per_step = 6e-5 + 4.5e-8 * basis.cells * convection + 2e-7 * basis.markers;
                 if !p.coupling.is_explicit() {
                     // The dense Lagrangian mobility, its block preconditioner and the
@@ -343,11 +339,7 @@ impl Scene {
                 // bisection adapts): 172 032, 318 680 and 1 306 932 points at L/24, 32, 48
                 // (the ch. 4 bell), against 0.42, 1 and 3.4 × L/32's from n³ (n² gave 0.56
                 // and 2.25: L/48 rungs ran at about twice their estimate).
-                let convection = if p.convection.is_centred() {
-                    1.0
-                } else {
-                    OBLATE_CUI_CELL_FACTOR
-                };
+                let convection = fluid_cost_factor(p.convection, OBLATE_CUI_CELL_FACTOR);
                 let per_step = (OBLATE_STRUCTURE_S * points * (n / 32.0).powi(3) * fold
                     + OBLATE_CELL_S * cells_grid * transform * convection)
                     / copies
@@ -475,6 +467,16 @@ struct Ch3Basis {
 /// simulation per structure, not one per job.
 static CH3_BASES: std::sync::LazyLock<std::sync::Mutex<HashMap<String, Ch3Basis>>> =
     std::sync::LazyLock::new(Default::default);
+
+/// The fluid step's cost per cell under `convection` over the centred scheme's, given
+/// the scene's measured factor for CUI.
+fn fluid_cost_factor(convection: solver::fluid::Advection, cui: f64) -> f64 {
+    if convection.is_centred() {
+        1.0
+    } else {
+        cui
+    }
+}
 
 fn ch3_basis(params: &Value, mode: &str, cycles: f64) -> Option<(ProlateBell, Mode, Ch3Basis)> {
     let p: ProlateBell = serde_json::from_value(params.clone()).ok()?;
