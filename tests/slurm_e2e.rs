@@ -31,11 +31,18 @@ fn cluster() -> std::sync::MutexGuard<'static, ()> {
 }
 
 trait SlurmRun {
-    fn spawn_slurm_run(&self, extra: &[&str]) -> std::process::Child;
+    fn spawn_slurm_run(&self, extra: &[&str]) -> std::process::Child {
+        self.spawn_slurm_run_env(extra, &[])
+    }
+    fn spawn_slurm_run_env(&self, extra: &[&str], env: &[(&str, &str)]) -> std::process::Child;
 }
 
+/// Makes a job's first attempt wait after its first checkpoint until a signal comes
+/// (`run-one`'s test mode; sbatch passes the environment on to the tasks).
+const HOLD: (&str, &str) = ("JELLYBATCH_TEST_HOLD_FOR_SIGNAL", "1");
+
 impl SlurmRun for Scratch {
-    fn spawn_slurm_run(&self, extra: &[&str]) -> std::process::Child {
+    fn spawn_slurm_run_env(&self, extra: &[&str], env: &[(&str, &str)]) -> std::process::Child {
         Command::new(BIN)
             .arg("--db")
             .arg(self.db())
@@ -49,6 +56,7 @@ impl SlurmRun for Scratch {
                 "0.5",
             ])
             .args(extra)
+            .envs(env.iter().copied())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
@@ -322,21 +330,21 @@ fn a_killed_supervisor_is_followed_by_one_that_submits_nothing_twice() {
     assert_eq!(physics(&s), physics(&local));
 }
 
-/// One ch. 3 job of about 45 s on one core.
+/// One ch. 3 job of 5-15 s on one core, checkpointing every second.
 const OVERTIME: &str = r#"
 [study]
 name = "overtime"
 scene = "ch3"
-checkpoint_seconds = 5
+checkpoint_seconds = 1
 
 [base]
-cells_per_length = 64
+cells_per_length = 48
 domain = [2, 2.5]
 
 [[sub]]
 name = "drive"
 mode = "driven"
-cycles = 1.2
+cycles = 1
 [sub.sweep]
 f = [1.0]
 "#;
@@ -347,8 +355,12 @@ fn a_task_past_its_time_limit_checkpoints_on_the_signal_and_finishes_in_a_later_
     let s = Scratch::new("slurm", "overtime");
     let study = s.file("overtime.toml", OVERTIME);
     s.ok(&["submit", study.to_str().unwrap()]);
-    // A one-minute limit, warned 30 s ahead (Slurm sends the warning up to ~30 s late).
-    let err = finish(s.spawn_slurm_run(&["--time", "1", "--signal-seconds", "60"]));
+    // A one-minute limit whose warning comes 60 s ahead: at once, or as soon as Slurm's
+    // clock looks (tens of seconds). The first attempt holds after its first checkpoint
+    // until a signal comes, so on any host only that warning, passed on by the batch script
+    // and checkpointed by run-one, can end its task: otherwise Slurm kills it at the limit
+    // and it is lost, not interrupted.
+    let err = finish(s.spawn_slurm_run_env(&["--time", "1", "--signal-seconds", "60"], &[HOLD]));
     let outcomes = s.rows("SELECT outcome FROM attempts ORDER BY id");
     assert!(outcomes.len() >= 2, "{outcomes:?}\n{err}");
     assert_eq!(outcomes.last().map(String::as_str), Some("succeeded"));
@@ -356,11 +368,287 @@ fn a_task_past_its_time_limit_checkpoints_on_the_signal_and_finishes_in_a_later_
         outcomes[..outcomes.len() - 1]
             .iter()
             .all(|o| o == "interrupted"),
-        "{outcomes:?}"
+        "{outcomes:?}\n{err}"
     );
+    let codes = s.rows("SELECT CAST(exit_code AS TEXT) FROM attempts ORDER BY id LIMIT 1");
+    assert_eq!(codes, ["75"], "the first task exited as interrupted");
     let dir: String = s.query("SELECT run_dir FROM attempts LIMIT 1");
     let log = std::fs::read_to_string(Path::new(&dir).join("log.txt")).unwrap();
-    assert!(log.contains("resumed at step"), "{log}");
+    let held = log
+        .find("holding for a signal")
+        .expect("the first attempt held");
+    let stopped = log
+        .find("stopped by a signal")
+        .expect("it checkpointed on the signal");
+    let resumed = log
+        .find("resumed at step")
+        .expect("a later attempt resumed");
+    assert!(held < stopped && stopped < resumed, "{log}");
+}
+
+/// One ch. 3 job whose tasks Slurm holds until they are released (`--hold`), each job
+/// failed after two losses in a row without a checkpoint.
+const HELD: &str = r#"
+[study]
+name = "held"
+scene = "ch3"
+checkpoint_seconds = 0.5
+
+[base]
+cells_per_length = 48
+domain = [2, 2.5]
+
+[[sub]]
+name = "drive"
+mode = "driven"
+cycles = 1.5
+[sub.sweep]
+f = [1.0]
+
+[slurm]
+max_losses = 2
+sbatch_args = ["--hold"]
+"#;
+
+/// The newest open attempt, once Slurm holds its task pending: (attempt id, task).
+fn pending_task(s: &Scratch, after: i64) -> (i64, String) {
+    let mut found = (0, String::new());
+    wait_for("a pending task", Duration::from_secs(120), || {
+        let t = s.rows(&format!(
+            "SELECT a.id || ' ' || ss.slurm_job_id || '_' || a.slurm_index FROM attempts a
+             JOIN slurm_submissions ss ON ss.id = a.slurm_submission
+             WHERE a.id > {after} AND a.outcome IS NULL AND a.slurm_state = 'PENDING'
+               AND ss.slurm_job_id IS NOT NULL"
+        ));
+        match t.first().and_then(|x| x.split_once(' ')) {
+            Some((id, task)) => {
+                found = (id.parse().unwrap(), task.to_string());
+                true
+            }
+            None => false,
+        }
+    });
+    found
+}
+
+fn scancel(task: &str, extra: &[&str]) {
+    let out = Command::new("scancel")
+        .args(extra)
+        .arg(task)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Cancels the attempt's task and waits until the supervisor concluded the attempt.
+fn lose(s: &Scratch, attempt: i64, task: &str) -> String {
+    scancel(task, &[]);
+    let mut outcome = String::new();
+    wait_for("the attempt to end", Duration::from_secs(120), || {
+        let o = s.rows(&format!(
+            "SELECT outcome FROM attempts WHERE id = {attempt} AND outcome IS NOT NULL"
+        ));
+        o.first().map(|x| outcome = x.clone()).is_some()
+    });
+    outcome
+}
+
+#[test]
+fn a_job_whose_tasks_are_lost_again_and_again_before_a_checkpoint_ends_failed() {
+    let _c = cluster();
+    let s = Scratch::new("slurm", "losses");
+    let study = s.file("held.toml", HELD);
+    s.ok(&["submit", study.to_str().unwrap()]);
+    let run = s.spawn_slurm_run_env(&[], &[HOLD]);
+    // A loss: cancelled while pending, no checkpoint.
+    let (a1, t1) = pending_task(&s, 0);
+    assert_eq!(lose(&s, a1, &t1), "lost");
+    // Progress between losses: released, checkpointed, interrupted.
+    let (a2, t2) = pending_task(&s, a1);
+    let out = Command::new("scontrol")
+        .args(["release", &t2])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert_eq!(running_task(&s), t2);
+    assert_eq!(lose(&s, a2, &t2), "interrupted");
+    // Two losses in a row without a checkpoint: the second ends the job.
+    let (a3, t3) = pending_task(&s, a2);
+    assert_eq!(lose(&s, a3, &t3), "lost");
+    let state = s.rows("SELECT state FROM jobs");
+    assert!(state == ["queued"] || state == ["running"], "{state:?}");
+    let (a4, t4) = pending_task(&s, a3);
+    assert_eq!(lose(&s, a4, &t4), "lost");
+    let out = run.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    assert_eq!(
+        s.rows("SELECT outcome FROM attempts ORDER BY id"),
+        ["lost", "interrupted", "lost", "lost"]
+    );
+    assert_eq!(s.rows("SELECT state FROM jobs"), ["failed"]);
+    let reason: String = s.query("SELECT reason FROM jobs");
+    assert!(
+        reason.contains("Slurm lost its task 2 times in a row before it could checkpoint"),
+        "{reason}"
+    );
+    assert_eq!(in_queue(&s), 0);
+}
+
+/// `n` ch. 3 jobs whose tasks Slurm holds until they are released.
+fn many_held(n: usize) -> String {
+    let fs: Vec<String> = (0..n)
+        .map(|i| format!("{}", 0.5 + 0.01 * i as f64))
+        .collect();
+    format!(
+        "[study]\nname = \"many\"\nscene = \"ch3\"\n[base]\ncells_per_length = 24\n\
+         domain = [2, 2.5]\n[[sub]]\nname = \"drive\"\nmode = \"driven\"\ncycles = 1\n\
+         [sub.sweep]\nf = [{}]\n[slurm]\nsbatch_args = [\"--hold\"]\n",
+        fs.join(", ")
+    )
+}
+
+#[test]
+fn a_restarted_supervisor_asks_squeue_once_for_all_the_tasks_it_follows() {
+    let _c = cluster();
+    let s = Scratch::new("slurm", "adopt");
+    let n = 40;
+    let study = s.file("many.toml", &many_held(n));
+    s.ok(&["submit", study.to_str().unwrap()]);
+    let count = format!("{n}");
+    // A supervisor that submits all of them at once.
+    let spawn = |heartbeat: &str, path: &str| {
+        Command::new(BIN)
+            .arg("--db")
+            .arg(s.db())
+            .args(["run", "--executor", "slurm", "--jobs", &count])
+            .args(["--heartbeat", heartbeat])
+            .env("PATH", path)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let mut run = spawn("0.5", &std::env::var("PATH").unwrap());
+    wait_for("every task pending", Duration::from_secs(120), || {
+        s.query::<i64>("SELECT COUNT(*) FROM attempts WHERE slurm_state = 'PENDING'") == n as i64
+    });
+    run.kill().unwrap();
+    run.wait().unwrap();
+    // The next supervisor, with squeue counting its calls.
+    let shim = s.0.join("shim");
+    std::fs::create_dir_all(&shim).unwrap();
+    let calls = s.0.join("squeue.calls");
+    let real =
+        String::from_utf8(Command::new("which").arg("squeue").output().unwrap().stdout).unwrap();
+    s.file(
+        "shim/squeue",
+        &format!(
+            "#!/bin/sh\necho call >> '{}'\nexec '{}' \"$@\"\n",
+            calls.display(),
+            real.trim()
+        ),
+    );
+    Command::new("chmod")
+        .arg("+x")
+        .arg(shim.join("squeue"))
+        .status()
+        .unwrap();
+    let path = format!("{}:{}", shim.display(), std::env::var("PATH").unwrap());
+    let mut run = spawn("3600", &path);
+    wait_for("every attempt followed", Duration::from_secs(120), || {
+        s.query::<i64>("SELECT COUNT(*) FROM events WHERE kind = 'adopted'") == n as i64
+    });
+    let asked = std::fs::read_to_string(&calls).unwrap().lines().count();
+    run.kill().unwrap();
+    run.wait().unwrap();
+    let array: String = s.query("SELECT slurm_job_id FROM slurm_submissions LIMIT 1");
+    scancel(&array, &[]);
+    // Once to follow them all, and at most once more for the first heartbeat.
+    assert!(
+        (1..=2).contains(&asked),
+        "{asked} squeue calls for {n} tasks"
+    );
+}
+
+#[test]
+fn with_the_slurm_executor_a_jobs_memory_is_checked_against_the_clusters_nodes() {
+    let _c = cluster();
+    let s = Scratch::new("slurm", "memory");
+    let study = |n: u32| {
+        s.file(
+            &format!("big{n}.toml"),
+            &format!(
+                "[study]\nname = \"big{n}\"\nscene = \"ch4\"\n[base]\ncells_per_length = {n}\n\
+                 [[sub]]\nname = \"swim\"\nmode = \"swim\"\ncycles = 1\n[sub.sweep]\nt_max = [2000]\n"
+            ),
+        )
+    };
+    let submit = |n: u32, extra: &[&str]| {
+        let f = study(n);
+        let mut args = vec!["submit"];
+        args.extend_from_slice(extra);
+        args.push(f.to_str().unwrap());
+        let out = s.jb(&args);
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    // The cluster's node is configured with four times this machine's memory: grids 10 %
+    // apart (memory ~ n^3) find one too big for this machine and small enough for the node.
+    let mut n = 32;
+    let too_big_here = loop {
+        let (code, err) = submit(n, &[]);
+        if code == Some(2) {
+            assert!(err.contains("this machine has"), "{err}");
+            break n;
+        }
+        assert_eq!(code, Some(0), "{err}");
+        n = n * 11 / 10;
+        assert!(n < 2000, "no grid is too big for this machine");
+    };
+    let (code, err) = submit(too_big_here, &["--executor", "slurm"]);
+    assert_eq!(
+        code,
+        Some(0),
+        "L/{too_big_here} fits the cluster's node: {err}"
+    );
+    let (code, err) = submit(
+        too_big_here,
+        &["--executor", "slurm", "--partition", "debug"],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    // Bigger still, it fits no node; and a partition that does not exist has no nodes.
+    let mut n = too_big_here;
+    loop {
+        n = n * 11 / 10;
+        let (code, err) = submit(n, &["--executor", "slurm"]);
+        if code == Some(2) {
+            assert!(err.contains("the largest Slurm node has"), "{err}");
+            break;
+        }
+        assert!(n < 4000, "no grid is too big for the cluster");
+    }
+    let jobs = s.rows("SELECT key FROM jobs");
+    let (code, err) = submit(
+        too_big_here,
+        &["--executor", "slurm", "--partition", "nope"],
+    );
+    assert_eq!(code, Some(2));
+    assert!(
+        err.contains("memory of Slurm's nodes") && err.contains("nope"),
+        "{err}"
+    );
+    assert_eq!(
+        s.rows("SELECT key FROM jobs"),
+        jobs,
+        "a refused submit changes nothing"
+    );
 }
 
 #[test]

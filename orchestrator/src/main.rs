@@ -63,6 +63,13 @@ enum Command {
         /// while no study holds them); without it they are cancelled.
         #[arg(long)]
         keep_removed: bool,
+        /// Where the jobs will run: local, or slurm (a job's memory is then checked against
+        /// the largest node of the cluster, or of --partition, not this machine).
+        #[arg(long, default_value = "local")]
+        executor: String,
+        /// With --executor slurm: the partition whose nodes the memory check uses.
+        #[arg(long)]
+        partition: Option<String>,
     },
     /// Print the jobs study files would create and their estimated cost, against the
     /// database if it exists (finished jobs cost nothing); writes nothing.
@@ -279,6 +286,10 @@ struct SlurmFlags {
     /// Seconds before the time limit at which a task checkpoints and stops (default 120).
     #[arg(long)]
     signal_seconds: Option<i64>,
+    /// Losses of a job's task in a row without a checkpoint after which the job ends
+    /// failed (default 3).
+    #[arg(long)]
+    max_losses: Option<i64>,
     /// Further sbatch argument (repeatable), e.g. --sbatch-arg=--constraint=avx2.
     #[arg(long = "sbatch-arg", allow_hyphen_values = true)]
     sbatch_args: Vec<String>,
@@ -293,6 +304,7 @@ impl SlurmFlags {
             || self.cpus_per_task.is_some()
             || self.mem.is_some()
             || self.signal_seconds.is_some()
+            || self.max_losses.is_some()
             || !self.sbatch_args.is_empty()
     }
 
@@ -321,6 +333,7 @@ impl SlurmFlags {
                 self.signal_seconds,
                 s::check_signal_seconds,
             )?,
+            max_losses: read("max-losses", self.max_losses, s::check_max_losses)?,
             sbatch_args: self
                 .sbatch_args
                 .iter()
@@ -370,12 +383,40 @@ fn main() -> ExitCode {
             files,
             profile,
             keep_removed,
-        } => submit(
-            &db,
-            &files,
-            profile.as_deref(),
-            db::SubmitOptions { keep_removed },
-        ),
+            executor,
+            partition,
+        } => {
+            let partition = match partition
+                .as_deref()
+                .map(orchestrator::model::slurm::parse_name)
+                .transpose()
+            {
+                Ok(p) => p,
+                Err(e) => return bad_input(&format!("--partition: {e}")),
+            };
+            match executor.as_str() {
+                "local" if partition.is_some() => {
+                    return bad_input("--partition needs --executor slurm")
+                }
+                "local" => {}
+                "slurm" => {
+                    if let Err(e) = bound_memory_by_slurm(partition.as_deref()) {
+                        return e;
+                    }
+                }
+                other => {
+                    return bad_input(&format!(
+                        "--executor: `{other}` is not an executor; use local or slurm"
+                    ))
+                }
+            }
+            submit(
+                &db,
+                &files,
+                profile.as_deref(),
+                db::SubmitOptions { keep_removed },
+            )
+        }
         Command::Plan {
             files,
             calibrate,
@@ -743,6 +784,19 @@ fn submit(
     })
 }
 
+/// Checks jobs' memory against Slurm's nodes (of `partition`, or all), not this machine.
+fn bound_memory_by_slurm(partition: Option<&str>) -> Result<(), ExitCode> {
+    match orchestrator::exec::slurm::memory_bound(partition) {
+        Ok(b) => {
+            orchestrator::scene::run_jobs_on(b);
+            Ok(())
+        }
+        Err(e) => Err(bad_input(&format!(
+            "--executor slurm: cannot read the memory of Slurm's nodes: {e}"
+        ))),
+    }
+}
+
 fn run(db_path: &Path, a: RunArgs) -> ExitCode {
     let positive = a.heartbeat.is_finite() && a.heartbeat > 0.0;
     if a.jobs == 0 || a.cores == 0 || !positive || !(a.grace.is_finite() && a.grace >= 0.0) {
@@ -763,7 +817,14 @@ fn run(db_path: &Path, a: RunArgs) -> ExitCode {
         }
     };
     if executor == supervisor::Executor::Local && a.slurm.any() {
-        return bad_input("--partition, --account, --qos, --time, --cpus-per-task, --mem, --signal-seconds and --sbatch-arg need --executor slurm");
+        return bad_input("--partition, --account, --qos, --time, --cpus-per-task, --mem, --signal-seconds, --max-losses and --sbatch-arg need --executor slurm");
+    }
+    if let supervisor::Executor::Slurm(o) = &executor {
+        // Where sinfo cannot tell (a partition that does not exist: the preflight says so in
+        // Slurm's words), jobs stay checked against this machine.
+        if let Ok(b) = orchestrator::exec::slurm::memory_bound(o.partition.as_deref()) {
+            orchestrator::scene::run_jobs_on(b);
+        }
     }
     if !db_path.exists() {
         // An empty database made here would only hide a wrong --db or directory.

@@ -142,6 +142,24 @@ const OBLATE_CUI_CELL_FACTOR: f64 = 3.5;
 /// centred scheme's time at N = 64 and 128 (docs/model-notes.md, "Upwinded convection").
 const PROLATE_CUI_CELL_FACTOR: f64 = 2.0;
 
+/// The memory of the machines that run this process's jobs, when they are not this one.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MemoryBound {
+    /// MiB of the largest machine a job may land on.
+    pub mb: f64,
+    /// Which machines, for the message: "the largest node of Slurm partition `p` has".
+    pub what: String,
+}
+
+static MEMORY_BOUND: std::sync::OnceLock<MemoryBound> = std::sync::OnceLock::new();
+
+/// Checks every job this process resolves against `bound` instead of this machine's
+/// memory (`--executor slurm`: a login node may be much smaller than the cluster's nodes).
+/// The first call decides; returns whether it was this one.
+pub fn run_jobs_on(bound: MemoryBound) -> bool {
+    MEMORY_BOUND.set(bound).is_ok()
+}
+
 impl Scene {
     /// The scene called `name`.
     pub fn by_name(name: &str) -> Result<Scene, SceneError> {
@@ -206,12 +224,17 @@ impl Scene {
         Ok(params)
     }
 
-    /// A job this machine cannot hold is a parameter error, before anything is built: the
-    /// estimate of its peak memory against the machine's.
+    /// A job the machine that will run it cannot hold is a parameter error, before
+    /// anything is built: the estimate of its peak memory against this machine's, or
+    /// against the nodes' where [`run_jobs_on`] says the jobs run elsewhere.
     fn check_memory(self, params: &Value) -> Result<(), SceneError> {
         let need = self.estimate_memory_mb(params);
-        let Some(have) = crate::platform::proc::memory_total_mb() else {
-            return Ok(());
+        let (have, what) = match MEMORY_BOUND.get() {
+            Some(b) => (b.mb, b.what.as_str()),
+            None => match crate::platform::proc::memory_total_mb() {
+                Some(mb) => (mb, "this machine has"),
+                None => return Ok(()),
+            },
         };
         if need <= have {
             return Ok(());
@@ -219,7 +242,7 @@ impl Scene {
         Err(SceneError::Param(OverrideError::Invalid {
             key: "cells_per_length".into(),
             reason: format!(
-                "the job would need about {:.1} GiB of memory; this machine has {:.1} GiB",
+                "the job would need about {:.1} GiB of memory; {what} {:.1} GiB",
                 need / 1024.0,
                 have / 1024.0
             ),

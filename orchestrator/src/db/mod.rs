@@ -13,7 +13,7 @@ mod store;
 mod submit;
 
 pub use queries::{AttemptDetail, AttemptSummary, Eta, JobRow, Provenance, StudyRow};
-pub use queue::{Claim, Finish, StaleAttempt, Usage};
+pub use queue::{Claim, Finish, SlurmLoss, StaleAttempt, Usage};
 pub use slurm::SlurmTask;
 pub use store::{now, Db, DbError, SCHEMA_VERSION};
 pub use submit::{SubmitOptions, SubmitSummary};

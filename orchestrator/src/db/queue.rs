@@ -45,8 +45,22 @@ pub enum Finish {
     Interrupted,
     /// Declared dead (its supervisor is gone).
     Lost,
+    /// Slurm lost its task: cancelled, timed out, preempted or on a failed node before it
+    /// could checkpoint on a signal.
+    LostInSlurm(SlurmLoss),
     /// Crashed or exited with an error.
     Failed(String),
+}
+
+/// A task Slurm lost.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SlurmLoss {
+    /// Slurm's last word on how it ended (`TIMEOUT`, `CANCELLED`, …), where it still knows.
+    pub state: Option<String>,
+    /// Whether the job's checkpoint moved while the task was held (progress was kept).
+    pub progressed: bool,
+    /// Losses in a row without progress after which the job ends failed.
+    pub max_losses: u32,
 }
 
 /// An attempt with no outcome whose supervisor is gone.
@@ -73,6 +87,25 @@ pub struct Usage {
     pub peak_rss_kb: Option<i64>,
     /// Exit code.
     pub exit_code: Option<i64>,
+}
+
+/// The job's latest attempts that Slurm lost with no checkpoint in between, counted back
+/// from the newest: any other outcome (an interruption checkpoints) or a loss after a new
+/// checkpoint ends the run of them.
+fn losses_without_progress(conn: &rusqlite::Connection, job_id: i64) -> Result<u32> {
+    let mut stmt = conn.prepare(
+        "SELECT outcome = 'lost' AND progressed IS 0 FROM attempts WHERE job_id = ?1 ORDER BY id DESC",
+    )?;
+    let rows = stmt.query_map([job_id], |r| r.get::<_, Option<bool>>(0))?;
+    let mut n = 0;
+    for row in rows {
+        if row?.unwrap_or(false) {
+            n += 1;
+        } else {
+            break;
+        }
+    }
+    Ok(n)
 }
 
 /// A job's first sub-study and swept values, for people (`drive f=0.86 force_scale=1`).
@@ -365,8 +398,21 @@ impl Db {
             Finish::Result(r) => (r.outcome.clone(), r.reason.clone()),
             Finish::Interrupted => ("interrupted".to_string(), None),
             Finish::Lost => ("lost".to_string(), None),
+            Finish::LostInSlurm(l) => (
+                "lost".to_string(),
+                Some(format!(
+                    "Slurm: {}, {}",
+                    l.state.as_deref().unwrap_or("state unknown"),
+                    if l.progressed {
+                        "after a new checkpoint"
+                    } else {
+                        "no new checkpoint"
+                    }
+                )),
+            ),
             Finish::Failed(why) => ("failed".to_string(), Some(why.clone())),
         };
+        let mut job_reason = reason.clone();
         // Fencing: only an open attempt is closed here; a late result of an attempt that was
         // declared lost is still accepted below if the job has no result yet.
         tx.execute(
@@ -385,6 +431,12 @@ impl Db {
                 usage.exit_code
             ],
         )?;
+        if let Finish::LostInSlurm(l) = finish {
+            tx.execute(
+                "UPDATE attempts SET progressed = ?2 WHERE id = ?1",
+                params![attempt, l.progressed],
+            )?;
+        }
         let job_open = matches!(job_state.as_str(), "running" | "queued");
         let new_state: String = match finish {
             Finish::Result(r) if accepted.is_none() && (open || job_open) => {
@@ -427,7 +479,19 @@ impl Db {
                 }
             }
             Finish::Result(_) => job_state.clone(),
-            Finish::Interrupted | Finish::Lost if job_open => {
+            Finish::LostInSlurm(l)
+                if job_open && losses_without_progress(&tx, job_id)? >= l.max_losses =>
+            {
+                job_reason = Some(format!(
+                    "Slurm lost its task {} times in a row before it could checkpoint \
+                     (last: {}); a longer time limit (--time or [slurm] time) lets it reach \
+                     one, [slurm] max_losses allows more",
+                    l.max_losses,
+                    l.state.as_deref().unwrap_or("state unknown")
+                ));
+                "failed".into()
+            }
+            Finish::Interrupted | Finish::Lost | Finish::LostInSlurm(_) if job_open => {
                 tx.execute(
                     "UPDATE jobs SET interruptions = interruptions + 1 WHERE id = ?1",
                     [job_id],
@@ -454,7 +518,7 @@ impl Db {
             "UPDATE jobs SET state = ?2, reason = ?3, updated_at = ?4,
                  accepted_attempt = CASE WHEN ?5 THEN ?6 ELSE accepted_attempt END
              WHERE id = ?1",
-            params![job_id, new_state, reason, t, accepted_now, attempt],
+            params![job_id, new_state, job_reason, t, accepted_now, attempt],
         )?;
         event(
             &tx,
@@ -479,5 +543,82 @@ impl Db {
         )?;
         tx.commit()?;
         Ok(n)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const STUDY: &str = r#"
+[study]
+name = "losses"
+scene = "ch3"
+[base]
+cells_per_length = 24
+domain = [2, 2.5]
+[[sub]]
+name = "fv"
+mode = "free-vibration"
+cycles = 1
+[sub.sweep]
+kb_scale = [1.0]
+"#;
+
+    fn loss(progressed: bool) -> Finish {
+        Finish::LostInSlurm(SlurmLoss {
+            state: Some("TIMEOUT".into()),
+            progressed,
+            max_losses: 3,
+        })
+    }
+
+    /// Slurm's losses end a job only when they come `max_losses` times in a row with no
+    /// checkpoint between them: a loss after a new checkpoint, or an interruption (which
+    /// checkpoints), starts the count again.
+    #[test]
+    fn losses_without_progress_end_a_job_only_when_they_come_in_a_row() {
+        let dir = std::env::temp_dir().join(format!("jb-losses-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut db = Db::open(&dir.join("jb.db")).unwrap();
+        let study = crate::study::parse(Path::new("losses.toml"), STUDY).unwrap();
+        db.submit(&study).unwrap();
+        let worker = db.register_worker().unwrap();
+        let end = |db: &mut Db, f: Finish| {
+            let c = db.claim(worker).unwrap().expect("the job is queued");
+            db.finish(c.attempt_id, &f, Usage::default()).unwrap()
+        };
+        let kept = [
+            loss(false),
+            loss(false),
+            loss(true),
+            loss(false),
+            loss(false),
+            Finish::Interrupted,
+            loss(false),
+            loss(false),
+        ];
+        for f in kept {
+            assert_eq!(end(&mut db, f), "queued");
+        }
+        assert_eq!(end(&mut db, loss(false)), "failed");
+        let reason: String = db
+            .conn
+            .query_row("SELECT reason FROM jobs", [], |r| r.get(0))
+            .unwrap();
+        assert!(
+            reason.contains("lost its task 3 times in a row") && reason.contains("TIMEOUT"),
+            "{reason}"
+        );
+        let attempt: String = db
+            .conn
+            .query_row(
+                "SELECT reason FROM attempts ORDER BY id DESC LIMIT 1",
+                [],
+                |r| r.get(0),
+            )
+            .unwrap();
+        assert_eq!(attempt, "Slurm: TIMEOUT, no new checkpoint");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -19,6 +19,9 @@ pub struct SlurmTask {
     pub array_id: Option<String>,
     /// The task's index in the array.
     pub index: i64,
+    /// The checkpoint the attempt was submitted to resume from (`RunDir::checkpoint_stamp`;
+    /// None for attempts submitted before schema 5).
+    pub resumes_from: Option<String>,
 }
 
 impl SlurmTask {
@@ -41,13 +44,13 @@ const SIZE_KEYS: &[&str] = &[
 ];
 
 impl Db {
-    /// Records a submission of `attempts` (attempt id, array index) under a job name
-    /// made of `prefix` and the submission's id, before `sbatch` runs. Returns the
-    /// submission id and the job name.
+    /// Records a submission of `attempts` (attempt id, array index, the checkpoint it
+    /// resumes from) under a job name made of `prefix` and the submission's id, before
+    /// `sbatch` runs. Returns the submission id and the job name.
     pub fn slurm_submission_begin(
         &mut self,
         prefix: &str,
-        attempts: &[(i64, i64)],
+        attempts: &[(i64, i64, String)],
         script: &str,
     ) -> Result<(i64, String)> {
         let tx = self.immediate()?;
@@ -62,11 +65,12 @@ impl Db {
             "UPDATE slurm_submissions SET job_name = ?2 WHERE id = ?1",
             params![id, name],
         )?;
-        for (attempt, index) in attempts {
+        for (attempt, index, stamp) in attempts {
             tx.execute(
-                "UPDATE attempts SET slurm_submission = ?2, slurm_index = ?3, slurm_state = 'SUBMITTING'
+                "UPDATE attempts SET slurm_submission = ?2, slurm_index = ?3, slurm_state = 'SUBMITTING',
+                     resumes_from = ?4
                  WHERE id = ?1",
-                params![attempt, id, index],
+                params![attempt, id, index, stamp],
             )?;
         }
         tx.commit()?;
@@ -112,7 +116,7 @@ impl Db {
         Ok(self
             .conn
             .query_row(
-                "SELECT s.id, s.job_name, s.slurm_job_id, a.slurm_index
+                "SELECT s.id, s.job_name, s.slurm_job_id, a.slurm_index, a.resumes_from
                  FROM attempts a JOIN slurm_submissions s ON s.id = a.slurm_submission
                  WHERE a.id = ?1",
                 [attempt],
@@ -122,6 +126,7 @@ impl Db {
                         job_name: r.get(1)?,
                         array_id: r.get(2)?,
                         index: r.get(3)?,
+                        resumes_from: r.get(4)?,
                     })
                 },
             )

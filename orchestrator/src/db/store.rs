@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// The schema version this build writes (`PRAGMA user_version`).
-pub const SCHEMA_VERSION: i64 = 4;
+pub const SCHEMA_VERSION: i64 = 5;
 
 /// Errors of the database layer.
 #[derive(Debug, thiserror::Error)]
@@ -178,6 +178,14 @@ ALTER TABLE attempts ADD COLUMN code_version TEXT;
 ALTER TABLE attempts ADD COLUMN build_profile TEXT;
 ALTER TABLE attempts ADD COLUMN progress_start REAL NOT NULL DEFAULT 0;
 ALTER TABLE jobs ADD COLUMN removed_by TEXT;
+"#,
+    // 5: Slurm's losses. A Slurm attempt records the checkpoint it was submitted to resume
+    // from (`RunDir::checkpoint_stamp`) and, when Slurm loses its task, whether a new
+    // checkpoint came in the meantime: a job whose tasks are lost again and again without
+    // one ends failed instead of being re-queued forever.
+    r#"
+ALTER TABLE attempts ADD COLUMN resumes_from TEXT;
+ALTER TABLE attempts ADD COLUMN progressed INTEGER;
 "#,
 ];
 

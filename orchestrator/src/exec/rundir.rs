@@ -46,6 +46,23 @@ impl RunDir {
     pub fn checkpoint(&self) -> PathBuf {
         self.0.join("checkpoint.bin")
     }
+    /// Which checkpoint the directory holds, as the supervisor sees it: its inode, length
+    /// and modification time (every checkpoint is a new file renamed into place, so a new
+    /// one differs), or `none`. Two readings differ exactly when a checkpoint was written
+    /// between them: an attempt that made no checkpoint made no progress.
+    pub fn checkpoint_stamp(&self) -> String {
+        use std::os::unix::fs::MetadataExt;
+        match std::fs::metadata(self.checkpoint()) {
+            Ok(m) => format!(
+                "{}:{}:{}.{:09}",
+                m.ino(),
+                m.len(),
+                m.mtime(),
+                m.mtime_nsec()
+            ),
+            Err(_) => "none".into(),
+        }
+    }
     /// `result.json`.
     pub fn result(&self) -> PathBuf {
         self.0.join("result.json")

@@ -4,6 +4,10 @@
 //!
 //! Exit codes: 0 done (`result.json` written: succeeded or diverged), 75 interrupted by
 //! SIGINT/SIGTERM/SIGUSR1 after a checkpoint (resumable), 2 bad run directory, 1 other error.
+//!
+//! With [`HOLD_FOR_SIGNAL`] set in its environment, an attempt that did not resume waits
+//! after its first checkpoint until a signal comes: the tests of the signal paths (a Slurm
+//! time limit, a Ctrl-C) then interrupt a job that cannot have finished first, on any host.
 
 use crate::exec::rundir::{RunDir, RunSpec};
 use crate::scene::Scene;
@@ -25,6 +29,10 @@ macro_rules! say {
 
 /// Exit code of an attempt that checkpointed and stopped on a signal.
 pub const EXIT_INTERRUPTED: u8 = 75;
+
+/// The environment variable that makes a fresh attempt wait for a signal after its first
+/// checkpoint (tests only; see the module's documentation).
+pub const HOLD_FOR_SIGNAL: &str = "JELLYBATCH_TEST_HOLD_FOR_SIGNAL";
 
 /// Set by SIGINT, SIGTERM or SIGUSR1: the step loop checkpoints and exits.
 static STOP: LazyLock<Arc<AtomicBool>> = LazyLock::new(|| Arc::new(AtomicBool::new(false)));
@@ -145,7 +153,9 @@ fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, Strin
     // CPU of earlier attempts up to the checkpoint; None when a checkpoint came without
     // a carry file (written by a version that did not keep one): the total is unknown.
     let mut carried = Some(0.0);
+    let mut hold = std::env::var_os(HOLD_FOR_SIGNAL).is_some();
     if rd.checkpoint().exists() {
+        hold = false;
         match run.resume(&rd.checkpoint()) {
             Ok(()) => {
                 carried = rd.read_cpu_carry();
@@ -174,6 +184,7 @@ fn attempt(rd: &RunDir, spec: &RunSpec, log: &mut Log) -> Result<ExitCode, Strin
         carried,
         start,
         last_progress: Instant::now() - Duration::from_secs(10),
+        hold,
     };
     observer.report(run.job())?;
     let cadence = Cadence {
@@ -224,6 +235,8 @@ struct Attempt<'a> {
     /// attempt did from the work its checkpoint carried (its ETA correction needs it).
     start: f64,
     last_progress: Instant,
+    /// Wait for a signal after the next checkpoint ([`HOLD_FOR_SIGNAL`]).
+    hold: bool,
 }
 
 impl Attempt<'_> {
@@ -276,6 +289,12 @@ impl Observer for Attempt<'_> {
         self.save(job)?;
         self.log
             .line(&format!("checkpoint at step {}", job.steps().0));
+        if std::mem::take(&mut self.hold) {
+            self.log.line("holding for a signal (test mode)");
+            while !STOP.load(Ordering::SeqCst) {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
         Ok(())
     }
 }

@@ -543,41 +543,52 @@ impl Dispatcher {
     async fn recover(&mut self) -> Result<(), String> {
         let stale = self.db.stale_attempts().map_err(|e| e.to_string())?;
         let grace = self.opts.grace;
-        for a in stale {
-            let in_slurm = self
+        let mut in_slurm = Vec::new();
+        for a in &stale {
+            if self
                 .db
                 .slurm_task(a.attempt_id)
                 .map_err(|e| e.to_string())?
-                .is_some();
-            if in_slurm {
-                let Some(s) = self.slurm.as_mut() else {
-                    self.display.line(&format!(
-                        "attempt {} runs in Slurm: left for `jellybatch run --executor slurm`",
-                        a.attempt_id
-                    ));
-                    continue;
-                };
-                let Some(task) = s.adopt(&mut self.db, a.attempt_id, self.worker)? else {
-                    continue;
-                };
-                if task.state != "GONE" {
-                    self.display.line(&format!(
-                        "following Slurm task {} ({}) of a stopped supervisor",
-                        task.label(),
-                        task.state
-                    ));
-                    continue;
+                .is_some()
+            {
+                in_slurm.push(a.attempt_id);
+            }
+        }
+        if !in_slurm.is_empty() {
+            match self.slurm.as_mut() {
+                None => {
+                    for a in &in_slurm {
+                        self.display.line(&format!(
+                            "attempt {a} runs in Slurm: left for `jellybatch run --executor slurm`"
+                        ));
+                    }
                 }
-                let (finish, usage) = slurm::conclude(&task);
-                let state = self
-                    .db
-                    .finish(a.attempt_id, &finish, usage)
-                    .map_err(|e| e.to_string())?;
-                self.display.line(&format!(
-                    "recovered Slurm task {} of a stopped supervisor: {} (job now {state})",
-                    task.label(),
-                    outcome_label(&finish)
-                ));
+                Some(s) => {
+                    for task in s.adopt(&mut self.db, &in_slurm, self.worker)? {
+                        if task.state != "GONE" {
+                            self.display.line(&format!(
+                                "following Slurm task {} ({}) of a stopped supervisor",
+                                task.label(),
+                                task.state
+                            ));
+                            continue;
+                        }
+                        let (finish, usage) = slurm::conclude(&task);
+                        let state = self
+                            .db
+                            .finish(task.claim.attempt_id, &finish, usage)
+                            .map_err(|e| e.to_string())?;
+                        self.display.line(&format!(
+                            "recovered Slurm task {} of a stopped supervisor: {} (job now {state})",
+                            task.label(),
+                            outcome_label(&finish)
+                        ));
+                    }
+                }
+            }
+        }
+        for a in stale {
+            if in_slurm.contains(&a.attempt_id) {
                 continue;
             }
             if let Some(pid) = a.pid {
@@ -628,7 +639,7 @@ fn outcome_label(f: &Finish) -> String {
     match f {
         Finish::Result(r) => r.outcome.clone(),
         Finish::Interrupted => "interrupted".into(),
-        Finish::Lost => "lost".into(),
+        Finish::Lost | Finish::LostInSlurm(_) => "lost".into(),
         Finish::Failed(_) => "failed".into(),
     }
 }

@@ -30,10 +30,21 @@ pub struct SlurmOptions {
     /// (`--signal=B:USR1@N`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub signal_seconds: Option<u64>,
+    /// Losses of a job's task in a row, with no checkpoint in between, after which the job
+    /// ends failed instead of being re-queued again.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_losses: Option<u32>,
     /// Further `sbatch` arguments, passed as they are.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub sbatch_args: Vec<String>,
 }
+
+/// Losses in a row without a checkpoint after which a job ends failed, unless `[slurm]
+/// max_losses` says otherwise: one loss is bad luck (a preemption, a node), three in a
+/// row before any checkpoint is a task that cannot reach one in its time limit.
+pub const DEFAULT_MAX_LOSSES: u32 = 3;
+/// The largest `max_losses` a study may set.
+pub const MAX_LOSSES: u32 = 100;
 
 /// CPUs per task at most (a sanity bound, not a site's).
 pub const MAX_CPUS_PER_TASK: u32 = 1024;
@@ -55,6 +66,7 @@ impl SlurmOptions {
             cpus_per_task: self.cpus_per_task.or(fallback.cpus_per_task),
             mem_mb: self.mem_mb.or(fallback.mem_mb),
             signal_seconds: self.signal_seconds.or(fallback.signal_seconds),
+            max_losses: self.max_losses.or(fallback.max_losses),
             sbatch_args: if self.sbatch_args.is_empty() {
                 fallback.sbatch_args.clone()
             } else {
@@ -164,6 +176,15 @@ pub fn check_signal_seconds(n: i64) -> Result<u64, String> {
     }
 }
 
+/// The loss cap.
+pub fn check_max_losses(n: i64) -> Result<u32, String> {
+    if (1..=MAX_LOSSES as i64).contains(&n) {
+        Ok(n as u32)
+    } else {
+        Err(format!("{n}: between 1 and {MAX_LOSSES} losses"))
+    }
+}
+
 /// An extra `sbatch` argument: options only, and none that jellybatch sets itself.
 pub fn check_sbatch_arg(v: &str) -> Result<String, String> {
     const OWN: &[&str] = &[
@@ -231,6 +252,8 @@ mod tests {
         assert!(check_sbatch_arg("rm").is_err());
         assert!(check_cpus(0).is_err() && check_cpus(2) == Ok(2));
         assert!(check_signal_seconds(30).is_err() && check_signal_seconds(120) == Ok(120));
+        assert!(check_max_losses(0).is_err() && check_max_losses(101).is_err());
+        assert_eq!(check_max_losses(5), Ok(5));
     }
 
     #[test]

@@ -15,6 +15,7 @@ const KEYS: &[&str] = &[
     "cpus_per_task",
     "mem",
     "signal_seconds",
+    "max_losses",
     "sbatch_args",
 ];
 
@@ -65,6 +66,7 @@ pub(super) fn read(
             "signal_seconds" => {
                 o.signal_seconds = Some(slurm::check_signal_seconds(int()?).map_err(at)?)
             }
+            "max_losses" => o.max_losses = Some(slurm::check_max_losses(int()?).map_err(at)?),
             "sbatch_args" => {
                 let toml::Value::Array(items) = v.get_ref() else {
                     return Err(at("must be an array of strings".into()));

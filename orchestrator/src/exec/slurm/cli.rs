@@ -22,6 +22,8 @@ pub struct Ended {
     pub state: Option<String>,
     /// The batch script's exit code.
     pub exit_code: Option<i32>,
+    /// Whether it ever started running, where Slurm says.
+    pub started: Option<bool>,
 }
 
 fn run(program: &str, args: &[String]) -> Result<String, String> {
@@ -100,7 +102,7 @@ pub fn ended(task: &str) -> Ended {
             "--noheader".into(),
             "--allocations".into(),
             "--parsable2".into(),
-            "--format=State,ExitCode".into(),
+            "--format=State,ExitCode,Start".into(),
             format!("--jobs={task}"),
         ],
     ) {
@@ -114,8 +116,15 @@ pub fn ended(task: &str) -> Ended {
                 .next()
                 .and_then(|c| c.split(':').next())
                 .and_then(|c| c.parse().ok());
+            let started = f
+                .next()
+                .map(|t| !matches!(t.trim(), "Unknown" | "None" | ""));
             if state.as_deref().is_some_and(|s| !s.is_empty()) {
-                return Ended { state, exit_code };
+                return Ended {
+                    state,
+                    exit_code,
+                    started,
+                };
             }
         }
     }
@@ -139,7 +148,34 @@ pub fn ended(task: &str) -> Ended {
         exit_code: field("ExitCode=")
             .and_then(|c| c.split(':').next().map(str::to_string))
             .and_then(|c| c.parse().ok()),
+        started: field("RunTime=").map(|t| t != "00:00:00"),
     }
+}
+
+/// The memory (MiB) of the largest node of `partition`, or of any partition, by `sinfo`
+/// (its RealMemory).
+pub fn node_memory_mb(partition: Option<&str>) -> Result<f64, String> {
+    let mut args = vec![
+        "--noheader".to_string(),
+        "--Node".into(),
+        "--format=%m".into(),
+    ];
+    if let Some(p) = partition {
+        args.push(format!("--partition={p}"));
+    }
+    let out = run("sinfo", &args)?;
+    largest_memory(&out).ok_or_else(|| match partition {
+        Some(p) => format!("sinfo lists no node with a memory size in partition `{p}`"),
+        None => "sinfo lists no node with a memory size".into(),
+    })
+}
+
+/// The largest of `sinfo --format=%m`'s sizes (`64000`, or `64000+` for a range's least).
+fn largest_memory(out: &str) -> Option<f64> {
+    out.lines()
+        .filter_map(|l| l.trim().trim_end_matches('+').parse::<f64>().ok())
+        .filter(|m| *m > 0.0)
+        .reduce(f64::max)
 }
 
 /// Cancels tasks (`ARRAYID_INDEX`); Slurm sends them SIGTERM, so they checkpoint.
@@ -156,4 +192,17 @@ pub fn available() -> bool {
         .arg("--version")
         .output()
         .is_ok_and(|o| o.status.success())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn sinfo_memory_sizes_read_as_the_largest_node() {
+        assert_eq!(
+            super::largest_memory("64000\n128000+\n 2000\n"),
+            Some(128000.0)
+        );
+        assert_eq!(super::largest_memory(""), None);
+        assert_eq!(super::largest_memory("n/a\n0\n"), None);
+    }
 }

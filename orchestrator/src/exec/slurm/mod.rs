@@ -10,11 +10,11 @@
 pub mod cli;
 pub mod script;
 
-use crate::db::{Claim, Db, Finish, SlurmTask, Usage};
+use crate::db::{Claim, Db, Finish, SlurmLoss, SlurmTask, Usage};
 use crate::exec::local::result_of;
 use crate::exec::rundir::RunDir;
 use crate::exec::runone::EXIT_INTERRUPTED;
-use crate::model::slurm::SlurmOptions;
+use crate::model::slurm::{SlurmOptions, DEFAULT_MAX_LOSSES};
 use crate::scene::Scene;
 use cli::Ended;
 use script::ArrayOptions;
@@ -42,6 +42,8 @@ pub struct Task {
     pub running_since: Option<Instant>,
     /// CPUs it asked for (its threads).
     pub cpus: u32,
+    /// Losses in a row without a checkpoint after which its job ends failed.
+    pub max_losses: u32,
     /// When it was first missing from the queue.
     gone_since: Option<Instant>,
 }
@@ -178,6 +180,14 @@ impl SlurmExecutor {
         Submitted { arrays, failed }
     }
 
+    /// The loss cap of a job's tasks: the flag, then its study's table, then the default.
+    fn max_losses(&self, table: &SlurmOptions) -> u32 {
+        self.flags
+            .or(table)
+            .max_losses
+            .unwrap_or(DEFAULT_MAX_LOSSES)
+    }
+
     fn submit_array(
         &mut self,
         db: &mut Db,
@@ -192,10 +202,15 @@ impl SlurmExecutor {
             .unwrap_or(256);
         let o = self.array_options(table, minutes, mem);
         std::fs::create_dir_all(&self.dir).map_err(|e| format!("{}: {e}", self.dir.display()))?;
-        let attempts: Vec<(i64, i64)> = group
+        // What each attempt resumes from, to tell a loss that kept progress from one that
+        // did not.
+        let attempts: Vec<(i64, i64, String)> = group
             .iter()
             .enumerate()
-            .map(|(i, c)| (c.attempt_id, i as i64))
+            .map(|(i, c)| {
+                let stamp = RunDir(c.run_dir.clone()).checkpoint_stamp();
+                (c.attempt_id, i as i64, stamp)
+            })
             .collect();
         // The submission's id names its files, so it is recorded first; the script
         // stored with it is the one its files hold.
@@ -223,7 +238,8 @@ impl SlurmExecutor {
         let array_id = cli::sbatch(&args)?;
         db.slurm_submission_done(submission, &array_id)
             .map_err(|e| e.to_string())?;
-        for (i, c) in group.iter().enumerate() {
+        let max_losses = self.max_losses(table);
+        for (c, (_, index, stamp)) in group.iter().zip(attempts) {
             self.tasks.insert(
                 c.attempt_id,
                 Task {
@@ -232,11 +248,13 @@ impl SlurmExecutor {
                         submission,
                         job_name: name.clone(),
                         array_id: Some(array_id.clone()),
-                        index: i as i64,
+                        index,
+                        resumes_from: Some(stamp),
                     },
                     state: "PENDING".into(),
                     running_since: None,
                     cpus: o.cpus_per_task,
+                    max_losses,
                     gone_since: None,
                 },
             );
@@ -244,55 +262,66 @@ impl SlurmExecutor {
         Ok((array_id, name, group.len()))
     }
 
-    /// Follows an open attempt of a supervisor that stopped, if Slurm still holds its
-    /// task; returns whether it does (otherwise the caller concludes it).
+    /// Follows the open attempts of a supervisor that stopped, with one look at Slurm's
+    /// queue for all of them. Returns the attempts Slurm ran, each with its task: followed
+    /// from now on if Slurm still holds it, else with state `GONE` (the caller concludes
+    /// it). Attempts that never went to Slurm are left out.
     pub fn adopt(
         &mut self,
         db: &mut Db,
-        attempt: i64,
+        attempts: &[i64],
         worker: i64,
-    ) -> Result<Option<Task>, String> {
-        let Some(mut slurm) = db.slurm_task(attempt).map_err(|e| e.to_string())? else {
-            return Ok(None);
-        };
-        let queued = cli::squeue(std::slice::from_ref(&slurm.job_name))?;
-        if slurm.array_id.is_none() {
-            // Killed between sbatch and recording its answer: the name finds the array.
-            if let Some(q) = queued.first() {
-                let id = q.task.split('_').next().unwrap_or("").to_string();
-                db.slurm_submission_found(slurm.submission, &id)
-                    .map_err(|e| e.to_string())?;
-                slurm.array_id = Some(id);
+    ) -> Result<Vec<Task>, String> {
+        let mut found = Vec::new();
+        for &attempt in attempts {
+            if let Some(slurm) = db.slurm_task(attempt).map_err(|e| e.to_string())? {
+                found.push((attempt, slurm));
             }
         }
-        let claim = db.attempt_claim(attempt).map_err(|e| e.to_string())?;
-        let mut task = Task {
-            claim,
-            slurm,
-            state: String::new(),
-            running_since: None,
-            cpus: 1,
-            gone_since: None,
-        };
-        match queued
-            .iter()
-            .find(|q| Some(&q.task) == task.slurm.task_id().as_ref())
-        {
-            Some(q) => {
-                task.state = q.state.clone();
-                if q.state == "RUNNING" {
-                    task.running_since = Some(Instant::now());
+        let mut names: Vec<String> = found.iter().map(|(_, t)| t.job_name.clone()).collect();
+        names.sort();
+        names.dedup();
+        let queued = cli::squeue(&names)?;
+        let mut out = Vec::with_capacity(found.len());
+        for (attempt, mut slurm) in found {
+            if slurm.array_id.is_none() {
+                // Killed between sbatch and recording its answer: the name finds the array.
+                if let Some(q) = queued.iter().find(|q| q.name == slurm.job_name) {
+                    let id = q.task.split('_').next().unwrap_or("").to_string();
+                    db.slurm_submission_found(slurm.submission, &id)
+                        .map_err(|e| e.to_string())?;
+                    slurm.array_id = Some(id);
                 }
-                db.adopt_attempt(attempt, worker)
-                    .map_err(|e| e.to_string())?;
-                self.tasks.insert(attempt, task.clone());
-                Ok(Some(task))
             }
-            None => {
-                task.state = "GONE".into();
-                Ok(Some(task))
+            let claim = db.attempt_claim(attempt).map_err(|e| e.to_string())?;
+            let table = db
+                .study_slurm_options(claim.job_id)
+                .map_err(|e| e.to_string())?;
+            let mut task = Task {
+                max_losses: self.max_losses(&table),
+                claim,
+                slurm,
+                state: String::new(),
+                running_since: None,
+                cpus: 1,
+                gone_since: None,
+            };
+            let id = task.slurm.task_id();
+            match queued.iter().find(|q| Some(&q.task) == id.as_ref()) {
+                Some(q) => {
+                    task.state = q.state.clone();
+                    if q.state == "RUNNING" {
+                        task.running_since = Some(Instant::now());
+                    }
+                    db.adopt_attempt(attempt, worker)
+                        .map_err(|e| e.to_string())?;
+                    self.tasks.insert(attempt, task.clone());
+                }
+                None => task.state = "GONE".into(),
             }
+            out.push(task);
         }
+        Ok(out)
     }
 
     /// Asks Slurm where the tasks are; records changed states, and returns the tasks that
@@ -332,7 +361,8 @@ impl SlurmExecutor {
                 None => {
                     let since = *t.gone_since.get_or_insert_with(Instant::now);
                     let rd = RunDir(t.claim.run_dir.clone());
-                    let settled = rd.exit_code().exists() || rd.result().exists();
+                    let settled =
+                        rd.exit_code().exists() || rd.result().exists() || never_started(t);
                     if settled || since.elapsed() >= SETTLE {
                         ended.push(*attempt);
                     }
@@ -353,6 +383,37 @@ impl SlurmExecutor {
     pub fn release(&mut self) -> Vec<Task> {
         self.tasks.drain().map(|(_, t)| t).collect()
     }
+}
+
+/// The memory a job may use when Slurm runs it: the largest node of `partition`, or of
+/// any partition when none is named (`sbatch` itself refuses a `--mem` that no node of
+/// the partition it lands in has).
+pub fn memory_bound(partition: Option<&str>) -> Result<crate::scene::MemoryBound, String> {
+    let mb = cli::node_memory_mb(partition)?;
+    Ok(crate::scene::MemoryBound {
+        mb,
+        what: match partition {
+            Some(p) => format!("the largest node of Slurm partition `{p}` has"),
+            None => "the largest Slurm node has".into(),
+        },
+    })
+}
+
+/// Whether a task that left the queue while pending was cancelled before it ever ran: it
+/// leaves nothing in its run directory, so there is nothing to wait for. Slurm forgets a
+/// pending array task that is cancelled at once (`scontrol` no longer finds it), while one
+/// that ran between two looks at the queue is remembered with how it ended.
+fn never_started(t: &Task) -> bool {
+    t.state == "PENDING"
+        && t.running_since.is_none()
+        && t.slurm.task_id().is_some_and(|id| {
+            let end = cli::ended(&id);
+            match end.state.as_deref() {
+                None => true,
+                Some("CANCELLED") => end.started == Some(false),
+                Some(_) => false,
+            }
+        })
 }
 
 /// How a task that left Slurm's queue ended: its exit code (recorded by the batch script),
@@ -391,10 +452,10 @@ pub fn conclude(t: &Task) -> (Finish, Usage) {
         .map(|id| cli::ended(&id))
         .unwrap_or_default();
     usage.exit_code = end.exit_code.map(i64::from);
-    (finish_of(&end, &rd), usage)
+    (finish_of(&end, t, &rd), usage)
 }
 
-fn finish_of(end: &Ended, rd: &RunDir) -> Finish {
+fn finish_of(end: &Ended, t: &Task, rd: &RunDir) -> Finish {
     match end.state.as_deref() {
         Some("OUT_OF_MEMORY") => {
             Finish::Failed("Slurm: OUT_OF_MEMORY (the task needed more than its --mem)".into())
@@ -407,7 +468,16 @@ fn finish_of(end: &Ended, rd: &RunDir) -> Finish {
         Some("COMPLETED") => {
             Finish::Failed("Slurm: COMPLETED without an exit code or a result".into())
         }
-        _ => Finish::Lost,
+        _ => Finish::LostInSlurm(SlurmLoss {
+            state: end.state.clone(),
+            // An attempt submitted before the database kept stamps is not counted.
+            progressed: t
+                .slurm
+                .resumes_from
+                .as_ref()
+                .is_none_or(|before| *before != rd.checkpoint_stamp()),
+            max_losses: t.max_losses,
+        }),
     }
 }
 
