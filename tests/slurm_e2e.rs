@@ -193,7 +193,8 @@ fn a_task_cancelled_in_slurm_resumes_from_its_checkpoint_in_a_new_task() {
     let s = Scratch::new("slurm", "scancel");
     let study = s.file("long.toml", LONG);
     s.ok(&["submit", study.to_str().unwrap()]);
-    let run = s.spawn_slurm_run(&[]);
+    // Held after its first checkpoint: still running when cancelled, on any host.
+    let run = s.spawn_slurm_run_env(&[], &[HOLD]);
     let task = running_task(&s);
     let status = s.ok(&["status"]);
     assert!(
@@ -226,7 +227,7 @@ fn cancel_ends_a_job_whose_task_runs_in_slurm_and_scancels_the_task() {
     let s = Scratch::new("slurm", "cancel");
     let study = s.file("long.toml", LONG);
     s.ok(&["submit", study.to_str().unwrap()]);
-    let run = s.spawn_slurm_run(&[]);
+    let run = s.spawn_slurm_run_env(&[], &[HOLD]);
     let task = running_task(&s);
     let out = s.ok(&["cancel", "long"]);
     assert!(
