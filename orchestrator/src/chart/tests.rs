@@ -134,6 +134,9 @@ fn renders_two_panel_loglog_figure_with_vline() {
 
 #[test]
 fn rendered_figure_is_not_blank() {
+    // Registered by `guarded`, which render_rgb skips: without this the test would pass
+    // only after another test rendered a figure.
+    ensure_font().unwrap();
     let (rgb, (w, h)) = render_rgb(&FigureJob(&two_panel())).unwrap();
     // Wider than two plain panels by the legends outside the plots; taller by the footer.
     assert!(w > 2 * PANEL_W, "{w}");
@@ -294,14 +297,30 @@ fn renders_field_plot() {
     assert!(px.iter().filter(|p| p[2] > 150 && p[0] < 90).count() > 500);
 }
 
+/// CPU seconds this thread has used: unlike wall time, not stretched by other work on a
+/// loaded machine.
+fn thread_cpu_seconds() -> f64 {
+    // SAFETY: clock_gettime writes into the zeroed struct we own.
+    let mut t: libc::timespec = unsafe { std::mem::zeroed() };
+    assert_eq!(
+        unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) },
+        0
+    );
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
+
 #[test]
 fn large_field_renders_quickly() {
+    ensure_font().unwrap();
     let field = vortex_field(512);
-    let t = std::time::Instant::now();
+    // The rendering runs on this thread: its CPU time is the rendering's, whatever else
+    // the machine runs.
+    let t0 = thread_cpu_seconds();
     render_rgb(&FieldJob(&field)).unwrap();
     render_svg(&FieldJob(&field)).unwrap();
-    // Generous bound: the machine is shared; this only guards against pathologies.
-    assert!(t.elapsed().as_secs_f64() < 10.0, "took {:?}", t.elapsed());
+    let cpu = thread_cpu_seconds() - t0;
+    // Generous bound: this only guards against pathologies.
+    assert!(cpu < 10.0, "took {cpu:.2} CPU s");
 }
 
 #[test]
