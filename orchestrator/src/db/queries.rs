@@ -597,27 +597,35 @@ kb_scale = [0.5, 1.0, 2.0]
         assert!((before.work_seconds - estimates).abs() < 1e-9 * estimates);
         let worker = db.register_worker().unwrap();
         let c = db.claim(worker).unwrap().unwrap();
-        // Half done in 100 s: it goes at 100 / (0.5 E) seconds per estimated second.
+        // Half done in 100 s: it goes at 100 / (0.5 E) seconds per estimated second. The
+        // seconds since its start are read at `eta`'s own clock, a little past 100 however
+        // fast the host; `t0` and `t1` bound them.
+        let t0 = now();
         db.conn
             .execute(
                 "UPDATE attempts SET started_at = ?2 WHERE id = ?1",
-                rusqlite::params![c.attempt_id, now() - 100.0],
+                rusqlite::params![c.attempt_id, t0 - 100.0],
             )
             .unwrap();
         db.heartbeat(worker, &[(c.attempt_id, 0.5, 0.0)]).unwrap();
         let eta = db.eta(2, None).unwrap();
-        let speed = 100.0 / (0.5 * c.cost_estimate);
+        let t1 = now();
+        let speed = |elapsed: f64| elapsed / (0.5 * c.cost_estimate);
         assert_eq!(eta.source, "the running jobs");
+        let (lo, hi) = (speed(100.0), speed(100.0 + (t1 - t0)));
         assert!(
-            (eta.speed / speed - 1.0).abs() < 0.01,
-            "{} vs {speed}",
+            eta.speed >= lo * (1.0 - 1e-12) && eta.speed <= hi * (1.0 + 1e-12),
+            "{} not in [{lo}, {hi}]",
             eta.speed
         );
-        let work = speed * (estimates - 0.5 * c.cost_estimate);
-        assert!((eta.work_seconds / work - 1.0).abs() < 0.01, "{eta:?}");
-        // Its rest at that speed is 100 s more; two jobs at once share the rest.
-        let wall = (work / 2.0).max(100.0);
-        assert!((eta.wall_seconds / wall - 1.0).abs() < 0.01, "{eta:?}");
+        // The rest of the work, at that speed.
+        let work = eta.speed * (estimates - 0.5 * c.cost_estimate);
+        assert!((eta.work_seconds / work - 1.0).abs() < 1e-9, "{eta:?}");
+        // Its own rest at that speed is as long as it has run (100 s and a little); two
+        // jobs at once share the rest of the work.
+        let rest = eta.speed * 0.5 * c.cost_estimate;
+        let wall = (work / 2.0).max(rest);
+        assert!((eta.wall_seconds / wall - 1.0).abs() < 1e-9, "{eta:?}");
         assert_eq!(eta.jobs_left, 3);
         // The same study through its name.
         assert_eq!(db.eta(2, Some("eta")).unwrap().jobs_left, 3);
