@@ -1,26 +1,38 @@
 //! End-to-end tests of the study runner: submit, plan, run with 2 jobs, `kill -9` and
 //! Ctrl-C in the middle, resume, concurrent readers and writers, malformed study files,
 //! diverged jobs, export and report. Each uses tiny ch. 3 jobs that run in seconds.
+//!
+//! A test that interrupts a job holds it first (SIGSTOP, once it has checkpointed:
+//! [`Scratch::hold_attempts`]), so that the job is certainly still running when the
+//! interrupt comes, on a fast host as on a slow or loaded one.
 
 mod common;
 
-use common::{Scratch, BIN};
+use common::{checkpointed, ended, signal_pending, wait_for, wait_output, Held, Scratch, BIN};
 use orchestrator::db::Db;
 use std::path::Path;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+/// The bound on every wait for a run: generous, so that only a hang reaches it.
+const LIMIT: Duration = Duration::from_secs(300);
 
 trait Runs {
     fn spawn_run(&self, jobs: usize) -> std::process::Child;
+    fn spawn_run_with(&self, jobs: usize, extra: &[&str]) -> std::process::Child;
 }
 
 impl Runs for Scratch {
     fn spawn_run(&self, jobs: usize) -> std::process::Child {
+        self.spawn_run_with(jobs, &[])
+    }
+    fn spawn_run_with(&self, jobs: usize, extra: &[&str]) -> std::process::Child {
         use std::os::unix::process::CommandExt;
         Command::new(BIN)
             .arg("--db")
             .arg(self.db())
             .args(["run", "--jobs", &jobs.to_string(), "--heartbeat", "0.2"])
+            .args(extra)
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .process_group(0)
@@ -29,13 +41,14 @@ impl Runs for Scratch {
     }
 }
 
-/// Four ch. 3 jobs of about 1-3 s each at h = L/32 (so that a kill lands mid-job), with a
-/// checkpoint every 0.3 s of wall time, one of them waiting for another's result.
+/// Four ch. 3 jobs of under a second to a few seconds each at h = L/32, with a checkpoint
+/// every 0.1 s of wall time (so that each checkpoints on a fast host), one of them waiting
+/// for another's result.
 const STUDY: &str = r#"
 [study]
 name = "e2e"
 scene = "ch3"
-checkpoint_seconds = 0.3
+checkpoint_seconds = 0.1
 
 [base]
 cells_per_length = 32
@@ -96,22 +109,25 @@ fn kill(pid: i32, sig: i32) {
     }
 }
 
-fn wait_for_running_attempt(s: &Scratch, min_progress: f64, timeout: Duration) {
-    let t0 = Instant::now();
-    while t0.elapsed() < timeout {
-        if let Ok(db) = Db::open_read_only(&s.db()) {
-            if let Ok(jobs) = db.jobs_of("e2e") {
-                if jobs
-                    .iter()
-                    .any(|j| j.state == "running" && j.progress.unwrap_or(0.0) >= min_progress)
-                {
-                    return;
-                }
-            }
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    panic!("no job reached {min_progress} progress within {timeout:?}");
+/// Holds one running attempt of `run` that has written a checkpoint.
+fn hold_checkpointed(s: &Scratch, run: &std::process::Child) -> Held {
+    s.hold_attempts(
+        run.id(),
+        1,
+        "a running job with a checkpoint",
+        LIMIT,
+        checkpointed,
+    )
+}
+
+/// Waits until the supervisor has passed the stop signal on to every held child (it waits,
+/// undelivered, at the stopped child).
+fn wait_for_sigterm_at(held: &Held) {
+    wait_for("the supervisor's SIGTERM at the held jobs", LIMIT, || {
+        held.pids()
+            .iter()
+            .all(|&p| signal_pending(p, libc::SIGTERM))
+    });
 }
 
 fn succeeded_attempts(s: &Scratch) -> Vec<(String, usize)> {
@@ -129,6 +145,11 @@ fn succeeded_attempts(s: &Scratch) -> Vec<(String, usize)> {
             (j.state.clone(), n)
         })
         .collect()
+}
+
+/// The outcome of attempt `id`.
+fn outcome(s: &Scratch, id: i64) -> Option<String> {
+    s.query(&format!("SELECT outcome FROM attempts WHERE id = {id}"))
 }
 
 fn reference_run() -> Vec<Vec<String>> {
@@ -174,9 +195,9 @@ fn kill_9_of_everything_mid_job_then_resume_gives_the_same_numbers() {
     let f = s.file("e2e.toml", STUDY);
     s.ok(&["submit", f.to_str().unwrap()]);
     let mut run = s.spawn_run(2);
-    // A moment that varies from run to run, after at least one checkpoint.
-    let jitter = (std::process::id() % 7) as f64 * 0.05;
-    wait_for_running_attempt(&s, 0.2 + jitter, Duration::from_secs(60));
+    // A job that has checkpointed, held so that it cannot finish before the kill.
+    let held = hold_checkpointed(&s, &run);
+    let (attempt, _, held_dir) = held.attempts[0].clone();
     let kids = children_of(run.id());
     assert!(!kids.is_empty(), "the supervisor runs child processes");
     // Everything at once, as a power cut would: the supervisor's group and each child's.
@@ -185,9 +206,17 @@ fn kill_9_of_everything_mid_job_then_resume_gives_the_same_numbers() {
         kill(-*k, libc::SIGKILL);
     }
     run.wait().unwrap();
-    std::thread::sleep(Duration::from_millis(100));
+    drop(held);
+    wait_for("the killed jobs to end", LIMIT, || {
+        kids.iter().all(|&k| ended(k))
+    });
     let mid = Db::open_read_only(&s.db()).unwrap().jobs_of("e2e").unwrap();
     assert!(mid.iter().any(|j| j.state == "running"), "killed mid-job");
+    assert_eq!(
+        outcome(&s, attempt),
+        None,
+        "the held job was killed mid-job"
+    );
     let out = s.jb(&["run", "--jobs", "2"]);
     assert!(
         out.status.success(),
@@ -217,6 +246,7 @@ fn kill_9_of_everything_mid_job_then_resume_gives_the_same_numbers() {
         "{:?}",
         dirs.iter().map(log_of).collect::<Vec<_>>()
     );
+    assert!(resumed.contains(&&held_dir), "{}", log_of(&held_dir));
     for d in resumed {
         let p: serde_json::Value =
             serde_json::from_slice(&std::fs::read(d.join("progress.json")).unwrap()).unwrap();
@@ -236,9 +266,13 @@ fn ctrl_c_checkpoints_and_records_interrupted_then_resume_completes() {
     let f = s.file("e2e.toml", STUDY);
     s.ok(&["submit", f.to_str().unwrap()]);
     let run = s.spawn_run(2);
-    wait_for_running_attempt(&s, 0.1, Duration::from_secs(60));
+    // A job that has checkpointed, held until the supervisor has asked it to stop.
+    let held = hold_checkpointed(&s, &run);
+    let (attempt, _, held_dir) = held.attempts[0].clone();
     kill(run.id() as i32, libc::SIGINT);
-    let out = run.wait_with_output().unwrap();
+    wait_for_sigterm_at(&held);
+    held.release();
+    let out = wait_output(run, "the interrupted run", LIMIT);
     assert_eq!(
         out.status.code(),
         Some(130),
@@ -262,6 +296,13 @@ fn ctrl_c_checkpoints_and_records_interrupted_then_resume_completes() {
         })
         .sum();
     assert!(interrupted >= 1);
+    // The held job checkpointed on the signal and was recorded interrupted.
+    assert_eq!(outcome(&s, attempt).as_deref(), Some("interrupted"));
+    let log = common::attempt_log(&held_dir);
+    assert!(
+        log.contains("stopped by a signal; checkpoint at step"),
+        "{log}"
+    );
     assert!(
         jobs.iter().all(|j| j.heartbeat_age.is_none()),
         "no open attempts"
@@ -311,10 +352,9 @@ fn status_and_submit_while_running_never_hit_a_locked_database() {
             .replace("kb_scale = [1.0, 2.0]", "kb_scale = [2.0, 4.0]"),
     );
     s.ok(&["submit", f.to_str().unwrap()]);
-    let run = s.spawn_run(2);
-    let t0 = Instant::now();
-    let mut reads = 0;
-    while t0.elapsed() < Duration::from_secs(3) {
+    let mut run = s.spawn_run(2);
+    let reads = std::cell::Cell::new(0);
+    let read_all = || {
         for args in [
             vec!["status"],
             vec!["status", "--json"],
@@ -326,13 +366,25 @@ fn status_and_submit_while_running_never_hit_a_locked_database() {
                 out.status.success() && !err.contains("locked"),
                 "{args:?}: {err}"
             );
-            reads += 1;
+            reads.set(reads.get() + 1);
         }
-        if reads == 3 {
-            s.ok(&["submit", other.to_str().unwrap()]);
-        }
+    };
+    // While a job is held the supervisor cannot end, and writes its heartbeat every 0.2 s:
+    // two rounds of reads and a submit certainly meet a running supervisor.
+    let held = s.hold_attempts(run.id(), 1, "a running job", LIMIT, |_| true);
+    read_all();
+    s.ok(&["submit", other.to_str().unwrap()]);
+    read_all();
+    assert!(run.try_wait().unwrap().is_none(), "the run is still going");
+    held.release();
+    // Then on while it claims, finishes and records jobs, until it ends.
+    let t0 = std::time::Instant::now();
+    while run.try_wait().unwrap().is_none() {
+        assert!(t0.elapsed() < LIMIT, "the run did not end");
+        read_all();
+        std::thread::sleep(Duration::from_millis(100));
     }
-    let out = run.wait_with_output().unwrap();
+    let out = wait_output(run, "the run", LIMIT);
     assert!(
         out.status.success(),
         "{}",
@@ -342,7 +394,7 @@ fn status_and_submit_while_running_never_hit_a_locked_database() {
     // The supervisor picked up the study submitted while it ran, or left it queued.
     let db = Db::open_read_only(&s.db()).unwrap();
     assert_eq!(db.jobs_of("other").unwrap().len(), 4);
-    assert!(reads >= 6);
+    assert!(reads.get() >= 6);
 }
 
 #[test]
@@ -422,8 +474,8 @@ fn malformed_study_files_are_rejected_with_file_line_and_key_and_change_nothing(
             "invalid type",
         ),
         (
-            "checkpoint_seconds = 0.3",
-            "checkpoint_secs = 0.3",
+            "checkpoint_seconds = 0.1",
+            "checkpoint_secs = 0.1",
             "checkpoint_secs",
             "unknown field",
         ),
@@ -674,24 +726,28 @@ fn a_second_ctrl_c_stops_at_once_and_still_leaves_nothing_running() {
     let s = Scratch::new("e2e", "sigint2");
     let f = s.file("e2e.toml", STUDY);
     s.ok(&["submit", f.to_str().unwrap()]);
-    let run = s.spawn_run(2);
-    wait_for_running_attempt(&s, 0.05, Duration::from_secs(60));
-    let t0 = Instant::now();
+    // An hour's grace: the run can end within the bound below only by killing its jobs.
+    let run = s.spawn_run_with(2, &["--grace", "3600"]);
+    // A job held so that it cannot checkpoint and stop on the first Ctrl-C.
+    let held = s.hold_attempts(run.id(), 1, "a running job", LIMIT, |_| true);
+    let (attempt, _, held_dir) = held.attempts[0].clone();
     kill(run.id() as i32, libc::SIGINT);
-    std::thread::sleep(Duration::from_millis(20));
+    // The first was taken (it asked the jobs to stop) before the second is sent.
+    wait_for_sigterm_at(&held);
     kill(run.id() as i32, libc::SIGINT);
-    let out = run.wait_with_output().unwrap();
+    let out = wait_output(run, "the run after a second Ctrl-C", LIMIT);
     assert_eq!(
         out.status.code(),
         Some(130),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert!(
-        t0.elapsed() < Duration::from_secs(10),
-        "took {:?}",
-        t0.elapsed()
-    );
+    // The held job was killed, not left to checkpoint, and recorded interrupted.
+    assert!(held.pids().iter().all(|&p| ended(p)));
+    assert_eq!(outcome(&s, attempt).as_deref(), Some("interrupted"));
+    let log = common::attempt_log(&held_dir);
+    assert!(!log.contains("stopped by a signal"), "{log}");
+    drop(held);
     let db = Db::open_read_only(&s.db()).unwrap();
     let jobs = db.jobs_of("e2e").unwrap();
     assert!(jobs

@@ -3,8 +3,8 @@
 
 #![allow(dead_code)]
 
-use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output};
 use std::time::{Duration, Instant};
 
 /// The binary under test.
@@ -83,5 +83,180 @@ pub fn wait_for(what: &str, limit: Duration, mut done: impl FnMut() -> bool) {
     while !done() {
         assert!(t0.elapsed() < limit, "timed out waiting for {what}");
         std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// Waits for `child` to exit and returns its output; fails the test after `limit` (killing
+/// the child first, so that a hung run does not outlive the test).
+pub fn wait_output(child: Child, what: &str, limit: Duration) -> Output {
+    let pid = child.id() as libc::pid_t;
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output());
+    });
+    match rx.recv_timeout(limit) {
+        Ok(out) => out.expect("the child's output"),
+        Err(_) => {
+            // SAFETY: kill only sends a signal to the child this test started.
+            unsafe { libc::kill(pid, libc::SIGKILL) };
+            panic!("timed out after {limit:?} waiting for {what} to exit");
+        }
+    }
+}
+
+/// The state letter of a process in `/proc` (R, S, D, T, Z, …), None once it is gone.
+pub fn proc_state(pid: i32) -> Option<char> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The command name may hold spaces and parentheses: fields count from the last ')'.
+    stat[stat.rfind(')')? + 2..].chars().next()
+}
+
+/// The parent of a process, None once it is gone.
+pub fn parent_of(pid: i32) -> Option<i32> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    stat[stat.rfind(')')? + 2..]
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()
+}
+
+/// Whether signal `sig` waits, undelivered, at process `pid` (`ShdPnd` or `SigPnd` of
+/// `/proc/PID/status`): a stopped process keeps what it was sent until it continues.
+pub fn signal_pending(pid: i32, sig: i32) -> bool {
+    let Ok(status) = std::fs::read_to_string(format!("/proc/{pid}/status")) else {
+        return false;
+    };
+    status.lines().any(|l| {
+        let mask = l
+            .strip_prefix("ShdPnd:")
+            .or_else(|| l.strip_prefix("SigPnd:"));
+        mask.and_then(|m| u64::from_str_radix(m.trim(), 16).ok())
+            .is_some_and(|m| m & (1u64 << (sig - 1)) != 0)
+    })
+}
+
+/// Whether the process is gone or has ended (a zombie waiting for its parent).
+pub fn ended(pid: i32) -> bool {
+    matches!(proc_state(pid), None | Some('Z') | Some('X'))
+}
+
+/// The run directory's log of its current attempt: the text from the attempt's first line
+/// (`attempt N of job …`) on.
+pub fn attempt_log(run_dir: &Path) -> String {
+    let log = std::fs::read_to_string(run_dir.join("log.txt")).unwrap_or_default();
+    match log.rfind("] attempt ") {
+        Some(i) => log[i..].to_string(),
+        None => String::new(),
+    }
+}
+
+/// Whether the current attempt in `run_dir` has logged a checkpoint.
+pub fn checkpointed(run_dir: &Path) -> bool {
+    attempt_log(run_dir).contains("checkpoint at step")
+}
+
+/// Attempts (child process groups of a supervisor) held with SIGSTOP, so that a test can
+/// act on a job that is certainly still running, however fast the host. They continue
+/// (SIGCONT) on `release` or when this is dropped.
+pub struct Held {
+    /// (attempt id, child pid, run directory) of each held attempt.
+    pub attempts: Vec<(i64, i32, PathBuf)>,
+}
+
+impl Held {
+    /// The held children's pids.
+    pub fn pids(&self) -> Vec<i32> {
+        self.attempts.iter().map(|a| a.1).collect()
+    }
+    /// Sends `sig` to each held child's process group.
+    pub fn signal(&self, sig: i32) {
+        for &(_, pid, _) in &self.attempts {
+            // SAFETY: kill only sends a signal, to a process group this test holds.
+            unsafe { libc::kill(-pid, sig) };
+        }
+    }
+    /// Lets the held children go on.
+    pub fn release(self) {}
+}
+
+impl Drop for Held {
+    fn drop(&mut self) {
+        self.signal(libc::SIGCONT);
+    }
+}
+
+impl Scratch {
+    /// Stops (SIGSTOP) `n` running attempts of the supervisor `supervisor` whose run
+    /// directories pass `ready`, and returns them held. Each is checked after it stopped: its
+    /// child is still a stopped child of the supervisor, its attempt still open and `ready`
+    /// still true; one that ended first is left alone and another is looked for. Fails the
+    /// test after `limit`.
+    pub fn hold_attempts(
+        &self,
+        supervisor: u32,
+        n: usize,
+        what: &str,
+        limit: Duration,
+        ready: impl Fn(&Path) -> bool,
+    ) -> Held {
+        let mut held = Held {
+            attempts: Vec::new(),
+        };
+        let t0 = Instant::now();
+        while held.attempts.len() < n {
+            assert!(
+                t0.elapsed() < limit,
+                "timed out after {limit:?} waiting for {what} (held {})",
+                held.attempts.len()
+            );
+            let open = self.open_attempts();
+            for (id, pid, dir) in open {
+                if held.attempts.len() == n || held.attempts.iter().any(|a| a.0 == id) {
+                    continue;
+                }
+                if parent_of(pid) != Some(supervisor as i32) || ended(pid) || !ready(&dir) {
+                    continue;
+                }
+                // SAFETY: kill only sends a signal, to the child's own process group.
+                unsafe { libc::kill(-pid, libc::SIGSTOP) };
+                let t1 = Instant::now();
+                while !matches!(proc_state(pid), Some('T') | Some('Z') | Some('X') | None) {
+                    assert!(t1.elapsed() < limit, "pid {pid} did not stop");
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                let still_open = self.open_attempts().iter().any(|a| a.0 == id);
+                if proc_state(pid) == Some('T')
+                    && parent_of(pid) == Some(supervisor as i32)
+                    && still_open
+                    && ready(&dir)
+                {
+                    held.attempts.push((id, pid, dir));
+                } else {
+                    unsafe { libc::kill(-pid, libc::SIGCONT) };
+                }
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        held
+    }
+
+    /// (attempt id, child pid, run directory) of the attempts without an outcome whose child
+    /// has started.
+    pub fn open_attempts(&self) -> Vec<(i64, i32, PathBuf)> {
+        let c = self.connection();
+        let mut st = c
+            .prepare("SELECT id, pid, run_dir FROM attempts WHERE outcome IS NULL AND pid IS NOT NULL ORDER BY id")
+            .unwrap();
+        st.query_map([], |r| {
+            Ok((
+                r.get::<_, i64>(0)?,
+                r.get::<_, i64>(1)? as i32,
+                PathBuf::from(r.get::<_, String>(2)?),
+            ))
+        })
+        .unwrap()
+        .map(|r| r.unwrap())
+        .collect()
     }
 }
