@@ -5,10 +5,13 @@
 
 mod common;
 
-use common::{wait_for, Scratch, BIN};
+use common::{ended, wait_for, wait_output, Scratch, BIN};
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::Duration;
+
+/// The bound on every wait for a run: generous, so that only a hang reaches it.
+const LIMIT: Duration = Duration::from_secs(300);
 
 trait Hostile {
     fn sh(&self, script: &str) -> Output;
@@ -116,13 +119,13 @@ fn a_supervisor_runs_on_when_its_terminal_goes_away() {
         (
             "tmux",
             "exec tmux -L jb-hard-$$ new-session -d \"$JB run --jobs 2\"",
-            "tmux -L jb-hard-$(cat pid) kill-server",
+            "tmux -L jb-hard-$(cat pid) display-message -p '#{pid}' > server; tmux -L jb-hard-$(cat pid) kill-server",
         ),
     ] {
         let s = Scratch::new("hard", name);
         let study = s.file("small.toml", SMALL);
         s.ok(&["submit", study.to_str().unwrap()]);
-        let child = Command::new("bash")
+        let mut child = Command::new("bash")
             .arg("-c")
             .arg(format!("echo $$ > pid; {launch}"))
             .env("JB", format!("{BIN} --db {}", s.db().display()))
@@ -130,19 +133,44 @@ fn a_supervisor_runs_on_when_its_terminal_goes_away() {
             .stdin(Stdio::null())
             .spawn()
             .unwrap();
-        wait_for("a job to start", Duration::from_secs(60), || {
-            s.states().iter().any(|x| x != "queued")
+        // The supervisor, and one of its jobs held (SIGSTOP) so that the run cannot end
+        // before the terminal goes away, however fast the host.
+        let mut supervisor = 0;
+        wait_for("the supervisor to register", LIMIT, || {
+            let pids = s.rows("SELECT CAST(pid AS TEXT) FROM workers");
+            pids.first().is_some_and(|p| {
+                supervisor = p.parse().unwrap();
+                true
+            })
         });
+        let held = s.hold_attempts(supervisor, 1, "a running job", LIMIT, |_| true);
         let out = s.sh(hang_up);
         assert!(
             out.status.success(),
             "{name}: {}",
             String::from_utf8_lossy(&out.stderr)
         );
-        let mut child = child;
-        wait_for("the run to end by itself", Duration::from_secs(120), || {
-            s.supervisor_stopped()
-        });
+        // The terminal is gone once what held it open has ended (`script`, the tmux server).
+        match name {
+            "pty" => {
+                child.wait().unwrap();
+            }
+            "tmux" => {
+                let server: i32 = std::fs::read_to_string(s.0.join("server"))
+                    .unwrap()
+                    .trim()
+                    .parse()
+                    .unwrap();
+                wait_for("the tmux server to end", LIMIT, || ended(server));
+            }
+            _ => {}
+        }
+        assert!(
+            !ended(supervisor as i32) && !s.supervisor_stopped(),
+            "{name}: the supervisor ended with its terminal"
+        );
+        held.release();
+        wait_for("the run to end by itself", LIMIT, || s.supervisor_stopped());
         let _ = child.wait();
         assert_eq!(
             s.states(),
@@ -572,12 +600,10 @@ fn a_full_disk_stops_the_run_like_ctrl_c_and_the_next_run_finishes_the_jobs() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    wait_for("both jobs to checkpoint", Duration::from_secs(60), || {
-        let dirs = s.rows("SELECT run_dir FROM attempts WHERE outcome IS NULL");
-        dirs.len() == 2
-            && dirs
-                .iter()
-                .all(|d| Path::new(d).join("checkpoint.bin").exists())
+    // Both jobs held (SIGSTOP) once each has a checkpoint, so that both are still running
+    // when the disk fills, however fast the host.
+    let held = s.hold_attempts(child.id(), 2, "both jobs to checkpoint", LIMIT, |d| {
+        d.join("checkpoint.bin").exists()
     });
     // Fill the disk to the last byte.
     let out = Command::new("dd")
@@ -586,7 +612,8 @@ fn a_full_disk_stops_the_run_like_ctrl_c_and_the_next_run_finishes_the_jobs() {
         .output()
         .unwrap();
     assert!(String::from_utf8_lossy(&out.stderr).contains("No space left"));
-    let out = child.wait_with_output().unwrap();
+    held.release();
+    let out = wait_output(child, "the run on a full disk", LIMIT);
     let err = String::from_utf8_lossy(&out.stderr);
     eprintln!("{err}");
     no_panic(&out, "run on a full disk");
