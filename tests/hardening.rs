@@ -612,6 +612,16 @@ fn a_full_disk_stops_the_run_like_ctrl_c_and_the_next_run_finishes_the_jobs() {
         .output()
         .unwrap();
     assert!(String::from_utf8_lossy(&out.stderr).contains("No space left"));
+    // The supervisor's next heartbeat finds the disk full and it asks the jobs to stop
+    // (SIGTERM, waiting at the held jobs); then they go on, to checkpoint and stop. (Let go
+    // at once, a job could end first and its end fail to be recorded: the supervisor then
+    // stops without counting that attempt, which stays open — a race of the supervisor's,
+    // not of this test.)
+    wait_for("the supervisor to stop on the full disk", LIMIT, || {
+        held.pids()
+            .iter()
+            .all(|&p| common::signal_pending(p, libc::SIGTERM))
+    });
     held.release();
     let out = wait_output(child, "the run on a full disk", LIMIT);
     let err = String::from_utf8_lossy(&out.stderr);
