@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{wait_for, Scratch, BIN};
+use common::{wait_for, wait_output, Scratch, BIN};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::{Mutex, Once};
@@ -86,8 +86,12 @@ fn physics(s: &Scratch) -> std::collections::BTreeMap<String, Vec<(String, Strin
     out
 }
 
+/// How long a supervisor may take to finish a test's jobs: minutes, not the seconds they
+/// take on an idle host (a loaded CI machine, a busy cluster's queue).
+const RUN_LIMIT: Duration = Duration::from_secs(900);
+
 fn finish(child: std::process::Child) -> String {
-    let out = child.wait_with_output().unwrap();
+    let out = wait_output(child, "run --executor slurm", RUN_LIMIT);
     let err = String::from_utf8_lossy(&out.stderr).into_owned();
     // Shown with --nocapture: the Slurm job ids the run saw.
     eprintln!("{err}");
@@ -158,30 +162,26 @@ cycles = 1.5
 f = [1.0]
 "#;
 
-/// The Slurm task of the first open attempt, once it runs and has checkpointed.
+/// The Slurm task of an open attempt that runs and has checkpointed.
 fn running_task(s: &Scratch) -> String {
     let mut task = String::new();
     wait_for(
         "a running task with a checkpoint",
-        Duration::from_secs(120),
+        Duration::from_secs(300),
         || {
-            let t = s.rows(
-                "SELECT ss.slurm_job_id || '_' || a.slurm_index FROM attempts a
+            let running = s.rows(
+                "SELECT ss.slurm_job_id || '_' || a.slurm_index || ' ' || a.run_dir FROM attempts a
              JOIN slurm_submissions ss ON ss.id = a.slurm_submission
-             WHERE a.outcome IS NULL AND a.slurm_state = 'RUNNING' AND ss.slurm_job_id IS NOT NULL",
+             WHERE a.outcome IS NULL AND a.slurm_state = 'RUNNING' AND ss.slurm_job_id IS NOT NULL
+             ORDER BY a.id",
             );
-            let logs = s.rows("SELECT run_dir FROM attempts WHERE outcome IS NULL");
-            let checkpointed = logs.iter().any(|d| {
-                std::fs::read_to_string(Path::new(d).join("log.txt"))
+            let checkpointed = running.iter().find_map(|r| {
+                let (id, dir) = r.split_once(' ')?;
+                std::fs::read_to_string(Path::new(dir).join("log.txt"))
                     .is_ok_and(|l| l.contains("checkpoint at step"))
+                    .then(|| id.to_string())
             });
-            match t.first() {
-                Some(id) if checkpointed => {
-                    task = id.clone();
-                    true
-                }
-                _ => false,
-            }
+            checkpointed.map(|id| task = id).is_some()
         },
     );
     task
@@ -300,7 +300,7 @@ fn a_killed_supervisor_is_followed_by_one_that_submits_nothing_twice() {
     let mut run = s.spawn_slurm_run(&[]);
     wait_for(
         "the second supervisor's own task",
-        Duration::from_secs(120),
+        Duration::from_secs(300),
         || {
             let n: i64 =
                 s.query("SELECT COUNT(*) FROM slurm_submissions WHERE slurm_job_id IS NOT NULL");
@@ -312,7 +312,7 @@ fn a_killed_supervisor_is_followed_by_one_that_submits_nothing_twice() {
     let second = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(second.contains("following Slurm task"), "{second}");
     // Killed again, and its tasks end while no supervisor runs: their results are taken.
-    wait_for("the tasks to end", Duration::from_secs(120), || {
+    wait_for("the tasks to end", Duration::from_secs(300), || {
         in_queue(&s) == 0
     });
     let err = finish(s.spawn_slurm_run(&[]));
@@ -414,7 +414,7 @@ sbatch_args = ["--hold"]
 /// The newest open attempt, once Slurm holds its task pending: (attempt id, task).
 fn pending_task(s: &Scratch, after: i64) -> (i64, String) {
     let mut found = (0, String::new());
-    wait_for("a pending task", Duration::from_secs(120), || {
+    wait_for("a pending task", Duration::from_secs(300), || {
         let t = s.rows(&format!(
             "SELECT a.id || ' ' || ss.slurm_job_id || '_' || a.slurm_index FROM attempts a
              JOIN slurm_submissions ss ON ss.id = a.slurm_submission
@@ -449,7 +449,7 @@ fn scancel(task: &str, extra: &[&str]) {
 fn lose(s: &Scratch, attempt: i64, task: &str) -> String {
     scancel(task, &[]);
     let mut outcome = String::new();
-    wait_for("the attempt to end", Duration::from_secs(120), || {
+    wait_for("the attempt to end", Duration::from_secs(300), || {
         let o = s.rows(&format!(
             "SELECT outcome FROM attempts WHERE id = {attempt} AND outcome IS NOT NULL"
         ));
@@ -484,7 +484,7 @@ fn a_job_whose_tasks_are_lost_again_and_again_before_a_checkpoint_ends_failed() 
     assert!(state == ["queued"] || state == ["running"], "{state:?}");
     let (a4, t4) = pending_task(&s, a3);
     assert_eq!(lose(&s, a4, &t4), "lost");
-    let out = run.wait_with_output().unwrap();
+    let out = wait_output(run, "run --executor slurm", RUN_LIMIT);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(3), "{err}");
     assert_eq!(
@@ -535,7 +535,7 @@ fn a_restarted_supervisor_asks_squeue_once_for_all_the_tasks_it_follows() {
             .unwrap()
     };
     let mut run = spawn("0.5", &std::env::var("PATH").unwrap());
-    wait_for("every task pending", Duration::from_secs(120), || {
+    wait_for("every task pending", Duration::from_secs(300), || {
         s.query::<i64>("SELECT COUNT(*) FROM attempts WHERE slurm_state = 'PENDING'") == n as i64
     });
     run.kill().unwrap();
@@ -561,7 +561,7 @@ fn a_restarted_supervisor_asks_squeue_once_for_all_the_tasks_it_follows() {
         .unwrap();
     let path = format!("{}:{}", shim.display(), std::env::var("PATH").unwrap());
     let mut run = spawn("3600", &path);
-    wait_for("every attempt followed", Duration::from_secs(120), || {
+    wait_for("every attempt followed", Duration::from_secs(300), || {
         s.query::<i64>("SELECT COUNT(*) FROM events WHERE kind = 'adopted'") == n as i64
     });
     let asked = std::fs::read_to_string(&calls).unwrap().lines().count();
