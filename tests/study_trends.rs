@@ -151,9 +151,10 @@ fn last_cycle(runs: &[(f64, Vec<(String, f64)>)], field: &str, cycle: u32) -> Ve
 #[test]
 fn ch4_quick_contraction_and_speed_rise_with_applied_tension() {
     // Seed §4.3.1 (Fig. 4.9): with η_base = 10, η_tot = 40, raising T_max from 2000 to
-    // 10000 raises both the radial displacement and the forward speed. At L/16 the
-    // T_max = 8000 bell (T/η_base = 120, four times the reference) diverges at both the
-    // estimate and half of it (CFL, in the second cycle): a recorded outcome, left out.
+    // 10000 raises both the radial displacement and the forward speed. The quick
+    // profile's adaptive step carries all five through (at the fixed step of the estimate
+    // the T_max = 8000 bell diverged at both the estimate and half of it; a run that
+    // diverges is a recorded outcome, left out).
     let runs = run_sub("ch4.toml", "tension", "t_max");
     assert_eq!(runs.len(), 5);
     let contraction = last_cycle(&runs, "contraction", 2);
