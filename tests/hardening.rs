@@ -614,9 +614,9 @@ fn a_full_disk_stops_the_run_like_ctrl_c_and_the_next_run_finishes_the_jobs() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("No space left"));
     // The supervisor's next heartbeat finds the disk full and it asks the jobs to stop
     // (SIGTERM, waiting at the held jobs); then they go on, to checkpoint and stop. (Let go
-    // at once, a job could end first and its end fail to be recorded: the supervisor then
-    // stops without counting that attempt, which stays open — a race of the supervisor's,
-    // not of this test.)
+    // at once, a job could end first while nothing can be written: the supervisor then
+    // tries its end again as it stops, and on a disk still full it could not be recorded
+    // until the next run.)
     wait_for("the supervisor to stop on the full disk", LIMIT, || {
         held.pids()
             .iter()

@@ -142,6 +142,9 @@ struct Dispatcher {
     outcomes: HashMap<String, usize>,
     /// The jobs this run claimed.
     touched: std::collections::BTreeSet<i64>,
+    /// Attempts that ended but whose end the database did not take (a full disk): `abort`
+    /// tries them again with the rest.
+    unrecorded: Vec<(i64, Finish, Usage)>,
 }
 
 async fn dispatch(
@@ -162,6 +165,7 @@ async fn dispatch(
         summary: RunSummary::default(),
         outcomes: HashMap::new(),
         touched: Default::default(),
+        unrecorded: Vec::new(),
     };
     // Released when the disk fills, so that the end of every attempt can be recorded.
     let reserve = crate::platform::proc::Reserve::hold(d.opts.db.with_extension("reserve"));
@@ -236,7 +240,10 @@ impl Dispatcher {
                     let (attempt, status) = joined.map_err(|e| e.to_string())?;
                     let Some(r) = d.running.remove(&attempt) else { continue };
                     let (finish, usage) = local::conclude(&r.claim.run_dir, r.started, status, stopping);
-                    d.record(&r.claim, finish, usage, r.started.elapsed())?;
+                    if let Err(e) = d.record(&r.claim, finish.clone(), usage, r.started.elapsed()) {
+                        d.unrecorded.push((attempt, finish, usage));
+                        return Err(e);
+                    }
                 }
                 _ = sigint.recv() => {
                     d.summary.interrupted = true;
@@ -288,7 +295,18 @@ impl Dispatcher {
         local::signal_all(self.running.values().map(|r| r.pid), libc::SIGTERM);
         let deadline = Instant::now() + self.opts.grace + Duration::from_secs(5);
         let (mut recorded, mut lost) = (0, 0);
-        while !self.exits.is_empty() {
+        let mut ended = std::mem::take(&mut self.unrecorded);
+        loop {
+            for (attempt, finish, usage) in ended.drain(..) {
+                if self.finish_with_retries(attempt, &finish, usage).await {
+                    recorded += 1;
+                } else {
+                    lost += 1;
+                }
+            }
+            if self.exits.is_empty() {
+                break;
+            }
             let left = deadline.saturating_duration_since(Instant::now());
             let joined = match tokio::time::timeout(left, self.exits.join_next()).await {
                 Ok(Some(Ok(j))) => j,
@@ -303,19 +321,7 @@ impl Dispatcher {
                 continue;
             };
             let (finish, usage) = local::conclude(&r.claim.run_dir, r.started, status, true);
-            let mut done = false;
-            for _ in 0..3 {
-                if self.db.finish(attempt, &finish, usage).is_ok() {
-                    done = true;
-                    break;
-                }
-                tokio::time::sleep(Duration::from_secs(1)).await;
-            }
-            if done {
-                recorded += 1;
-            } else {
-                lost += 1;
-            }
+            ended.push((attempt, finish, usage));
         }
         if let Some(s) = self.slurm.as_mut() {
             s.release();
@@ -330,6 +336,18 @@ impl Dispatcher {
                 String::new()
             }
         )
+    }
+
+    /// Records how an attempt ended, a few tries a second apart (a full disk may free the
+    /// space the children's checkpoints held); whether the database took it.
+    async fn finish_with_retries(&mut self, attempt: i64, finish: &Finish, usage: Usage) -> bool {
+        for _ in 0..3 {
+            if self.db.finish(attempt, finish, usage).is_ok() {
+                return true;
+            }
+            tokio::time::sleep(Duration::from_secs(1)).await;
+        }
+        false
     }
 
     fn in_flight(&self) -> usize {
