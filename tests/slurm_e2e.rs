@@ -387,29 +387,11 @@ fn a_task_past_its_time_limit_checkpoints_on_the_signal_and_finishes_in_a_later_
     assert!(held < stopped && stopped < resumed, "{log}");
 }
 
-/// One ch. 3 job whose tasks Slurm holds until they are released (`--hold`), each job
-/// failed after two losses in a row without a checkpoint.
-const HELD: &str = r#"
-[study]
-name = "held"
-scene = "ch3"
-checkpoint_seconds = 0.5
-
-[base]
-cells_per_length = 48
-domain = [2, 2.5]
-
-[[sub]]
-name = "drive"
-mode = "driven"
-cycles = 1.5
-[sub.sweep]
-f = [1.0]
-
-[slurm]
-max_losses = 2
-sbatch_args = ["--hold"]
-"#;
+/// The `LONG` job, its tasks held by Slurm until they are released (`--hold`), failed
+/// after two losses in a row without a checkpoint.
+fn held() -> String {
+    format!("{LONG}\n[slurm]\nmax_losses = 2\nsbatch_args = [\"--hold\"]\n")
+}
 
 /// The newest open attempt, once Slurm holds its task pending: (attempt id, task).
 fn pending_task(s: &Scratch, after: i64) -> (i64, String) {
@@ -462,7 +444,7 @@ fn lose(s: &Scratch, attempt: i64, task: &str) -> String {
 fn a_job_whose_tasks_are_lost_again_and_again_before_a_checkpoint_ends_failed() {
     let _c = cluster();
     let s = Scratch::new("slurm", "losses");
-    let study = s.file("held.toml", HELD);
+    let study = s.file("held.toml", &held());
     s.ok(&["submit", study.to_str().unwrap()]);
     let run = s.spawn_slurm_run_env(&[], &[HOLD]);
     // A loss: cancelled while pending, no checkpoint.
