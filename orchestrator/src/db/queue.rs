@@ -89,25 +89,6 @@ pub struct Usage {
     pub exit_code: Option<i64>,
 }
 
-/// The job's latest attempts that Slurm lost with no checkpoint in between, counted back
-/// from the newest: any other outcome (an interruption checkpoints) or a loss after a new
-/// checkpoint ends the run of them.
-fn losses_without_progress(conn: &rusqlite::Connection, job_id: i64) -> Result<u32> {
-    let mut stmt = conn.prepare(
-        "SELECT outcome = 'lost' AND progressed IS 0 FROM attempts WHERE job_id = ?1 ORDER BY id DESC",
-    )?;
-    let rows = stmt.query_map([job_id], |r| r.get::<_, Option<bool>>(0))?;
-    let mut n = 0;
-    for row in rows {
-        if row?.unwrap_or(false) {
-            n += 1;
-        } else {
-            break;
-        }
-    }
-    Ok(n)
-}
-
 /// A job's first sub-study and swept values, for people (`drive f=0.86 force_scale=1`).
 pub(super) fn labels_of(conn: &rusqlite::Connection, job_id: i64) -> Result<String> {
     let row: Option<(String, String)> = conn
@@ -378,7 +359,7 @@ impl Db {
     pub fn finish(&mut self, attempt: i64, finish: &Finish, usage: Usage) -> Result<String> {
         let t = now();
         let tx = self.immediate()?;
-        let (job_id, open, job_state, accepted, retry_d, retry_f, diverged_count, failures): (
+        let (job_id, open, job_state, accepted, retry_d, retry_f, diverged_count, failures, streak): (
             i64,
             bool,
             String,
@@ -387,9 +368,10 @@ impl Db {
             i64,
             i64,
             i64,
+            i64,
         ) = tx.query_row(
             "SELECT a.job_id, a.outcome IS NULL, j.state, j.accepted_attempt, j.retry_diverged,
-                    j.retry_failed, j.diverged_count, j.failures
+                    j.retry_failed, j.diverged_count, j.failures, j.lost_streak
              FROM attempts a JOIN jobs j ON j.id = a.job_id WHERE a.id = ?1",
             [attempt],
             |r| r.try_into(),
@@ -431,13 +413,31 @@ impl Db {
                 usage.exit_code
             ],
         )?;
-        if let Finish::LostInSlurm(l) = finish {
+        // Slurm's losses in a row with no checkpoint between them; anything else that
+        // ends an attempt of an open job kept (or made) progress. A local `Lost` (the
+        // supervisor died) says nothing either way.
+        let lost_streak = match finish {
+            Finish::LostInSlurm(l) => {
+                tx.execute(
+                    "UPDATE attempts SET progressed = ?2 WHERE id = ?1",
+                    params![attempt, l.progressed],
+                )?;
+                if l.progressed {
+                    0
+                } else {
+                    streak + 1
+                }
+            }
+            Finish::Lost => streak,
+            _ => 0,
+        };
+        let job_open = matches!(job_state.as_str(), "running" | "queued");
+        if open || job_open {
             tx.execute(
-                "UPDATE attempts SET progressed = ?2 WHERE id = ?1",
-                params![attempt, l.progressed],
+                "UPDATE jobs SET lost_streak = ?2 WHERE id = ?1",
+                params![job_id, lost_streak],
             )?;
         }
-        let job_open = matches!(job_state.as_str(), "running" | "queued");
         let new_state: String = match finish {
             Finish::Result(r) if accepted.is_none() && (open || job_open) => {
                 for (name, v) in &r.metrics {
@@ -479,9 +479,7 @@ impl Db {
                 }
             }
             Finish::Result(_) => job_state.clone(),
-            Finish::LostInSlurm(l)
-                if job_open && losses_without_progress(&tx, job_id)? >= l.max_losses =>
-            {
+            Finish::LostInSlurm(l) if job_open && lost_streak >= i64::from(l.max_losses) => {
                 job_reason = Some(format!(
                     "Slurm lost its task {} times in a row before it could checkpoint \
                      (last: {}); a longer time limit (--time or [slurm] time) lets it reach \
@@ -601,6 +599,11 @@ kb_scale = [1.0]
         for f in kept {
             assert_eq!(end(&mut db, f), "queued");
         }
+        assert_eq!(end(&mut db, loss(false)), "failed");
+        // `retry` gives it the count afresh.
+        assert_eq!(db.retry(Some("losses"), &[]).unwrap().0, 1);
+        assert_eq!(end(&mut db, loss(false)), "queued");
+        assert_eq!(end(&mut db, loss(false)), "queued");
         assert_eq!(end(&mut db, loss(false)), "failed");
         let reason: String = db
             .conn

@@ -181,11 +181,13 @@ ALTER TABLE jobs ADD COLUMN removed_by TEXT;
 "#,
     // 5: Slurm's losses. A Slurm attempt records the checkpoint it was submitted to resume
     // from (`RunDir::checkpoint_stamp`) and, when Slurm loses its task, whether a new
-    // checkpoint came in the meantime: a job whose tasks are lost again and again without
-    // one ends failed instead of being re-queued forever.
+    // checkpoint came in the meantime; a job counts its losses in a row without one
+    // (`retry` starts it again), and ends failed at `max_losses` instead of being
+    // re-queued forever.
     r#"
 ALTER TABLE attempts ADD COLUMN resumes_from TEXT;
 ALTER TABLE attempts ADD COLUMN progressed INTEGER;
+ALTER TABLE jobs ADD COLUMN lost_streak INTEGER NOT NULL DEFAULT 0;
 "#,
 ];
 

@@ -236,7 +236,7 @@ impl Db {
             "UPDATE jobs SET state = CASE WHEN EXISTS (SELECT 1 FROM job_deps WHERE job_id = ?1)
                                THEN 'blocked' ELSE 'queued' END,
                  reason = NULL, failures = 0, diverged_count = 0, accepted_attempt = NULL,
-                 dt_factor = 1, updated_at = ?2
+                 lost_streak = 0, dt_factor = 1, updated_at = ?2
              WHERE id = ?1 AND state IN ('failed','diverged','cancelled','dep_failed')",
         )?;
         Ok((n, ended))

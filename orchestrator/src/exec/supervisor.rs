@@ -563,26 +563,27 @@ impl Dispatcher {
         let grace = self.opts.grace;
         let mut in_slurm = Vec::new();
         for a in &stale {
-            if self
+            if let Some(t) = self
                 .db
                 .slurm_task(a.attempt_id)
                 .map_err(|e| e.to_string())?
-                .is_some()
             {
-                in_slurm.push(a.attempt_id);
+                in_slurm.push((a.attempt_id, t));
             }
         }
+        let slurm_attempts: std::collections::HashSet<i64> =
+            in_slurm.iter().map(|(a, _)| *a).collect();
         if !in_slurm.is_empty() {
             match self.slurm.as_mut() {
                 None => {
-                    for a in &in_slurm {
+                    for (a, _) in &in_slurm {
                         self.display.line(&format!(
                             "attempt {a} runs in Slurm: left for `jellybatch run --executor slurm`"
                         ));
                     }
                 }
                 Some(s) => {
-                    for task in s.adopt(&mut self.db, &in_slurm, self.worker)? {
+                    for task in s.adopt(&mut self.db, in_slurm, self.worker)? {
                         if task.state != "GONE" {
                             self.display.line(&format!(
                                 "following Slurm task {} ({}) of a stopped supervisor",
@@ -606,7 +607,7 @@ impl Dispatcher {
             }
         }
         for a in stale {
-            if in_slurm.contains(&a.attempt_id) {
+            if slurm_attempts.contains(&a.attempt_id) {
                 continue;
             }
             if let Some(pid) = a.pid {

@@ -262,22 +262,15 @@ impl SlurmExecutor {
         Ok((array_id, name, group.len()))
     }
 
-    /// Follows the open attempts of a supervisor that stopped, with one look at Slurm's
-    /// queue for all of them. Returns the attempts Slurm ran, each with its task: followed
-    /// from now on if Slurm still holds it, else with state `GONE` (the caller concludes
-    /// it). Attempts that never went to Slurm are left out.
+    /// Follows the open attempts (with their tasks) of a supervisor that stopped, with one
+    /// look at Slurm's queue for all of them. Returns each with its task: followed from
+    /// now on if Slurm still holds it, else with state `GONE` (the caller concludes it).
     pub fn adopt(
         &mut self,
         db: &mut Db,
-        attempts: &[i64],
+        found: Vec<(i64, SlurmTask)>,
         worker: i64,
     ) -> Result<Vec<Task>, String> {
-        let mut found = Vec::new();
-        for &attempt in attempts {
-            if let Some(slurm) = db.slurm_task(attempt).map_err(|e| e.to_string())? {
-                found.push((attempt, slurm));
-            }
-        }
         let mut names: Vec<String> = found.iter().map(|(_, t)| t.job_name.clone()).collect();
         names.sort();
         names.dedup();
