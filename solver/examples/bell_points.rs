@@ -22,6 +22,7 @@ fn main() {
         let laws: Vec<Box<dyn Law<3>>> = vec![Box::new(NeoHookean {
             eta: vec![1.0; cells],
             kappa: 0.0,
+            shear: Default::default(),
         })];
         let mut body = FeBody::new(bell.mesh, laws);
         let x: Vec<[f64; 3]> = bell

@@ -14,6 +14,7 @@
 
 use super::material::Law;
 use super::mesh::Mesh;
+use super::quadratic::{QuadraticMesh, QuadraticSolid};
 use super::quadrature::Rules;
 use super::tensor::{det, inverse_transpose, transpose, Mat};
 use crate::coupling::{cell_order_into, interpolate, spread, Spreader};
@@ -90,6 +91,9 @@ pub struct FeBody<const D: usize> {
     /// of reflected copies then gets reflected rules. `None` (the default) keeps the rule
     /// of every body built before this existed.
     pub mirror_ties: Option<[f64; D]>,
+    /// The quadratic elements that carry the stress, when the body has them
+    /// ([`FeBody::quadratic`]); `mesh` is then their linear pieces, which the fluid sees.
+    solid: Option<QuadraticSolid<D>>,
 }
 
 /// Whether edge `(i, j)` of a piece, `d2` long squared, beats the longest so far. Lengths
@@ -222,6 +226,31 @@ impl<const D: usize> FeBody<D> {
             gather: Vec::new(),
             plane_nodes: Vec::new(),
             mirror_ties: None,
+            solid: None,
+        }
+    }
+
+    /// A body of quadratic elements ([`crate::fe::quadratic`]): the stress laws (their
+    /// per-cell parameters indexed by element) act on the elements, the fluid sees their
+    /// linear pieces. The node numbering is `q`'s.
+    pub fn quadratic(q: QuadraticMesh<D>, laws: Vec<Box<dyn Law<D>>>) -> Self {
+        let solid = QuadraticSolid::new(&q);
+        let mut body = FeBody::new(q.pieces, laws);
+        body.solid = Some(solid);
+        body
+    }
+
+    /// The quadratic elements, if the body has them.
+    pub fn quadratic_solid(&self) -> Option<&QuadraticSolid<D>> {
+        self.solid.as_ref()
+    }
+
+    /// Cells the stress laws' per-cell parameters index: the quadratic elements, or the
+    /// mesh's cells.
+    pub fn law_cells(&self) -> usize {
+        match &self.solid {
+            Some(s) => s.element_count(),
+            None => self.mesh.cell_count(),
         }
     }
 
@@ -229,6 +258,10 @@ impl<const D: usize> FeBody<D> {
     /// interior part of the force through the nodal projection (IBAMR's `split_forces =
     /// true`, its examples ex0–ex3). The pair is then adjoint only up to that surface term.
     pub fn with_split_forces(mut self) -> Self {
+        assert!(
+            self.solid.is_none(),
+            "split forces take the stress per linear cell"
+        );
         self.split = Some(Split {
             facets: self.mesh.boundary_facets(),
             rules: Rules::new(D - 1, max_level(D)),
@@ -265,6 +298,11 @@ impl<const D: usize> FeBody<D> {
     /// The nodal forces `f_k = −∫ P : ∇φ_k dX` at positions `x`, into `out`.
     pub fn nodal_forces(&mut self, t: f64, x: &[[f64; D]], out: &mut [[f64; D]]) {
         use rayon::prelude::*;
+        if let Some(solid) = &mut self.solid {
+            solid.nodal_forces(&self.laws, t, x, out);
+            self.hold_plane_forces(out);
+            return;
+        }
         let mut cell_forces = std::mem::take(&mut self.cell_forces);
         cell_forces.resize(self.mesh.cell_count(), [[0.0; D]; 4]);
         cell_forces
@@ -289,8 +327,13 @@ impl<const D: usize> FeBody<D> {
                 }
             }
         }
-        // On a mirror plane the normal force of the missing image cells cancels this
-        // part's: the whole body's nodal force there is tangential.
+        self.hold_plane_forces(out);
+        self.cell_forces = cell_forces;
+    }
+
+    /// On a mirror plane the normal force of the missing image cells cancels this part's:
+    /// the whole body's nodal force there is tangential.
+    fn hold_plane_forces(&self, out: &mut [[f64; D]]) {
         for (node, &mask) in out.iter_mut().zip(&self.plane_nodes) {
             for (i, v) in node.iter_mut().enumerate() {
                 if mask >> i & 1 == 1 {
@@ -298,7 +341,6 @@ impl<const D: usize> FeBody<D> {
                 }
             }
         }
-        self.cell_forces = cell_forces;
     }
 
     /// Places the quadrature points at positions `x`. The rule — each cell bisected along
@@ -533,7 +575,7 @@ impl<const D: usize> FeBody<D> {
 
     /// Largest stiffness of the laws (for the stable-step estimate).
     pub fn stiffness(&self) -> f64 {
-        (0..self.mesh.cell_count())
+        (0..self.law_cells())
             .map(|c| self.laws.iter().map(|l| l.stiffness(c)).sum::<f64>())
             .fold(0.0, f64::max)
     }
@@ -685,6 +727,9 @@ impl<const D: usize> Immersed<D> for FeBody<D> {
     }
 
     fn energy(&self, x: &[[f64; D]]) -> f64 {
+        if let Some(solid) = &self.solid {
+            return solid.energy(&self.laws, x);
+        }
         let mut e = 0.0;
         for c in 0..self.mesh.cell_count() {
             let f = self.mesh.deformation_gradient(c, x);
@@ -698,6 +743,15 @@ impl<const D: usize> Immersed<D> for FeBody<D> {
     }
 
     fn check(&self, _grid: &Grid, x: &[[f64; D]], _limits: &GuardLimits) -> Result<(), Divergence> {
+        // A quadratic body is inverted where its elements are; its linear pieces only
+        // place the quadrature points, and a piece of a curved element may turn over
+        // while the element itself is sound.
+        if let Some(solid) = &self.solid {
+            return match solid.inverted(x) {
+                Some((element, jacobian)) => Err(Divergence::InvertedElement { element, jacobian }),
+                None => Ok(()),
+            };
+        }
         for c in 0..self.mesh.cell_count() {
             let j = det(&self.mesh.deformation_gradient(c, x));
             if j.is_nan() || j <= 0.0 {

@@ -2,6 +2,7 @@
 //! density `W(F)` where the law has one (the force is then exactly `−∂E/∂x`).
 
 use super::tensor::{ddot, det, identity, inverse_transpose, mul, mul_vec, Mat};
+use serde::{Deserialize, Serialize};
 
 /// A stress law. `cell` indexes per-cell parameter fields; `t` is time (active laws).
 pub trait Law<const D: usize>: Send + Sync {
@@ -12,6 +13,20 @@ pub trait Law<const D: usize>: Send + Sync {
     /// A stiffness scale (shear-modulus-like, force per reference area) for the stable-step
     /// estimate and the wave speed.
     fn stiffness(&self, cell: usize) -> f64;
+    /// The modulus `κ` of a volumetric term `κ/2 (ln J)²` that [`Law::pk1`] includes (0:
+    /// none). An element that evaluates that term from its own dilatation
+    /// ([`crate::fe::quadratic::QuadraticSolid`]) takes the rest from [`Law::pk1_shear`].
+    fn bulk_modulus(&self, _cell: usize) -> f64 {
+        0.0
+    }
+    /// `P(F)` without the volumetric term of [`Law::bulk_modulus`].
+    fn pk1_shear(&self, cell: usize, f: &Mat<D>, t: f64) -> Mat<D> {
+        self.pk1(cell, f, t)
+    }
+    /// `W(F)` without the volumetric term of [`Law::bulk_modulus`].
+    fn energy_shear(&self, cell: usize, f: &Mat<D>, t: f64) -> Option<f64> {
+        self.energy_density(cell, f, t)
+    }
 }
 
 /// `P = c F`, `W = c/2 |F|²`: the law of IBAMR's thick-ring examples (`c = μ_s / w`), a
@@ -34,15 +49,39 @@ impl<const D: usize> Law<D> for LinearFibres {
     }
 }
 
-/// The seed's neo-Hookean law (eq. 4.2.2) `P = η (F − F⁻ᵀ)`, with an optional volumetric
-/// term `κ ln J F⁻ᵀ` (energy `κ/2 (ln J)²`): `W = η/2 (tr FᵀF − D) − η ln J + κ/2 (ln J)²`.
-/// `η` may vary by cell (eqs. 4.2.11–4.2.12).
+/// The shear part of a neo-Hookean law (docs/model-notes.md, "The locking-free solid").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ShearForm {
+    /// The seed's eq. 4.2.2 as printed: `P = η (F − F⁻ᵀ)`, `W = η/2 (I₁ − D) − η ln J`.
+    /// Its `−η ln J` carries a small volumetric stiffness of its own (Lamé's λ = κ, μ = η).
+    #[default]
+    Seed,
+    /// Modified invariants (IBAMR's `fe_mechanics` ex0): `P = η J^{-2/D} (F − I₁/D F⁻ᵀ)`,
+    /// `W = η/2 (J^{-2/D} I₁ − D)`: no volume change in it at all, so the bulk modulus is
+    /// `κ` alone.
+    Isochoric,
+}
+
+impl ShearForm {
+    /// Whether this is the default (the seed's), left out of serialised parameters.
+    pub fn is_seed(&self) -> bool {
+        *self == ShearForm::Seed
+    }
+}
+
+/// The seed's neo-Hookean law (eq. 4.2.2) `P = η (F − F⁻ᵀ)` (or its isochoric form,
+/// [`ShearForm`]), with an optional volumetric term `κ ln J F⁻ᵀ` (energy `κ/2 (ln J)²`):
+/// `W = η/2 (tr FᵀF − D) − η ln J + κ/2 (ln J)²`. `η` may vary by cell (eqs.
+/// 4.2.11–4.2.12).
 #[derive(Clone, Debug, PartialEq)]
 pub struct NeoHookean {
     /// Shear modulus per cell (one value: uniform).
     pub eta: Vec<f64>,
     /// Bulk modulus of the volumetric term (0: none).
     pub kappa: f64,
+    /// The shear part's form.
+    pub shear: ShearForm,
 }
 
 impl NeoHookean {
@@ -51,6 +90,7 @@ impl NeoHookean {
         NeoHookean {
             eta: vec![eta],
             kappa,
+            shear: ShearForm::Seed,
         }
     }
     #[inline]
@@ -64,32 +104,67 @@ impl NeoHookean {
 }
 
 impl<const D: usize> Law<D> for NeoHookean {
-    fn pk1(&self, cell: usize, f: &Mat<D>, _: f64) -> Mat<D> {
+    fn pk1(&self, cell: usize, f: &Mat<D>, t: f64) -> Mat<D> {
+        let mut p = self.pk1_shear(cell, f, t);
+        let j = det(f);
+        if self.kappa != 0.0 && j > 0.0 {
+            let Some(fit) = inverse_transpose(f) else {
+                return [[f64::NAN; D]; D];
+            };
+            let vol = self.kappa * j.ln();
+            for a in 0..D {
+                for b in 0..D {
+                    p[a][b] += vol * fit[a][b];
+                }
+            }
+        }
+        p
+    }
+    fn energy_density(&self, cell: usize, f: &Mat<D>, t: f64) -> Option<f64> {
+        let j = det(f);
+        if j <= 0.0 {
+            return Some(f64::INFINITY);
+        }
+        let lj = j.ln();
+        self.energy_shear(cell, f, t)
+            .map(|w| w + 0.5 * self.kappa * lj * lj)
+    }
+    fn stiffness(&self, cell: usize) -> f64 {
+        self.eta(cell) + self.kappa
+    }
+    fn bulk_modulus(&self, _cell: usize) -> f64 {
+        self.kappa
+    }
+    fn pk1_shear(&self, cell: usize, f: &Mat<D>, _: f64) -> Mat<D> {
         let eta = self.eta(cell);
         let Some(fit) = inverse_transpose(f) else {
             return [[f64::NAN; D]; D];
         };
-        let j = det(f);
-        let vol = if self.kappa != 0.0 && j > 0.0 {
-            self.kappa * j.ln()
-        } else {
-            0.0
-        };
-        std::array::from_fn(|a| {
-            std::array::from_fn(|b| eta * (f[a][b] - fit[a][b]) + vol * fit[a][b])
-        })
+        match self.shear {
+            ShearForm::Seed => {
+                std::array::from_fn(|a| std::array::from_fn(|b| eta * (f[a][b] - fit[a][b])))
+            }
+            ShearForm::Isochoric => {
+                let j = det(f);
+                if j <= 0.0 {
+                    return [[f64::NAN; D]; D];
+                }
+                let s = eta * j.powf(-2.0 / D as f64);
+                let i1 = ddot(f, f) / D as f64;
+                std::array::from_fn(|a| std::array::from_fn(|b| s * (f[a][b] - i1 * fit[a][b])))
+            }
+        }
     }
-    fn energy_density(&self, cell: usize, f: &Mat<D>, _: f64) -> Option<f64> {
+    fn energy_shear(&self, cell: usize, f: &Mat<D>, _: f64) -> Option<f64> {
         let j = det(f);
         if j <= 0.0 {
             return Some(f64::INFINITY);
         }
         let eta = self.eta(cell);
-        let lj = j.ln();
-        Some(0.5 * eta * (ddot(f, f) - D as f64) - eta * lj + 0.5 * self.kappa * lj * lj)
-    }
-    fn stiffness(&self, cell: usize) -> f64 {
-        self.eta(cell) + self.kappa
+        Some(match self.shear {
+            ShearForm::Seed => 0.5 * eta * (ddot(f, f) - D as f64) - eta * j.ln(),
+            ShearForm::Isochoric => 0.5 * eta * (j.powf(-2.0 / D as f64) * ddot(f, f) - D as f64),
+        })
     }
 }
 

@@ -6,5 +6,6 @@ pub mod bell_mesh;
 pub mod body;
 pub mod material;
 pub mod mesh;
+pub mod quadratic;
 pub mod quadrature;
 pub mod tensor;

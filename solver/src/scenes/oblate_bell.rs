@@ -11,7 +11,8 @@
 
 use crate::fe::bell_mesh::BellShape;
 use crate::fe::body::FeBody;
-use crate::fe::material::{ActiveTension, Law, NeoHookean};
+use crate::fe::material::{ActiveTension, Law, NeoHookean, ShearForm};
+use crate::fe::quadratic::{Element, QuadraticMesh};
 use crate::fluid::{Advection, FluidParams};
 use crate::grid::Grid;
 use crate::guard::Diverged;
@@ -107,6 +108,17 @@ pub struct OblateBell {
     /// reproduces to round-off. Left out of the JSON form while `none`.
     #[serde(skip_serializing_if = "Symmetry::is_none")]
     pub symmetry: Symmetry,
+    /// The solid's element: `tet4` (linear tetrahedra, one stress per cell) or `tet10`
+    /// (quadratic tetrahedra with one dilatation each, [`crate::fe::quadratic`]), which
+    /// locks neither in volume nor in bending. A `tet10` bell is meshed with elements of
+    /// twice `shape.edge_per_h`, so that its nodes (vertices and edge midpoints) stand as
+    /// far apart as a `tet4` bell's. Left out of the JSON form while `tet4`.
+    #[serde(skip_serializing_if = "Element::is_linear")]
+    pub element: Element,
+    /// The shear part of the passive law: `seed` (eq. 4.2.2 as printed) or `isochoric`
+    /// (modified invariants). Left out of the JSON form while `seed`.
+    #[serde(skip_serializing_if = "ShearForm::is_seed")]
+    pub shear: ShearForm,
 }
 
 /// Which mirror symmetry of a bell scene its box exploits (see [`OblateBell::symmetry`]).
@@ -180,6 +192,8 @@ impl Default for OblateBell {
             reestimate_radius: 0.0,
             convection: Advection::Centred,
             symmetry: Symmetry::None,
+            element: Element::Linear,
+            shear: ShearForm::Seed,
         }
     }
 }
@@ -606,8 +620,14 @@ impl OblateBellRun {
             .map_err(|(k, r)| format!("parameter `{k}`: {r}"))?;
         let grid = p.grid()?;
         let mirrors = p.symmetry.mirrors();
+        let quadratic = p.element == Element::Quadratic;
         let shape = BellShape {
             mirrored: p.shape.mirrored || !p.symmetry.is_none(),
+            edge_per_h: if quadratic {
+                2.0 * p.shape.edge_per_h
+            } else {
+                p.shape.edge_per_h
+            },
             ..p.shape.clone()
         };
         let whole = shape.mesh(p.h())?;
@@ -656,6 +676,7 @@ impl OblateBellRun {
         let passive = NeoHookean {
             eta,
             kappa: p.kappa,
+            shear: p.shear,
         };
         let q = p.clone();
         let b = beta.clone();
@@ -672,9 +693,20 @@ impl OblateBellRun {
             max_tension: p.tension(),
         };
         let laws: Vec<Box<dyn Law<3>>> = vec![Box::new(passive), Box::new(active)];
-        let mut body = FeBody::new(mesh, laws);
+        // The fluid sees every node: a quadratic bell's midpoints follow its vertices.
+        let (mut body, part_nodes) = if quadratic {
+            let q = QuadraticMesh::promote(mesh, &part_nodes)?;
+            let on_plane = q.extend_mask(&on_plane);
+            let nodes = q.nodes.clone();
+            let mut body = FeBody::quadratic(q, laws);
+            body.set_plane_nodes(on_plane);
+            (body, nodes)
+        } else {
+            let mut body = FeBody::new(mesh, laws);
+            body.set_plane_nodes(on_plane);
+            (body, part_nodes)
+        };
         body.point_density = p.point_density;
-        body.set_plane_nodes(on_plane);
         let origin = p.origin();
         if shape.mirrored {
             body.mirror_ties = Some(std::array::from_fn(|a| p.center[a] - origin[a]));
@@ -765,7 +797,8 @@ impl OblateBellRun {
     pub fn whole_positions(&self) -> WholePositions<'_> {
         let x = self.sim.positions();
         let Some(images) = &self.images else {
-            return WholePositions::Simulated(x);
+            // The whole mesh's vertices: a quadratic bell's midpoints come after them.
+            return WholePositions::Simulated(&x[..self.nodes.reference.len()]);
         };
         let o = self.origin;
         let mut buf = self.whole.borrow_mut();
@@ -1709,7 +1742,13 @@ mod tests {
     /// with `stop`, checkpointed after that many steps and resumed in a new job in a pool
     /// of `threads[1]`.
     fn quarter_job_report(threads: [usize; 2], stop: Option<u64>) -> String {
+        quarter_job_report_of(Element::Linear, threads, stop)
+    }
+
+    /// [`quarter_job_report`] of a bell of `element`s.
+    fn quarter_job_report_of(element: Element, threads: [usize; 2], stop: Option<u64>) -> String {
         let p = OblateBell {
+            element,
             dt: 0.0,
             adaptive_dt: true,
             dt_fraction: 0.8,
@@ -1730,7 +1769,7 @@ mod tests {
         });
         if stop.is_some() {
             let dir = std::env::temp_dir().join(format!(
-                "jellybatch-quarter-resume-{}-{}-{}",
+                "jellybatch-quarter-resume-{}-{}-{}-{element:?}",
                 std::process::id(),
                 threads[0],
                 threads[1]
@@ -1746,7 +1785,8 @@ mod tests {
             while !job.advance(u64::MAX) {}
             let mut report = job.report();
             assert!(report.diverged.is_none(), "{:?}", report.diverged);
-            assert!(report.cycles[0].contraction > 0.1, "the bell contracts");
+            let least = if element.is_linear() { 0.1 } else { 0.02 };
+            assert!(report.cycles[0].contraction > least, "the bell contracts");
             report.wall_seconds = 0.0;
             serde_json::to_string(&report).unwrap()
         })
@@ -1768,6 +1808,41 @@ mod tests {
             straight,
             "checkpointed on one thread, resumed on two"
         );
+    }
+
+    #[test]
+    fn a_quadratic_bell_resumes_ignores_the_thread_count_and_keeps_its_mirror_symmetry() {
+        let straight = quarter_job_report_of(Element::Quadratic, [1, 1], None);
+        assert_eq!(
+            quarter_job_report_of(Element::Quadratic, [2, 1], Some(37)),
+            straight,
+            "checkpointed on two threads, resumed on one"
+        );
+        assert_eq!(
+            quarter_job_report_of(Element::Quadratic, [1, 2], None),
+            straight,
+            "two threads"
+        );
+        // The quarter box is the whole box of the mirrored quadratic mesh to round-off:
+        // the pieces of reflected elements are reflected.
+        // Its stable step is shorter than the linear bell's 0.01.
+        let bell = |symmetry| OblateBell {
+            element: Element::Quadratic,
+            dt: 0.004,
+            ..mirrored_bell(symmetry, 0.0)
+        };
+        let whole = samples(&bell(Symmetry::None), 20);
+        let part = samples(&bell(Symmetry::Quarter), 20);
+        for (a, b) in whole.iter().zip(&part) {
+            for (x, y) in [
+                (a.margin_radius, b.margin_radius),
+                (a.apex_z, b.apex_z),
+                (a.volume_ratio, b.volume_ratio),
+            ] {
+                assert!((x - y).abs() <= 1e-11 * x.abs(), "{x} vs {y}");
+            }
+        }
+        assert!(whole.last().unwrap().margin_radius < whole[0].margin_radius);
     }
 
     #[test]

@@ -9,7 +9,7 @@ use crate::fe::tensor::{det, Mat};
 use crate::grid::Grid;
 use crate::structure::Immersed;
 
-fn lcg(seed: u64) -> impl FnMut() -> f64 {
+pub(super) fn lcg(seed: u64) -> impl FnMut() -> f64 {
     let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(1);
     move || {
         s = s
@@ -20,7 +20,7 @@ fn lcg(seed: u64) -> impl FnMut() -> f64 {
 }
 
 /// A small box mesh and a smooth, well-within-invertible random deformation of it.
-fn deformed_box<const D: usize>(seed: u64) -> (Mesh<D>, Vec<[f64; D]>) {
+pub(super) fn deformed_box<const D: usize>(seed: u64) -> (Mesh<D>, Vec<[f64; D]>) {
     let n = if D == 2 { [4; D] } else { [2; D] };
     let (mesh, x0) = box_simplices::<D>(n, [1.0; D]);
     let mut r = lcg(seed);

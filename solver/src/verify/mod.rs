@@ -6,7 +6,7 @@
 //!
 //! Layout: [`check`] (the result type), [`fluid`] (Taylor–Green, ABC), [`fibre`] (2D IB
 //! cases), [`fe`] (IBFE forces and shells), [`implicit`] (implicit fibre coupling),
-//! [`mirror`] (mirror-symmetric boxes), [`shear`] (the under-resolved shear layer); this
+//! [`mirror`] (mirror-symmetric boxes), [`locking`] (the solid's elements), [`shear`] (the under-resolved shear layer); this
 //! file names the cases and runs one by name. The cases import only [`check`] and each
 //! other's building blocks, never this file.
 
@@ -15,6 +15,7 @@ pub mod fe;
 pub mod fibre;
 pub mod fluid;
 pub mod implicit;
+pub mod locking;
 pub mod mirror;
 pub mod shear;
 
@@ -106,6 +107,10 @@ pub const CASES: &[(&str, &str)] = &[
         "fe-forces",
         "IBFE: nodal forces = -dE/dx (FD) for each law in 2D and 3D, rigid motions, analytic stresses, power balance",
     ),
+    (
+        "locking",
+        "the solid's elements: a 10 x 1 x 1 cantilever (2 elements through the thickness) at nu = 0.3, 0.49 against Timoshenko, Cook's membrane (plane strain, nu = 0.4999) against its converged tip; TET10/TRI6 with mean dilatation within 5 %, TET4/TRI3 on the same nodes below; FD forces and a patch test of the quadratic element",
+    ),
 ];
 
 /// Runs case `name` at full size.
@@ -133,6 +138,7 @@ pub fn run(name: &str) -> Result<CaseReport, String> {
         "momentum" => momentum(64, 400),
         "stability" => stability(64, 0.5).checks,
         "fe-forces" => fe::fe_forces(),
+        "locking" => locking::locking([20, 2, 2], 16),
         "thick-shell" => fe::thick_shell(&[32, 64, 128, 256], 100),
         "shell-relax" => fe::shell_relax(&[32, 64, 128], 1.5).0,
         "implicit-ellipse" => implicit::implicit_ellipse(128, 1.5, &[1.0, 2.0, 3.0]),
