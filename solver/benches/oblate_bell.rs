@@ -18,6 +18,7 @@ use common::min_ms;
 use criterion::{criterion_group, Criterion};
 use solver::coupling::{interpolate, spread};
 use solver::fe::bell_mesh::BellShape;
+use solver::fe::dilatation::DilatationPatch;
 use solver::fft::PeriodicFft;
 use solver::mirror_fft::MirrorFft;
 use solver::scenes::oblate_bell::{OblateBell, OblateBellRun, Symmetry};
@@ -27,6 +28,17 @@ use solver::{FluidParams, FluidSolver, GuardLimits};
 /// The ch. 4 study bell (or ch. 6's with `turning`); `symmetry: None` the default mesh,
 /// else the mirrored mesh in that box.
 fn bell(n: usize, point_density: f64, symmetry: Option<Symmetry>, turning: bool) -> OblateBellRun {
+    bell_with(n, point_density, symmetry, turning, DilatationPatch::Cell)
+}
+
+/// [`bell`] with the volumetric term over `dilatation` patches.
+fn bell_with(
+    n: usize,
+    point_density: f64,
+    symmetry: Option<Symmetry>,
+    turning: bool,
+    dilatation: DilatationPatch,
+) -> OblateBellRun {
     let base = if turning {
         OblateBell::turning()
     } else {
@@ -39,6 +51,7 @@ fn bell(n: usize, point_density: f64, symmetry: Option<Symmetry>, turning: bool)
     let p = OblateBell {
         cells_per_length: n,
         point_density,
+        dilatation,
         symmetry: symmetry.unwrap_or_default(),
         shape: BellShape {
             mirrored: symmetry.is_some(),
@@ -89,11 +102,17 @@ impl Parts {
 }
 
 /// Measures one bell; returns its one-thread step in ms.
-fn measure(n: usize, density: f64, symmetry: Option<Symmetry>, turning: bool) -> f64 {
+fn measure(
+    n: usize,
+    density: f64,
+    symmetry: Option<Symmetry>,
+    turning: bool,
+    dilatation: DilatationPatch,
+) -> f64 {
     let t0 = std::time::Instant::now();
-    let mut run = bell(n, density, symmetry, turning);
+    let mut run = bell_with(n, density, symmetry, turning, dilatation);
     println!(
-        "\n{} bell, box {:?}{}",
+        "\n{} bell, dilatation per {dilatation:?}, box {:?}{}",
         if turning { "ch. 6" } else { "ch. 4" },
         run.params.symmetry,
         if symmetry.is_some() {
@@ -331,12 +350,39 @@ fn main() {
             _ => None,
         })
         .collect();
+    // The volumetric term per cell (the baseline) and per through-thickness column.
+    let solids: Vec<DilatationPatch> = std::env::var("JELLYBATCH_BENCH_SOLID")
+        .unwrap_or_else(|_| "cell,column".into())
+        .split(',')
+        .filter_map(|v| match v.trim() {
+            "cell" => Some(DilatationPatch::Cell),
+            "column" => Some(DilatationPatch::Column),
+            _ => None,
+        })
+        .collect();
     for n in sizes {
         for &d in &densities {
-            let steps: Vec<(Option<Symmetry>, f64)> = symmetries
-                .iter()
-                .map(|&s| (s, measure(n, d, s, turning)))
-                .collect();
+            let mut by_solid = Vec::new();
+            for &solid in &solids {
+                let steps: Vec<(Option<Symmetry>, f64)> = symmetries
+                    .iter()
+                    .map(|&s| (s, measure(n, d, s, turning, solid)))
+                    .collect();
+                by_solid.push((solid, steps));
+            }
+            if let [(base, first), rest @ ..] = &by_solid[..] {
+                for (solid, steps) in rest {
+                    for ((s, a), (_, b)) in first.iter().zip(steps) {
+                        println!(
+                            "\nL/{n}, density {d}, box {s:?}: the step with the dilatation per {solid:?} is {:.2}× the step per {base:?} (1 thread, same run)",
+                            b / a
+                        );
+                    }
+                }
+            }
+            let Some((_, steps)) = by_solid.into_iter().next() else {
+                continue;
+            };
             if let Some(&(_, whole)) = steps.iter().find(|s| s.0 == Some(Symmetry::None)) {
                 for (s, step) in steps.iter().filter(|s| s.0.is_some_and(|s| !s.is_none())) {
                     let s = s.expect("filtered");

@@ -101,7 +101,7 @@ fn the_quadratic_solid_does_not_lock_and_the_linear_one_does() {
     // Two quadratic elements through the cantilever's thickness, Cook's membrane on 8 x 8:
     // TET10/TRI6 within 5 % of Timoshenko and of the converged tip, TET4/TRI3 below.
     let checks = solver::verify::locking::locking([10, 1, 2], 8);
-    assert_eq!(checks.len(), 12);
+    assert_eq!(checks.len(), 14);
     assert_all_pass(&checks);
 }
 

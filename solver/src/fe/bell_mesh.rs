@@ -71,6 +71,9 @@ pub struct BellMesh {
     pub rings: usize,
     /// Nodes per ring.
     pub azimuths: usize,
+    /// Per cell, the through-thickness column of the block it was cut from (numbered from
+    /// 0 in the order the cells first meet them): what a dilatation patch spans.
+    pub columns: Vec<u32>,
 }
 
 /// One quadrant or half of a mirrored [`BellMesh`] (see [`BellMesh::reduce`]).
@@ -85,6 +88,8 @@ pub struct ReducedBell {
     /// Per node of the part, which of x and y it lies on the plane of (bit 0: x = 0,
     /// bit 1: y = 0), for the mirror axes of the part only.
     pub on_plane: Vec<u8>,
+    /// Per cell of the part, its column ([`BellMesh::columns`]).
+    pub columns: Vec<u32>,
 }
 
 impl BellShape {
@@ -231,6 +236,8 @@ impl BellShape {
             }
         }
         let mut cells = Vec::new();
+        let mut columns = Vec::new();
+        let mut column_of = std::collections::HashMap::new();
         let perms: [[usize; 3]; 6] = [
             [0, 1, 2],
             [0, 2, 1],
@@ -276,6 +283,8 @@ impl BellShape {
                                     tet.swap(1, 2);
                                 }
                                 cells.extend(tet);
+                                let next = column_of.len() as u32;
+                                columns.push(*column_of.entry((q, i, j)).or_insert(next));
                             }
                         }
                     }
@@ -288,6 +297,7 @@ impl BellShape {
             nodes,
             rings: n_psi + 1,
             azimuths: n_phi,
+            columns,
         })
     }
 }
@@ -357,6 +367,7 @@ impl BellMesh {
             nodes,
             images,
             on_plane,
+            columns: self.columns[..kept].to_vec(),
         })
     }
 }

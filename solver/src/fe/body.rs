@@ -12,6 +12,7 @@
 //!   pair spread `S F`, interpolate `U = M⁻¹ Sᵀ u h^D` (eq. 2.3.24) is adjoint: the power the
 //!   body puts into the fluid is `Σ_k f_k · U_k` exactly.
 
+use super::dilatation::Patches;
 use super::material::Law;
 use super::mesh::Mesh;
 use super::quadratic::{QuadraticMesh, QuadraticSolid};
@@ -94,6 +95,11 @@ pub struct FeBody<const D: usize> {
     /// The quadratic elements that carry the stress, when the body has them
     /// ([`FeBody::quadratic`]); `mesh` is then their linear pieces, which the fluid sees.
     solid: Option<QuadraticSolid<D>>,
+    /// Linear cells: the volumetric term over patches of cells ([`FeBody::set_dilatation_patches`]),
+    /// with per-cell scratch `V_c J_c`, `κ_c V_c`; `None`: per cell, inside the laws.
+    dilatation: Option<Patches>,
+    vj: Vec<f64>,
+    kv: Vec<f64>,
 }
 
 /// Whether edge `(i, j)` of a piece, `d2` long squared, beats the longest so far. Lengths
@@ -227,7 +233,78 @@ impl<const D: usize> FeBody<D> {
             plane_nodes: Vec::new(),
             mirror_ties: None,
             solid: None,
+            dilatation: None,
+            vj: Vec::new(),
+            kv: Vec::new(),
         }
+    }
+
+    /// Takes the volumetric term of the laws ([`Law::bulk_modulus`]) over patches of the
+    /// cells the laws index (`patch[c]`, numbered from 0: the quadratic elements, or the
+    /// linear cells), one dilatation per patch ([`crate::fe::dilatation`]), each cell's
+    /// deviation from its patch's held by the modulus `stabilization`.
+    pub fn set_dilatation_patches(&mut self, patch: Vec<u32>, stabilization: f64) {
+        assert_eq!(patch.len(), self.law_cells());
+        match &mut self.solid {
+            Some(solid) => solid.set_patches(patch, stabilization),
+            None => {
+                let mesh = &self.mesh;
+                let mut d = Patches::new(patch, |c| mesh.volume(c));
+                d.stabilization = stabilization;
+                self.dilatation = Some(d);
+            }
+        }
+    }
+
+    /// Per linear cell `V_c J_c` and `κ_c V_c` into the scratch.
+    fn cell_dilatations(&mut self, x: &[[f64; D]]) {
+        use rayon::prelude::*;
+        let n = self.mesh.cell_count();
+        let (mut vj, mut kv) = (std::mem::take(&mut self.vj), std::mem::take(&mut self.kv));
+        vj.resize(n, 0.0);
+        kv.resize(n, 0.0);
+        let (mesh, laws) = (&self.mesh, &self.laws);
+        vj.par_iter_mut()
+            .zip(kv.par_iter_mut())
+            .with_min_len(1024)
+            .enumerate()
+            .for_each(|(c, (a, b))| {
+                let v = mesh.volume(c);
+                *a = v * det(&mesh.deformation_gradient(c, x));
+                *b = v * laws.iter().map(|l| l.bulk_modulus(c)).sum::<f64>();
+            });
+        self.vj = vj;
+        self.kv = kv;
+    }
+
+    /// The stress of cell `c` with the volumetric term from its patch's pressure.
+    fn patched_stress(&self, d: &Patches, c: usize, x: &[[f64; D]], t: f64) -> Mat<D> {
+        let f = self.mesh.deformation_gradient(c, x);
+        let mut p = [[0.0; D]; D];
+        for law in &self.laws {
+            let q = law.pk1_shear(c, &f, t);
+            for i in 0..D {
+                for j in 0..D {
+                    p[i][j] += q[i][j];
+                }
+            }
+        }
+        let j = det(&f);
+        let pbar = d.coefficient(c);
+        if pbar != 0.0 {
+            match inverse_transpose(&f) {
+                Some(fit) => {
+                    let s = pbar * j;
+                    for i in 0..D {
+                        for j in 0..D {
+                            p[i][j] += s * fit[i][j];
+                        }
+                    }
+                }
+                None => return [[f64::NAN; D]; D],
+            }
+        }
+        p
     }
 
     /// A body of quadratic elements ([`crate::fe::quadratic`]): the stress laws (their
@@ -259,7 +336,7 @@ impl<const D: usize> FeBody<D> {
     /// true`, its examples ex0–ex3). The pair is then adjoint only up to that surface term.
     pub fn with_split_forces(mut self) -> Self {
         assert!(
-            self.solid.is_none(),
+            self.solid.is_none() && self.dilatation.is_none(),
             "split forces take the stress per linear cell"
         );
         self.split = Some(Split {
@@ -303,6 +380,14 @@ impl<const D: usize> FeBody<D> {
             self.hold_plane_forces(out);
             return;
         }
+        let dilatation = match self.dilatation.take() {
+            Some(mut d) => {
+                self.cell_dilatations(x);
+                d.update(&self.vj, &self.kv);
+                Some(d)
+            }
+            None => None,
+        };
         let mut cell_forces = std::mem::take(&mut self.cell_forces);
         cell_forces.resize(self.mesh.cell_count(), [[0.0; D]; 4]);
         cell_forces
@@ -310,7 +395,10 @@ impl<const D: usize> FeBody<D> {
             .with_min_len(1024)
             .enumerate()
             .for_each(|(c, cf)| {
-                let p = self.stress(c, x, t);
+                let p = match &dilatation {
+                    Some(d) => self.patched_stress(d, c, x, t),
+                    None => self.stress(c, x, t),
+                };
                 let v = self.mesh.volume(c);
                 for (slot, g) in cf.iter_mut().zip(self.mesh.gradients(c)) {
                     for i in 0..D {
@@ -329,6 +417,7 @@ impl<const D: usize> FeBody<D> {
         }
         self.hold_plane_forces(out);
         self.cell_forces = cell_forces;
+        self.dilatation = dilatation;
     }
 
     /// On a mirror plane the normal force of the missing image cells cancels this part's:
@@ -731,15 +820,32 @@ impl<const D: usize> Immersed<D> for FeBody<D> {
             return solid.energy(&self.laws, x);
         }
         let mut e = 0.0;
-        for c in 0..self.mesh.cell_count() {
+        let n = self.mesh.cell_count();
+        let (mut vj, mut kv) = match self.dilatation {
+            Some(_) => (vec![0.0; n], vec![0.0; n]),
+            None => (Vec::new(), Vec::new()),
+        };
+        for c in 0..n {
             let f = self.mesh.deformation_gradient(c, x);
+            let v = self.mesh.volume(c);
             for law in &self.laws {
-                if let Some(w) = law.energy_density(c, &f, 0.0) {
-                    e += self.mesh.volume(c) * w;
+                let w = match self.dilatation {
+                    Some(_) => law.energy_shear(c, &f, 0.0),
+                    None => law.energy_density(c, &f, 0.0),
+                };
+                if let Some(w) = w {
+                    e += v * w;
                 }
             }
+            if self.dilatation.is_some() {
+                vj[c] = v * det(&f);
+                kv[c] = v * self.laws.iter().map(|l| l.bulk_modulus(c)).sum::<f64>();
+            }
         }
-        e
+        match &self.dilatation {
+            Some(d) => e + d.energy(&vj, &kv),
+            None => e,
+        }
     }
 
     fn check(&self, _grid: &Grid, x: &[[f64; D]], _limits: &GuardLimits) -> Result<(), Divergence> {

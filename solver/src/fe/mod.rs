@@ -4,6 +4,7 @@
 
 pub mod bell_mesh;
 pub mod body;
+pub mod dilatation;
 pub mod material;
 pub mod mesh;
 pub mod quadratic;

@@ -17,6 +17,7 @@
 //! midpoints. The body's nodal forces are still `−∂E/∂x` of an energy, so the power the
 //! body puts into the fluid is still `Σ_k f_k · U_k` exactly.
 
+use super::dilatation::Patches;
 use super::material::Law;
 use super::mesh::Mesh;
 use super::tensor::{det, inverse_transpose, Mat};
@@ -269,6 +270,12 @@ pub struct QuadraticSolid<const D: usize> {
     /// Per element, its nodes' force contributions (computed in parallel, summed in
     /// element order: the same bits for any number of threads).
     forces: Vec<[f64; D]>,
+    /// The patches one dilatation is taken over: each element alone, unless set
+    /// ([`QuadraticSolid::set_patches`]).
+    patches: Patches,
+    /// Per element, `V_e J̄_e` and `κ_e V_e` (scratch).
+    vj: Vec<f64>,
+    kv: Vec<f64>,
 }
 
 impl<const D: usize> QuadraticSolid<D> {
@@ -293,12 +300,45 @@ impl<const D: usize> QuadraticSolid<D> {
                 }
             }
         }
+        let patches = Patches::new((0..cells as u32).collect(), |e| volume[e]);
         QuadraticSolid {
             conn: q.conn.clone(),
             volume,
             grad,
             forces: Vec::new(),
+            patches,
+            vj: Vec::new(),
+            kv: Vec::new(),
         }
+    }
+
+    /// Takes the dilatation over patches of elements (`patch[e]`, numbered from 0)
+    /// instead of each element alone, each element's deviation from its patch's held by
+    /// the modulus `stabilization`.
+    pub fn set_patches(&mut self, patch: Vec<u32>, stabilization: f64) {
+        assert_eq!(patch.len(), self.element_count());
+        let volume = &self.volume;
+        self.patches = Patches::new(patch, |e| volume[e]);
+        self.patches.stabilization = stabilization;
+    }
+
+    /// Each element's `V_e J̄_e` and `κ_e V_e` into the scratch, in parallel.
+    fn dilatations(&mut self, laws: &[Box<dyn Law<D>>], x: &[[f64; D]]) {
+        use rayon::prelude::*;
+        let n = self.element_count();
+        let (mut vj, mut kv) = (std::mem::take(&mut self.vj), std::mem::take(&mut self.kv));
+        vj.resize(n, 0.0);
+        kv.resize(n, 0.0);
+        vj.par_iter_mut()
+            .zip(kv.par_iter_mut())
+            .with_min_len(512)
+            .enumerate()
+            .for_each(|(e, (a, b))| {
+                *a = self.volume[e] * self.kinematics(e, x).2;
+                *b = self.volume[e] * laws.iter().map(|l| l.bulk_modulus(e)).sum::<f64>();
+            });
+        self.vj = vj;
+        self.kv = kv;
     }
 
     /// Number of elements.
@@ -365,6 +405,11 @@ impl<const D: usize> QuadraticSolid<D> {
         use rayon::prelude::*;
         let k = nodes_per_element(D);
         let rule = gauss(D);
+        self.dilatations(laws, x);
+        let (vj, kv) = (std::mem::take(&mut self.vj), std::mem::take(&mut self.kv));
+        self.patches.update(&vj, &kv);
+        self.vj = vj;
+        self.kv = kv;
         let mut forces = std::mem::take(&mut self.forces);
         forces.resize(self.element_count() * k, [0.0; D]);
         forces
@@ -372,15 +417,8 @@ impl<const D: usize> QuadraticSolid<D> {
             .with_min_len(256)
             .enumerate()
             .for_each(|(e, slots)| {
-                let (f, j, jbar) = self.kinematics(e, x);
-                let kappa: f64 = laws.iter().map(|l| l.bulk_modulus(e)).sum();
-                let pbar = if kappa == 0.0 {
-                    0.0
-                } else if jbar > 0.0 {
-                    kappa * jbar.ln() / jbar
-                } else {
-                    f64::NAN
-                };
+                let (f, j, _) = self.kinematics(e, x);
+                let pbar = self.patches.coefficient(e);
                 slots.iter_mut().for_each(|s| *s = [0.0; D]);
                 for (g, (_, w)) in rule.iter().enumerate() {
                     let mut p = [[0.0; D]; D];
@@ -429,8 +467,10 @@ impl<const D: usize> QuadraticSolid<D> {
     /// The stored energy of the hyperelastic laws at positions `x`.
     pub fn energy(&self, laws: &[Box<dyn Law<D>>], x: &[[f64; D]]) -> f64 {
         let rule = gauss(D);
+        let n = self.element_count();
+        let (mut vj, mut kv) = (vec![0.0; n], vec![0.0; n]);
         let mut total = 0.0;
-        for e in 0..self.element_count() {
+        for e in 0..n {
             let (f, _, jbar) = self.kinematics(e, x);
             let mut w_e = 0.0;
             for (g, (_, w)) in rule.iter().enumerate() {
@@ -440,17 +480,11 @@ impl<const D: usize> QuadraticSolid<D> {
                     }
                 }
             }
-            let kappa: f64 = laws.iter().map(|l| l.bulk_modulus(e)).sum();
-            if kappa != 0.0 {
-                w_e += if jbar > 0.0 {
-                    0.5 * kappa * jbar.ln().powi(2)
-                } else {
-                    f64::INFINITY
-                };
-            }
             total += self.volume[e] * w_e;
+            vj[e] = self.volume[e] * jbar;
+            kv[e] = self.volume[e] * laws.iter().map(|l| l.bulk_modulus(e)).sum::<f64>();
         }
-        total
+        total + self.patches.energy(&vj, &kv)
     }
 
     /// The first element whose Jacobian is at or below zero (or NaN) at a Gauss point, at

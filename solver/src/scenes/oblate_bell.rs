@@ -11,6 +11,7 @@
 
 use crate::fe::bell_mesh::BellShape;
 use crate::fe::body::FeBody;
+use crate::fe::dilatation::DilatationPatch;
 use crate::fe::material::{ActiveTension, Law, NeoHookean, ShearForm};
 use crate::fe::quadratic::{Element, QuadraticMesh};
 use crate::fluid::{Advection, FluidParams};
@@ -119,6 +120,17 @@ pub struct OblateBell {
     /// (modified invariants). Left out of the JSON form while `seed`.
     #[serde(skip_serializing_if = "ShearForm::is_seed")]
     pub shear: ShearForm,
+    /// What one dilatation of the volumetric term `κ` spans: `cell` (each cell or
+    /// element) or `column` (each through-thickness column of the bell's block, all its
+    /// layers: [`crate::fe::dilatation`]). Left out of the JSON form while `cell`.
+    #[serde(skip_serializing_if = "DilatationPatch::is_cell")]
+    pub dilatation: DilatationPatch,
+    /// With `dilatation = "column"`: the modulus `k` of each cell's deviation from its
+    /// column's dilatation, `k/2 (ln J_c − ln J̄)²` per volume, which stops the cells of
+    /// a column from trading volume for nothing and turning over (a modulus of its own,
+    /// like `η`, not a share of `κ`). Left out of the JSON form while 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub cell_dilatation: f64,
 }
 
 /// Which mirror symmetry of a bell scene its box exploits (see [`OblateBell::symmetry`]).
@@ -194,6 +206,8 @@ impl Default for OblateBell {
             symmetry: Symmetry::None,
             element: Element::Linear,
             shear: ShearForm::Seed,
+            dilatation: DilatationPatch::Cell,
+            cell_dilatation: 0.0,
         }
     }
 }
@@ -326,6 +340,21 @@ impl OblateBell {
             if !(v.is_finite() && v >= 0.0) {
                 return Err((k, format!("must be non-negative and finite, got {v}")));
             }
+        }
+        if !(self.cell_dilatation.is_finite() && self.cell_dilatation >= 0.0) {
+            return Err((
+                "cell_dilatation",
+                format!(
+                    "must be non-negative and finite, got {}",
+                    self.cell_dilatation
+                ),
+            ));
+        }
+        if self.cell_dilatation != 0.0 && self.dilatation == DilatationPatch::Cell {
+            return Err((
+                "cell_dilatation",
+                "holds a cell to its column's dilatation: set dilatation = \"column\"".into(),
+            ));
         }
         if self.cells_per_length < 4 {
             return Err(("cells_per_length", "at least 4".into()));
@@ -639,9 +668,15 @@ impl OblateBellRun {
             Some(whole.reduce([mirrors[0], mirrors[1]])?)
         };
         let whole_nodes = whole.nodes;
-        let (mesh, part_nodes, images, on_plane) = match part {
-            Some(r) => (r.mesh, r.nodes, Some(r.images), r.on_plane),
-            None => (whole.mesh, whole_nodes.clone(), None, Vec::new()),
+        let (mesh, part_nodes, images, on_plane, columns) = match part {
+            Some(r) => (r.mesh, r.nodes, Some(r.images), r.on_plane, r.columns),
+            None => (
+                whole.mesh,
+                whole_nodes.clone(),
+                None,
+                Vec::new(),
+                whole.columns,
+            ),
         };
         let cells = mesh.cell_count();
         let tip = -p.shape.d;
@@ -707,6 +742,9 @@ impl OblateBellRun {
             (body, part_nodes)
         };
         body.point_density = p.point_density;
+        if p.dilatation == DilatationPatch::Column {
+            body.set_dilatation_patches(columns, p.cell_dilatation);
+        }
         let origin = p.origin();
         if shape.mirrored {
             body.mirror_ties = Some(std::array::from_fn(|a| p.center[a] - origin[a]));
@@ -1747,8 +1785,19 @@ mod tests {
 
     /// [`quarter_job_report`] of a bell of `element`s.
     fn quarter_job_report_of(element: Element, threads: [usize; 2], stop: Option<u64>) -> String {
+        quarter_job_report_with(element, DilatationPatch::Cell, threads, stop)
+    }
+
+    /// [`quarter_job_report`] of a bell of `element`s whose dilatation spans `dilatation`.
+    fn quarter_job_report_with(
+        element: Element,
+        dilatation: DilatationPatch,
+        threads: [usize; 2],
+        stop: Option<u64>,
+    ) -> String {
         let p = OblateBell {
             element,
+            dilatation,
             dt: 0.0,
             adaptive_dt: true,
             dt_fraction: 0.8,
@@ -1769,7 +1818,7 @@ mod tests {
         });
         if stop.is_some() {
             let dir = std::env::temp_dir().join(format!(
-                "jellybatch-quarter-resume-{}-{}-{}-{element:?}",
+                "jellybatch-quarter-resume-{}-{}-{}-{element:?}-{dilatation:?}",
                 std::process::id(),
                 threads[0],
                 threads[1]
@@ -1831,6 +1880,13 @@ mod tests {
             dt: 0.004,
             ..mirrored_bell(symmetry, 0.0)
         };
+        let whole = quarter_is_whole(bell);
+        assert!(whole.last().unwrap().margin_radius < whole[0].margin_radius);
+    }
+
+    /// Asserts that 20 steps of `bell(Quarter)` are those of `bell(None)` to round-off;
+    /// returns the whole box's samples.
+    fn quarter_is_whole(bell: impl Fn(Symmetry) -> OblateBell) -> Vec<BellSample> {
         let whole = samples(&bell(Symmetry::None), 20);
         let part = samples(&bell(Symmetry::Quarter), 20);
         for (a, b) in whole.iter().zip(&part) {
@@ -1842,7 +1898,35 @@ mod tests {
                 assert!((x - y).abs() <= 1e-11 * x.abs(), "{x} vs {y}");
             }
         }
-        assert!(whole.last().unwrap().margin_radius < whole[0].margin_radius);
+        whole
+    }
+
+    #[test]
+    fn a_bell_with_column_dilatations_resumes_ignores_threads_and_keeps_its_mirror_symmetry() {
+        let col = DilatationPatch::Column;
+        let straight = quarter_job_report_with(Element::Linear, col, [1, 1], None);
+        assert_ne!(
+            straight,
+            quarter_job_report([1, 1], None),
+            "the patches change the bell"
+        );
+        assert_eq!(
+            quarter_job_report_with(Element::Linear, col, [2, 1], Some(37)),
+            straight,
+            "checkpointed on two threads, resumed on one"
+        );
+        assert_eq!(
+            quarter_job_report_with(Element::Linear, col, [1, 2], None),
+            straight,
+            "two threads"
+        );
+        // A column of the mirrored mesh never crosses a mirror plane: the quarter box is
+        // the whole box to round-off.
+        let bell = |symmetry| OblateBell {
+            dilatation: col,
+            ..mirrored_bell(symmetry, 0.0)
+        };
+        quarter_is_whole(bell);
     }
 
     #[test]

@@ -287,19 +287,59 @@ fn quadratic_force_vs_energy<const D: usize>(law: NeoHookean, seed: u64) -> f64 
     let mut body = FeBody::quadratic(q, vec![Box::new(law)]);
     let mut f = vec![[0.0; D]; xq.len()];
     body.nodal_forces(0.0, &xq, &mut f);
+    fd_error(&body, &xq, &f)
+}
+
+/// Largest difference between the forces `f` at `x` and `−∂E/∂x` by central differences,
+/// relative to the largest force.
+fn fd_error<const D: usize>(body: &FeBody<D>, x: &[[f64; D]], f: &[[f64; D]]) -> f64 {
     let scale = f.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
     let eps = 1e-6;
     let mut worst = 0.0f64;
-    let mut xp = xq.clone();
-    for k in 0..xq.len() {
+    let mut xp = x.to_vec();
+    for k in 0..x.len() {
         for i in 0..D {
-            xp[k][i] = xq[k][i] + eps;
+            xp[k][i] = x[k][i] + eps;
             let ep = body.energy(&xp);
-            xp[k][i] = xq[k][i] - eps;
+            xp[k][i] = x[k][i] - eps;
             let em = body.energy(&xp);
-            xp[k][i] = xq[k][i];
+            xp[k][i] = x[k][i];
             worst = worst.max((-(ep - em) / (2.0 * eps) - f[k][i]).abs() / scale);
         }
+    }
+    worst
+}
+
+/// Largest relative difference between the nodal forces and `−∂E/∂x` with the
+/// volumetric term taken over patches of three cells (of elements), each held to its
+/// patch's dilatation by a modulus of 2, for the linear and
+/// the quadratic body on a randomly deformed box.
+fn patched_force_vs_energy<const D: usize>() -> f64 {
+    let mut worst = 0.0f64;
+    for element in [Element::Linear, Element::Quadratic] {
+        let (mesh, x) = deformed_box::<D>(11);
+        let (_, x_ref) = box_simplices::<D>(if D == 2 { [4; D] } else { [2; D] }, [1.0; D]);
+        let q = QuadraticMesh::promote(mesh, &x_ref).expect("a valid box");
+        let mut r = lcg(23);
+        let mut xq = x.clone();
+        for &[a, b] in &q.midpoint_of {
+            xq.push(std::array::from_fn(|i| {
+                0.5 * (x[a as usize][i] + x[b as usize][i]) + 0.01 * r()
+            }));
+        }
+        let law = NeoHookean::uniform(1.3, 40.0);
+        let (mut body, xs) = match element {
+            Element::Quadratic => (FeBody::quadratic(q, vec![Box::new(law)]), xq),
+            Element::Linear => {
+                let (mesh, _) = deformed_box::<D>(11);
+                (FeBody::new(mesh, vec![Box::new(law)]), x)
+            }
+        };
+        let cells = body.law_cells();
+        body.set_dilatation_patches((0..cells as u32).map(|c| c / 3).collect(), 2.0);
+        let mut f = vec![[0.0; D]; xs.len()];
+        body.nodal_forces(0.0, &xs, &mut f);
+        worst = worst.max(fd_error(&body, &xs, &f));
     }
     worst
 }
@@ -377,6 +417,18 @@ pub fn quadratic_forces() -> Vec<Check> {
         checks.push(Check::at_most(
             &format!("TET10 {shear:?} + mean dilatation: |f + dE/dx| / |f|"),
             quadratic_force_vs_energy::<3>(law(), 4),
+            1e-6,
+        ));
+    }
+    for d in [2usize, 3] {
+        let worst = if d == 2 {
+            patched_force_vs_energy::<2>()
+        } else {
+            patched_force_vs_energy::<3>()
+        };
+        checks.push(Check::at_most(
+            &format!("{}D linear and quadratic cells, dilatation over patches of cells: |f + dE/dx| / |f|", d),
+            worst,
             1e-6,
         ));
     }

@@ -109,7 +109,7 @@ pub const CASES: &[(&str, &str)] = &[
     ),
     (
         "locking",
-        "the solid's elements: a 10 x 1 x 1 cantilever (2 elements through the thickness) at nu = 0.3, 0.49 against Timoshenko, Cook's membrane (plane strain, nu = 0.4999) against its converged tip; TET10/TRI6 with mean dilatation within 5 %, TET4/TRI3 on the same nodes below; FD forces and a patch test of the quadratic element",
+        "the solid's elements: a 10 x 1 x 1 cantilever (2 elements through the thickness) at nu = 0.3, 0.49 against Timoshenko, Cook's membrane (plane strain, nu = 0.4999) against its converged tip; TET10/TRI6 with mean dilatation within 5 %, TET4/TRI3 on the same nodes below; FD forces (also with the dilatation over patches of cells) and a patch test of the quadratic element",
     ),
 ];
 
