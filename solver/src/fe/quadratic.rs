@@ -81,6 +81,28 @@ fn gauss(d: usize) -> &'static [([f64; 4], f64)] {
     }
 }
 
+/// `F` at vertex `v` of an element from `F` at its Gauss points `fg`. `F` is affine in λ,
+/// and the Gauss points `λ_g = b + (a − b) δ_g` are an affine basis: the vertex is
+/// `Σ_g c_g λ_g` with `c_g = (δ_gv − b) / (a − b)`, which sum to one.
+fn vertex_f<const D: usize>(fg: &[Mat<D>; 4], v: usize) -> Mat<D> {
+    let rule = gauss(D);
+    let (a, b) = (rule[0].0[0], rule[0].0[1]);
+    let mut f = [[0.0; D]; D];
+    for (g, fg) in fg.iter().enumerate().take(rule.len()) {
+        let c = if g == v {
+            (1.0 - b) / (a - b)
+        } else {
+            -b / (a - b)
+        };
+        for i in 0..D {
+            for k in 0..D {
+                f[i][k] += c * fg[i][k];
+            }
+        }
+    }
+    f
+}
+
 /// The pieces of a quadratic simplex, as local node numbers. 2D: three corner triangles
 /// and the middle one. 3D: four corner tetrahedra, and the middle octahedron split along
 /// one of its three diagonals into four (see [`octahedron`]).
@@ -491,37 +513,14 @@ impl<const D: usize> QuadraticSolid<D> {
     /// a vertex or in its dilatation, with that Jacobian.
     pub fn inverted(&self, x: &[[f64; D]]) -> Option<(usize, f64)> {
         (0..self.element_count()).find_map(|e| {
-            let (_, j, jbar) = self.kinematics(e, x);
+            let (f, j, jbar) = self.kinematics(e, x);
             let n = gauss(D).len();
             let mut worst = j[..n].iter().copied().fold(jbar, f64::min);
             for v in 0..=D {
-                worst = worst.min(det(&self.vertex_f(e, v, x)));
+                worst = worst.min(det(&vertex_f(&f, v)));
             }
             (worst.is_nan() || worst <= 0.0).then_some((e, worst))
         })
-    }
-
-    /// `F` at vertex `v` of element `e`. `F` is affine in λ, and the Gauss points
-    /// `λ_g = b + (a − b) δ_g` are an affine basis: the vertex is `Σ_g c_g λ_g` with
-    /// `c_g = (δ_gv − b) / (a − b)`, which sum to one.
-    fn vertex_f(&self, e: usize, v: usize, x: &[[f64; D]]) -> Mat<D> {
-        let rule = gauss(D);
-        let (a, b) = (rule[0].0[0], rule[0].0[1]);
-        let mut f = [[0.0; D]; D];
-        for g in 0..rule.len() {
-            let c = if g == v {
-                (1.0 - b) / (a - b)
-            } else {
-                -b / (a - b)
-            };
-            let fg = self.gauss_f(e, g, x);
-            for i in 0..D {
-                for k in 0..D {
-                    f[i][k] += c * fg[i][k];
-                }
-            }
-        }
-        f
     }
 }
 

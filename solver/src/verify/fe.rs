@@ -44,10 +44,16 @@ fn force_vs_energy<const D: usize>(law: Box<dyn Law<D>>, seed: u64) -> f64 {
     let mut body = FeBody::new(mesh, vec![law]);
     let mut f = vec![[0.0; D]; x.len()];
     body.nodal_forces(0.0, &x, &mut f);
+    fd_error(&body, &x, &f)
+}
+
+/// Largest difference between the forces `f` at `x` and `−∂E/∂x` by central differences,
+/// relative to the largest force.
+pub(super) fn fd_error<const D: usize>(body: &FeBody<D>, x: &[[f64; D]], f: &[[f64; D]]) -> f64 {
     let scale = f.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
     let eps = 1e-6;
     let mut worst = 0.0f64;
-    let mut xp = x.clone();
+    let mut xp = x.to_vec();
     for k in 0..x.len() {
         for i in 0..D {
             xp[k][i] = x[k][i] + eps;

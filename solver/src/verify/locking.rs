@@ -12,13 +12,12 @@
 //! own nodal forces, so it is the body's force code that is tested, not a copy of it.
 
 use super::check::Check;
-use super::fe::{deformed_box, lcg};
+use super::fe::{deformed_box, fd_error, lcg};
 use crate::fe::body::FeBody;
 use crate::fe::material::{Law, NeoHookean, ShearForm};
 use crate::fe::mesh::{box_simplices, Mesh};
 use crate::fe::quadratic::{Element, QuadraticMesh};
 use crate::fe::tensor::Mat;
-use crate::structure::Immersed;
 
 /// Cook's membrane's vertical tip displacement at ν = 0.4999, E = 250, plane strain, a
 /// uniform shear of 100 on the edge x = 48: the quadratic element with mean dilatation
@@ -290,26 +289,6 @@ fn quadratic_force_vs_energy<const D: usize>(law: NeoHookean, seed: u64) -> f64 
     fd_error(&body, &xq, &f)
 }
 
-/// Largest difference between the forces `f` at `x` and `−∂E/∂x` by central differences,
-/// relative to the largest force.
-fn fd_error<const D: usize>(body: &FeBody<D>, x: &[[f64; D]], f: &[[f64; D]]) -> f64 {
-    let scale = f.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
-    let eps = 1e-6;
-    let mut worst = 0.0f64;
-    let mut xp = x.to_vec();
-    for k in 0..x.len() {
-        for i in 0..D {
-            xp[k][i] = x[k][i] + eps;
-            let ep = body.energy(&xp);
-            xp[k][i] = x[k][i] - eps;
-            let em = body.energy(&xp);
-            xp[k][i] = x[k][i];
-            worst = worst.max((-(ep - em) / (2.0 * eps) - f[k][i]).abs() / scale);
-        }
-    }
-    worst
-}
-
 /// Largest relative difference between the nodal forces and `−∂E/∂x` with the
 /// volumetric term taken over patches of three cells (of elements), each held to its
 /// patch's dilatation by a modulus of 2, for the linear and
@@ -453,7 +432,6 @@ pub fn quadratic_forces() -> Vec<Check> {
 /// fail.
 pub fn locking(n: [usize; 3], cook_n: usize) -> Vec<Check> {
     let mut checks = quadratic_forces();
-    let band = 0.05;
     for nu in [0.3, 0.49] {
         for element in [Element::Quadratic, Element::Linear] {
             let name = |what: &str| {
@@ -465,23 +443,11 @@ pub fn locking(n: [usize; 3], cook_n: usize) -> Vec<Check> {
                     element_name(element, 3)
                 )
             };
-            match cantilever(element, nu, n) {
-                Ok((ratio, _)) => checks.push(match element {
-                    Element::Quadratic => with_reference(
-                        Check::within(&name("tip / Timoshenko"), ratio, 1.0 - band, 1.0 + band),
-                        1.0,
-                    ),
-                    Element::Linear => with_reference(
-                        Check::at_most(
-                            &name("tip / Timoshenko (locks: below the band)"),
-                            ratio,
-                            1.0 - band,
-                        ),
-                        1.0,
-                    ),
-                }),
-                Err(e) => checks.push(Check::at_most(&name(&e), f64::NAN, 0.0)),
-            }
+            checks.push(band_check(
+                element,
+                &name("tip / Timoshenko"),
+                cantilever(element, nu, n).map(|r| r.0),
+            ));
         }
     }
     let nu = 0.4999;
@@ -492,32 +458,27 @@ pub fn locking(n: [usize; 3], cook_n: usize) -> Vec<Check> {
                 element_name(element, 2)
             )
         };
-        match cook(element, nu, cook_n) {
-            Ok((tip, _)) => {
-                let ratio = tip / COOK_REFERENCE;
-                checks.push(match element {
-                    Element::Quadratic => with_reference(
-                        Check::within(&name("tip / converged"), ratio, 1.0 - band, 1.0 + band),
-                        1.0,
-                    ),
-                    Element::Linear => with_reference(
-                        Check::at_most(
-                            &name("tip / converged (locks: below the band)"),
-                            ratio,
-                            1.0 - band,
-                        ),
-                        1.0,
-                    ),
-                });
-            }
-            Err(e) => checks.push(Check::at_most(&name(&e), f64::NAN, 0.0)),
-        }
+        checks.push(band_check(
+            element,
+            &name("tip / converged"),
+            cook(element, nu, cook_n).map(|r| r.0 / COOK_REFERENCE),
+        ));
     }
     checks
 }
 
-fn with_reference(mut c: Check, reference: f64) -> Check {
-    c.reference = Some(reference);
+/// The check of a ratio to its reference: within 5 % for the quadratic element; below
+/// the band (too stiff: it locks) for the linear one. A failed solve is a failed check.
+fn band_check(element: Element, name: &str, ratio: Result<f64, String>) -> Check {
+    const BAND: f64 = 0.05;
+    let mut c = match (ratio, element) {
+        (Ok(r), Element::Quadratic) => Check::within(name, r, 1.0 - BAND, 1.0 + BAND),
+        (Ok(r), Element::Linear) => {
+            Check::at_most(&format!("{name} (locks: below the band)"), r, 1.0 - BAND)
+        }
+        (Err(e), _) => Check::at_most(&format!("{name}: {e}"), f64::NAN, 0.0),
+    };
+    c.reference = Some(1.0);
     c
 }
 
