@@ -14,7 +14,7 @@
 //! Markers are visited in the order given. Keep them in an order that walks the grid
 //! locally (along a fibre, or by cell, see [`cell_order`]): random order costs ~3× in 3D.
 
-use crate::delta::stencil;
+use crate::delta::{bspline2_weights, bspline3_weights, stencil, Kernel};
 use crate::grid::{image, Grid};
 
 /// What a stencil needs of the grid, read once per call rather than once per marker
@@ -27,6 +27,7 @@ struct Lattice {
     inv_h: [f64; 3],
     mirror: [bool; 3],
     any_mirror: bool,
+    bspline: bool,
 }
 
 impl Lattice {
@@ -39,6 +40,7 @@ impl Lattice {
             inv_h: grid.h().map(|h| 1.0 / h),
             mirror: grid.mirror(),
             any_mirror: grid.has_mirror(),
+            bspline: grid.kernel() == Kernel::CompositeBspline,
         }
     }
 }
@@ -110,6 +112,23 @@ fn lanes_3d(lat: &Lattice, x: &[f64; 3]) -> ([f64; 8], [[f64; 8]; 4]) {
     }
     let mut m = [0.0f64; 8];
     let mut w = [[0.0f64; 8]; 4];
+    if lat.bspline {
+        // Faces along the component's own axis take the cubic, centres the quadratic
+        // ([`MarkerStencil::lattice`]): lanes 0–2 are the face lattices, 3–5 the centres.
+        for l in 0..6 {
+            m[l] = g[l].floor();
+            let t = g[l] - m[l];
+            let wl = if l < 3 {
+                bspline3_weights(t)
+            } else {
+                bspline2_weights(t)
+            };
+            for b in 0..4 {
+                w[b][l] = wl[b];
+            }
+        }
+        return (m, w);
+    }
     for l in 0..8 {
         // `floor` is one vector instruction where the loops are compiled for AVX2 (which
         // implies SSE4.1's rounding); a truncation through an integer, as the baseline
@@ -143,7 +162,19 @@ impl MarkerStencil {
         };
         for a in 0..D {
             for (lattice, shift) in [(0usize, 0.0f64), (1, 0.5)] {
-                let (m, w) = stencil(x[a] / h[a] - shift);
+                let (m, w) = if lat.bspline {
+                    let g = x[a] / h[a] - shift;
+                    let m = g.floor();
+                    let t = g - m;
+                    let w = if lattice == 0 {
+                        bspline3_weights(t)
+                    } else {
+                        bspline2_weights(t)
+                    };
+                    (m as i64, w)
+                } else {
+                    stencil(x[a] / h[a] - shift)
+                };
                 let na = n[a];
                 s.idx[lattice][a] = wrapped_run(m - 1, na);
                 s.w[lattice][a] = w;
@@ -1226,5 +1257,91 @@ mod tests {
         let grid = Grid::new_2d(4, 4, 1.0, 1.0).unwrap();
         let pts = [[0.9, 0.9], [0.1, 0.1], [0.6, 0.1], [0.1, 0.6]];
         assert_eq!(cell_order(&grid, &pts), vec![1, 2, 3, 0]);
+    }
+
+    /// The MAC curl of a pseudo-random edge potential: discretely divergence-free to
+    /// round-off, and rough at the grid scale (what a shell's force makes of a flow).
+    fn discrete_curl(grid: &Grid) -> Vec<Vec<f64>> {
+        let n = grid.n();
+        let h = grid.h();
+        let mut seed = 12345u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let psi: Vec<Vec<f64>> = (0..3)
+            .map(|_| (0..grid.cells()).map(|_| rnd()).collect())
+            .collect();
+        let at = |c: usize, i: i64, j: i64, k: i64| {
+            let w = |v: i64, m: usize| v.rem_euclid(m as i64) as usize;
+            psi[c][grid.index(w(i, n[0]), w(j, n[1]), w(k, n[2]))]
+        };
+        let mut u = grid.zeros_vector();
+        for k in 0..n[2] as i64 {
+            for j in 0..n[1] as i64 {
+                for i in 0..n[0] as i64 {
+                    let q = grid.index(i as usize, j as usize, k as usize);
+                    u[0][q] = (at(2, i, j + 1, k) - at(2, i, j, k)) / h[1]
+                        - (at(1, i, j, k + 1) - at(1, i, j, k)) / h[2];
+                    u[1][q] = (at(0, i, j, k + 1) - at(0, i, j, k)) / h[2]
+                        - (at(2, i + 1, j, k) - at(2, i, j, k)) / h[0];
+                    u[2][q] = (at(1, i + 1, j, k) - at(1, i, j, k)) / h[0]
+                        - (at(0, i, j + 1, k) - at(0, i, j, k)) / h[1];
+                }
+            }
+        }
+        u
+    }
+
+    #[test]
+    fn the_composite_bspline_kernel_interpolates_a_divergence_free_field_and_ib4_does_not() {
+        let base = Grid::new_3d([8, 10, 12], [1.0, 1.25, 1.5]).unwrap();
+        let u = discrete_curl(&base);
+        // The continuum divergence of the interpolated field, by central differences,
+        // relative to its gradient's size.
+        let divergence = |grid: &Grid, x: [f64; 3]| {
+            let e = 1e-5;
+            let (mut div, mut scale) = (0.0, 0.0f64);
+            for a in 0..3 {
+                let (mut p, mut m) = (x, x);
+                p[a] += e;
+                m[a] -= e;
+                let mut out = [[0.0; 3]; 2];
+                interpolate(grid, &u, &[p, m], &mut out);
+                for d in 0..3 {
+                    let g = (out[0][d] - out[1][d]) / (2.0 * e);
+                    scale = scale.max(g.abs());
+                    if d == a {
+                        div += g;
+                    }
+                }
+            }
+            (div / scale).abs()
+        };
+        let bspline = base.clone().with_kernel(Kernel::CompositeBspline).unwrap();
+        let (mut worst_b, mut worst_ib4) = (0.0f64, 0.0f64);
+        for s in 0..40 {
+            let f = s as f64 / 40.0;
+            // Points across the box and its periodic seams.
+            let x = [
+                0.97 * f + 0.013,
+                (0.61 + 1.7 * f) % 1.25,
+                (0.05 + 2.9 * f) % 1.5,
+            ];
+            worst_b = worst_b.max(divergence(&bspline, x));
+            worst_ib4 = worst_ib4.max(divergence(&base, x));
+        }
+        assert!(worst_b < 1e-6, "composite B-spline: {worst_b}");
+        assert!(worst_ib4 > 1e-2, "ib4: {worst_ib4}");
+        // The B-spline kernel still spreads a unit force to unit total, component by
+        // component (both splines sum to one).
+        let mut f = bspline.zeros_vector();
+        spread(&bspline, &[[0.01, 1.2, 0.7]], &[[1.0, -2.0, 0.5]], &mut f);
+        let vol = bspline.cell_volume();
+        for (d, want) in [1.0, -2.0, 0.5].iter().enumerate() {
+            assert!((f[d].iter().sum::<f64>() * vol - want).abs() < 1e-13);
+        }
     }
 }

@@ -5,6 +5,62 @@
 //! outside and 1/4 from inside, and the weights would not sum to one. See
 //! `docs/model-notes.md`.
 
+use serde::{Deserialize, Serialize};
+
+/// The regularised delta function that spreads forces and interpolates velocities.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Kernel {
+    /// Peskin's four-point function ([`phi`]) along every axis, for every component.
+    #[default]
+    Ib4,
+    /// The composite B-spline kernel (docs/model-notes.md, "A divergence-free
+    /// interpolation"): velocity component `d` is weighted by the cubic B-spline along
+    /// axis `d` and by the quadratic one along the others. Since `B₃' (s) = B₂(s + ½) −
+    /// B₂(s − ½)`, the interpolated velocity's divergence is the quadratic B-spline
+    /// interpolation of the MAC divergence: zero at every point for a projected field,
+    /// so an immersed body keeps its volume by its kinematics. 3D only.
+    CompositeBspline,
+}
+
+impl Kernel {
+    /// Whether this is Peskin's four-point kernel (the default, left out of serialised
+    /// grids and parameters).
+    pub fn is_ib4(&self) -> bool {
+        *self == Kernel::Ib4
+    }
+}
+
+/// The cubic B-spline's weights at the lattice points `m − 1 … m + 2` of a point at
+/// `m + t`, `t ∈ [0, 1)`.
+#[inline(always)]
+pub fn bspline3_weights(t: f64) -> [f64; 4] {
+    let s = 1.0 - t;
+    let t2 = t * t;
+    let t3 = t2 * t;
+    [
+        s * s * s / 6.0,
+        (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0,
+        (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0,
+        t3 / 6.0,
+    ]
+}
+
+/// The quadratic B-spline's weights (support 3) at the lattice points `m − 1 … m + 2` of a
+/// point at `m + t`, `t ∈ [0, 1)`: one of the end weights is zero.
+#[inline(always)]
+pub fn bspline2_weights(t: f64) -> [f64; 4] {
+    if t < 0.5 {
+        let a = 0.5 - t;
+        let b = 0.5 + t;
+        [0.5 * a * a, 0.75 - t * t, 0.5 * b * b, 0.0]
+    } else {
+        let a = 1.5 - t;
+        let b = t - 0.5;
+        [0.0, 0.5 * a * a, 0.75 - (1.0 - t) * (1.0 - t), 0.5 * b * b]
+    }
+}
+
 /// The 1D kernel `φ(r)`, supported on `|r| < 2`.
 pub fn phi(r: f64) -> f64 {
     let r = r.abs();
@@ -90,6 +146,51 @@ mod tests {
             1e15 + 0.5,
         ] {
             assert_eq!(floor(x), x.floor());
+        }
+    }
+
+    #[test]
+    fn the_bspline_weights_are_a_partition_of_unity_and_the_cubics_slope_is_the_quadratics_difference(
+    ) {
+        let cubic = |r: f64| {
+            let (m, w) = (r.floor(), bspline3_weights(r - r.floor()));
+            // Weight of lattice point 0 for a point at r: index 0 = m + a − 1.
+            let a = -(m as i64) + 1;
+            if (0..4).contains(&a) {
+                w[a as usize]
+            } else {
+                0.0
+            }
+        };
+        let quad = |r: f64| {
+            let (m, w) = (r.floor(), bspline2_weights(r - r.floor()));
+            let a = -(m as i64) + 1;
+            if (0..4).contains(&a) {
+                w[a as usize]
+            } else {
+                0.0
+            }
+        };
+        for s in 0..200 {
+            let t = s as f64 / 200.0;
+            let (c, q) = (bspline3_weights(t), bspline2_weights(t));
+            assert!((c.iter().sum::<f64>() - 1.0).abs() < 1e-15);
+            assert!((q.iter().sum::<f64>() - 1.0).abs() < 1e-15);
+            // Zero first moment: both are symmetric about the point.
+            let m1: f64 = (0..4).map(|a| c[a] * (a as f64 - 1.0 - t)).sum();
+            let m2: f64 = (0..4).map(|a| q[a] * (a as f64 - 1.0 - t)).sum();
+            assert!(m1.abs() < 1e-14 && m2.abs() < 1e-14, "{t}: {m1} {m2}");
+            // d/dr B3(r) = B2(r + 1/2) − B2(r − 1/2), by central differences.
+            let r = -2.3 + 4.6 * t;
+            let e = 1e-6;
+            let slope = (cubic(r + e) - cubic(r - e)) / (2.0 * e);
+            let diff = quad(r + 0.5) - quad(r - 0.5);
+            assert!((slope - diff).abs() < 1e-8, "{r}: {slope} vs {diff}");
+        }
+        // Continuous where the quadratic changes branch.
+        let (a, b) = (bspline2_weights(0.5 - 1e-13), bspline2_weights(0.5));
+        for k in 0..4 {
+            assert!((a[k] - b[k]).abs() < 1e-12);
         }
     }
 

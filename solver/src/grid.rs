@@ -7,6 +7,7 @@
 //! `(i, j, k)`, i.e. at coordinate `i h_d` along axis `d` and at the cell centre
 //! along the other axes. All fields use the same linear layout, x fastest.
 
+use crate::delta::Kernel;
 use serde::{Deserialize, Serialize};
 
 /// A periodic box `[0, Lx) × [0, Ly) (× [0, Lz))` split into `Nx × Ny (× Nz)` cells.
@@ -20,6 +21,10 @@ pub struct Grid {
     /// periodic grid serialises as it always has.
     #[serde(default, skip_serializing_if = "no_mirror")]
     mirror: [bool; 3],
+    /// The delta kernel of spreading and interpolation on this grid ([`Grid::with_kernel`]).
+    /// Left out of serialised grids while Peskin's.
+    #[serde(default, skip_serializing_if = "Kernel::is_ib4")]
+    kernel: Kernel,
 }
 
 fn no_mirror(m: &[bool; 3]) -> bool {
@@ -93,7 +98,24 @@ impl Grid {
             n: nn,
             len: ll,
             mirror: [false; 3],
+            kernel: Kernel::Ib4,
         })
+    }
+
+    /// The same grid, spreading and interpolating with `kernel` (the composite B-spline
+    /// kernel is 3D only).
+    pub fn with_kernel(mut self, kernel: Kernel) -> Result<Self, GridError> {
+        if kernel != Kernel::Ib4 && self.dim != 3 {
+            return Err(GridError::Dimension(self.dim));
+        }
+        self.kernel = kernel;
+        Ok(self)
+    }
+
+    /// The delta kernel of spreading and interpolation.
+    #[inline]
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
     }
 
     /// The same cells with mirror (symmetry) planes bounding the axes set in `axes`, at

@@ -74,6 +74,9 @@ pub struct BellMesh {
     /// Per cell, the through-thickness column of the block it was cut from (numbered from
     /// 0 in the order the cells first meet them): what a dilatation patch spans.
     pub columns: Vec<u32>,
+    /// Per node, its depth through the shell: 0 on the subumbrella, 1 on the exumbrella
+    /// (the blend parameter `t` of [`BellShape::point`]).
+    pub depth: Vec<f64>,
 }
 
 /// One quadrant or half of a mirrored [`BellMesh`] (see [`BellMesh::reduce`]).
@@ -90,6 +93,8 @@ pub struct ReducedBell {
     pub on_plane: Vec<u8>,
     /// Per cell of the part, its column ([`BellMesh::columns`]).
     pub columns: Vec<u32>,
+    /// Per node of the part, its depth ([`BellMesh::depth`]).
+    pub depth: Vec<f64>,
 }
 
 impl BellShape {
@@ -215,6 +220,7 @@ impl BellShape {
         };
         // Nodes: ring i (ψ), azimuth j, layer k; ring 0 is one node per layer (the axis).
         let mut nodes = Vec::new();
+        let mut depth = Vec::new();
         let mut id = vec![0u32; (n_psi + 1) * n_phi * (layers + 1)];
         let slot = |i: usize, j: usize, k: usize| (i * n_phi + j % n_phi) * (layers + 1) + k;
         for i in 0..=n_psi {
@@ -226,6 +232,7 @@ impl BellShape {
                     }
                     id[slot(i, j, k)] = nodes.len() as u32;
                     let t = k as f64 / layers as f64;
+                    depth.push(t);
                     nodes.push(if self.mirrored {
                         self.mirrored_point(psis[i], j, n_phi, t)
                     } else {
@@ -298,8 +305,25 @@ impl BellShape {
             rings: n_psi + 1,
             azimuths: n_phi,
             columns,
+            depth,
         })
     }
+}
+
+/// Per cell of `mesh`, the direction across the shell: the gradient of the nodes'
+/// `depth`, normal to the layers.
+pub fn thickness_directions(mesh: &Mesh<3>, depth: &[f64]) -> Vec<[f64; 3]> {
+    (0..mesh.cell_count())
+        .map(|c| {
+            let mut g = [0.0; 3];
+            for (&n, grad) in mesh.cell(c).iter().zip(mesh.gradients(c)) {
+                for i in 0..3 {
+                    g[i] += depth[n as usize] * grad[i];
+                }
+            }
+            g
+        })
+        .collect()
 }
 
 impl BellMesh {
@@ -326,6 +350,7 @@ impl BellMesh {
         let kept = cells / parts;
         let mut keep = vec![u32::MAX; self.nodes.len()];
         let mut nodes = Vec::new();
+        let mut depth = Vec::new();
         let mut conn = Vec::with_capacity(4 * kept);
         let mut used = vec![false; self.nodes.len()];
         for c in 0..kept {
@@ -337,6 +362,7 @@ impl BellMesh {
             if u {
                 keep[n] = nodes.len() as u32;
                 nodes.push(self.nodes[n]);
+                depth.push(self.depth[n]);
             }
         }
         for c in 0..kept {
@@ -368,6 +394,7 @@ impl BellMesh {
             images,
             on_plane,
             columns: self.columns[..kept].to_vec(),
+            depth,
         })
     }
 }

@@ -212,3 +212,217 @@ pub fn reference_is_stress_free<const D: usize, L: Law<D>>(law: &L) -> bool {
     let p = law.pk1(0, &identity::<D>(), 0.0);
     p.iter().flatten().all(|v| v.abs() < 1e-14)
 }
+
+/// A stiffness against the change of a shell's thickness alone (docs/model-notes.md, "The
+/// shell's thickness"): with `N` the reference through-thickness direction of a cell and
+/// `T₁, T₂` an orthonormal pair across it, `λ₃ = J / |F T₁ × F T₂|` is the stretch across
+/// the shell (the current thickness over the reference one, at the current area), and
+/// `W = k/2 (ln λ₃)²`. It leaves the in-plane stretches, the area and the bending alone:
+/// what the fluid resolves of a shell thinner than its grid. Hyperelastic.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ThicknessStiffness {
+    /// Per cell, the tangent pair `[T₁, T₂]` across its reference thickness direction.
+    pub tangents: Vec<[[f64; 3]; 2]>,
+    /// `k`.
+    pub modulus: f64,
+}
+
+fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+impl ThicknessStiffness {
+    /// The tangent pairs across per-cell thickness directions `normals` (any length).
+    pub fn across(normals: &[[f64; 3]], modulus: f64) -> Self {
+        let tangents = normals
+            .iter()
+            .map(|n| {
+                let l = n.iter().map(|v| v * v).sum::<f64>().sqrt();
+                let n = n.map(|v| v / l);
+                // Any unit vector not along n starts the pair.
+                let seed = if n[0].abs() < 0.9 {
+                    [1.0, 0.0, 0.0]
+                } else {
+                    [0.0, 1.0, 0.0]
+                };
+                let t1 = cross(&n, &seed);
+                let l1 = t1.iter().map(|v| v * v).sum::<f64>().sqrt();
+                let t1 = t1.map(|v| v / l1);
+                [t1, cross(&n, &t1)]
+            })
+            .collect();
+        ThicknessStiffness { tangents, modulus }
+    }
+
+    /// `ln λ₃` and the tangent frame of cell `cell` at `F`, or `None` if it has turned
+    /// over.
+    fn stretch(&self, cell: usize, f: &Mat<3>) -> Option<(f64, Frame)> {
+        let [t1, t2] = &self.tangents[cell];
+        let (a1, a2) = (mul_vec(f, t1), mul_vec(f, t2));
+        let area = cross(&a1, &a2);
+        let jp = area.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let j = det(f);
+        if !(j > 0.0 && jp > 0.0) {
+            return None;
+        }
+        Some((
+            (j / jp).ln(),
+            Frame {
+                a1,
+                a2,
+                n: area.map(|v| v / jp),
+                jp,
+            },
+        ))
+    }
+}
+
+/// The current tangents `a₁ = F T₁`, `a₂ = F T₂`, their unit normal `n` and area ratio
+/// `J_p = |a₁ × a₂|`.
+struct Frame {
+    a1: [f64; 3],
+    a2: [f64; 3],
+    n: [f64; 3],
+    jp: f64,
+}
+
+impl Law<3> for ThicknessStiffness {
+    fn pk1(&self, cell: usize, f: &Mat<3>, _: f64) -> Mat<3> {
+        let Some((l3, Frame { a1, a2, n, jp })) = self.stretch(cell, f) else {
+            return [[f64::NAN; 3]; 3];
+        };
+        let Some(fit) = inverse_transpose(f) else {
+            return [[f64::NAN; 3]; 3];
+        };
+        // ∂ ln J / ∂F = F⁻ᵀ; ∂ ln J_p / ∂F = ((a₂ × n) ⊗ T₁ + (n × a₁) ⊗ T₂) / J_p.
+        let [t1, t2] = &self.tangents[cell];
+        let (g1, g2) = (cross(&a2, &n), cross(&n, &a1));
+        let s = self.modulus * l3;
+        std::array::from_fn(|i| {
+            std::array::from_fn(|j| s * (fit[i][j] - (g1[i] * t1[j] + g2[i] * t2[j]) / jp))
+        })
+    }
+    fn energy_density(&self, cell: usize, f: &Mat<3>, _: f64) -> Option<f64> {
+        Some(match self.stretch(cell, f) {
+            Some((l3, ..)) => 0.5 * self.modulus * l3 * l3,
+            None => f64::INFINITY,
+        })
+    }
+    fn stiffness(&self, _: usize) -> f64 {
+        self.modulus
+    }
+}
+
+/// A barrier against a cell's turning over that is idle while the cell keeps its volume
+/// (docs/model-notes.md, "A barrier, not a bulk modulus"): `W = k/2 (ln(J/J₀))²` for
+/// `J < J₀`, 0 above. In an immersed body the fluid holds the volume; a bulk modulus
+/// fights the interpolated velocity's small divergence with a stress that grows with the
+/// modulus, while this acts only on a cell the interpolation error is crushing.
+/// Hyperelastic (the stress is continuous at `J₀`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct InversionBarrier {
+    /// `k`.
+    pub modulus: f64,
+    /// `J₀`, in (0, 1].
+    pub onset: f64,
+}
+
+impl<const D: usize> Law<D> for InversionBarrier {
+    fn pk1(&self, _: usize, f: &Mat<D>, _: f64) -> Mat<D> {
+        let j = det(f);
+        if j >= self.onset {
+            return [[0.0; D]; D];
+        }
+        let Some(fit) = inverse_transpose(f) else {
+            return [[f64::NAN; D]; D];
+        };
+        if j <= 0.0 {
+            return [[f64::NAN; D]; D];
+        }
+        let s = self.modulus * (j / self.onset).ln();
+        fit.map(|r| r.map(|v| s * v))
+    }
+    fn energy_density(&self, _: usize, f: &Mat<D>, _: f64) -> Option<f64> {
+        let j = det(f);
+        Some(if j >= self.onset {
+            0.0
+        } else if j <= 0.0 {
+            f64::INFINITY
+        } else {
+            0.5 * self.modulus * (j / self.onset).ln().powi(2)
+        })
+    }
+    fn stiffness(&self, _: usize) -> f64 {
+        self.modulus
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn thickness_law() -> ThicknessStiffness {
+        ThicknessStiffness::across(&[[0.3, -0.2, 0.9]], 7.0)
+    }
+
+    #[test]
+    fn the_thickness_stiffness_is_the_derivative_of_its_energy() {
+        let law = thickness_law();
+        let f = [[1.1, 0.2, -0.1], [0.05, 0.9, 0.15], [-0.2, 0.1, 1.3]];
+        let p = law.pk1(0, &f, 0.0);
+        let h = 1e-6;
+        for i in 0..3 {
+            for j in 0..3 {
+                let (mut a, mut b) = (f, f);
+                a[i][j] += h;
+                b[i][j] -= h;
+                let fd = (law.energy_density(0, &a, 0.0).unwrap()
+                    - law.energy_density(0, &b, 0.0).unwrap())
+                    / (2.0 * h);
+                assert!((fd - p[i][j]).abs() < 1e-8, "{i}{j}: {fd} vs {}", p[i][j]);
+            }
+        }
+    }
+
+    #[test]
+    fn the_thickness_stiffness_ignores_the_shells_area_and_resists_its_thickness() {
+        let law = thickness_law();
+        let n = [0.3f64, -0.2, 0.9].map(|v| v / (0.94f64).sqrt());
+        let [t1, t2] = law.tangents[0];
+        // Any in-plane stretch and shear, with the fibres across the shell kept normal
+        // and as long: F = A ⊗ (T₁, T₂) + n ⊗ n. No energy, no stress.
+        let (u1, u2) = (
+            [
+                1.4 * t1[0] + 0.3 * t2[0],
+                1.4 * t1[1] + 0.3 * t2[1],
+                1.4 * t1[2] + 0.3 * t2[2],
+            ],
+            t2.map(|v| 0.6 * v),
+        );
+        let plane: Mat<3> = std::array::from_fn(|i| {
+            std::array::from_fn(|j| u1[i] * t1[j] + u2[i] * t2[j] + n[i] * n[j])
+        });
+        // u1 × u2 is along n (both in the plane), so the thickness stretch is 1.
+        assert!(law.energy_density(0, &plane, 0.0).unwrap() < 1e-24);
+        assert!(law
+            .pk1(0, &plane, 0.0)
+            .iter()
+            .flatten()
+            .all(|v| v.abs() < 1e-12));
+        // Thinning the shell by half costs k/2 (ln 2)².
+        let thin: Mat<3> = std::array::from_fn(|i| {
+            std::array::from_fn(|j| if i == j { 1.0 } else { 0.0 } - 0.5 * n[i] * n[j])
+        });
+        let w = law.energy_density(0, &thin, 0.0).unwrap();
+        assert!((w - 3.5 * 2f64.ln().powi(2)).abs() < 1e-12, "{w}");
+        // A rotation changes nothing.
+        let (c, s) = (0.6f64, 0.8f64);
+        let r = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
+        let wr = law.energy_density(0, &mul(&r, &thin), 0.0).unwrap();
+        assert!((wr - w).abs() < 1e-12);
+    }
+}

@@ -9,10 +9,13 @@
 //! flap of length `d`); `η_tot` in Table 4.1 is the modulus at the apex, so
 //! `η_var = η_tot − η_base`; the period is `1/frequency` (ω = f = 0.5 in ch. 4–5).
 
-use crate::fe::bell_mesh::BellShape;
+use crate::delta::Kernel;
+use crate::fe::bell_mesh::{thickness_directions, BellShape};
 use crate::fe::body::FeBody;
 use crate::fe::dilatation::DilatationPatch;
-use crate::fe::material::{ActiveTension, Law, NeoHookean, ShearForm};
+use crate::fe::material::{
+    ActiveTension, InversionBarrier, Law, NeoHookean, ShearForm, ThicknessStiffness,
+};
 use crate::fe::quadratic::{Element, QuadraticMesh};
 use crate::fluid::{Advection, FluidParams};
 use crate::grid::Grid;
@@ -131,6 +134,31 @@ pub struct OblateBell {
     /// like `η`, not a share of `κ`). Left out of the JSON form while 0.
     #[serde(skip_serializing_if = "is_zero")]
     pub cell_dilatation: f64,
+    /// The modulus `k_t` of a stiffness against the shell's thickness change alone,
+    /// `k_t/2 (ln λ₃)²` per volume ([`crate::fe::material::ThicknessStiffness`]): it
+    /// holds cells far thinner than the grid against being crushed by interpolation
+    /// error without stiffening the shell's area or bending. Left out of the JSON form
+    /// while 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub thickness_modulus: f64,
+    /// The modulus `k_b` of a barrier against a cell's turning over that is idle while
+    /// the cell's volume ratio stays above `barrier_onset`
+    /// ([`crate::fe::material::InversionBarrier`]). Left out of the JSON form while 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub barrier_modulus: f64,
+    /// `J₀` of the barrier, in (0, 1]. Left out of the JSON form while 0.8.
+    #[serde(skip_serializing_if = "is_default_onset")]
+    pub barrier_onset: f64,
+    /// The delta kernel of spreading and interpolation: `ib4` (Peskin's four-point) or
+    /// `composite_bspline` ([`crate::delta::Kernel::CompositeBspline`]), whose
+    /// interpolated velocity is divergence-free, so that the bell keeps its volume by its
+    /// kinematics rather than by `κ`. Left out of the JSON form while `ib4`.
+    #[serde(skip_serializing_if = "Kernel::is_ib4")]
+    pub kernel: Kernel,
+}
+
+fn is_default_onset(v: &f64) -> bool {
+    *v == 0.8
 }
 
 /// Which mirror symmetry of a bell scene its box exploits (see [`OblateBell::symmetry`]).
@@ -208,6 +236,10 @@ impl Default for OblateBell {
             shear: ShearForm::Seed,
             dilatation: DilatationPatch::Cell,
             cell_dilatation: 0.0,
+            thickness_modulus: 0.0,
+            barrier_modulus: 0.0,
+            barrier_onset: 0.8,
+            kernel: Kernel::Ib4,
         }
     }
 }
@@ -348,6 +380,30 @@ impl OblateBell {
                     "must be non-negative and finite, got {}",
                     self.cell_dilatation
                 ),
+            ));
+        }
+        if !(self.thickness_modulus.is_finite() && self.thickness_modulus >= 0.0) {
+            return Err((
+                "thickness_modulus",
+                format!(
+                    "must be non-negative and finite, got {}",
+                    self.thickness_modulus
+                ),
+            ));
+        }
+        if !(self.barrier_modulus.is_finite() && self.barrier_modulus >= 0.0) {
+            return Err((
+                "barrier_modulus",
+                format!(
+                    "must be non-negative and finite, got {}",
+                    self.barrier_modulus
+                ),
+            ));
+        }
+        if !(self.barrier_onset > 0.0 && self.barrier_onset <= 1.0) {
+            return Err((
+                "barrier_onset",
+                format!("must be in (0, 1], got {}", self.barrier_onset),
             ));
         }
         if self.cell_dilatation != 0.0 && self.dilatation == DilatationPatch::Cell {
@@ -525,6 +581,7 @@ impl OblateBell {
         let h = self.h();
         Grid::new_3d(ns, ns.map(|c| c as f64 * h))
             .and_then(|g| g.with_mirrors(mirrors))
+            .and_then(|g| g.with_kernel(self.kernel))
             .map_err(|e| e.to_string())
     }
 
@@ -668,14 +725,22 @@ impl OblateBellRun {
             Some(whole.reduce([mirrors[0], mirrors[1]])?)
         };
         let whole_nodes = whole.nodes;
-        let (mesh, part_nodes, images, on_plane, columns) = match part {
-            Some(r) => (r.mesh, r.nodes, Some(r.images), r.on_plane, r.columns),
+        let (mesh, part_nodes, images, on_plane, columns, depth) = match part {
+            Some(r) => (
+                r.mesh,
+                r.nodes,
+                Some(r.images),
+                r.on_plane,
+                r.columns,
+                r.depth,
+            ),
             None => (
                 whole.mesh,
                 whole_nodes.clone(),
                 None,
                 Vec::new(),
                 whole.columns,
+                whole.depth,
             ),
         };
         let cells = mesh.cell_count();
@@ -727,7 +792,20 @@ impl OblateBellRun {
             }),
             max_tension: p.tension(),
         };
-        let laws: Vec<Box<dyn Law<3>>> = vec![Box::new(passive), Box::new(active)];
+        let mut laws: Vec<Box<dyn Law<3>>> = vec![Box::new(passive), Box::new(active)];
+        if p.barrier_modulus > 0.0 {
+            laws.push(Box::new(InversionBarrier {
+                modulus: p.barrier_modulus,
+                onset: p.barrier_onset,
+            }));
+        }
+        if p.thickness_modulus > 0.0 {
+            let across = thickness_directions(&mesh, &depth);
+            laws.push(Box::new(ThicknessStiffness::across(
+                &across,
+                p.thickness_modulus,
+            )));
+        }
         // The fluid sees every node: a quadratic bell's midpoints follow its vertices.
         let (mut body, part_nodes) = if quadratic {
             let q = QuadraticMesh::promote(mesh, &part_nodes)?;
@@ -1927,6 +2005,71 @@ mod tests {
             ..mirrored_bell(symmetry, 0.0)
         };
         quarter_is_whole(bell);
+    }
+
+    #[test]
+    fn the_divergence_free_kernel_and_the_stabilisers_keep_the_quarter_box_the_whole_box() {
+        // The folds at the mirror planes are kernel-blind: the composite B-spline bell in
+        // the quarter box is still the whole box's to round-off.
+        let bell = |symmetry| OblateBell {
+            kernel: Kernel::CompositeBspline,
+            thickness_modulus: 50.0,
+            barrier_modulus: 50.0,
+            dt: 0.004,
+            ..mirrored_bell(symmetry, 0.0)
+        };
+        let with = quarter_is_whole(bell);
+        let without = quarter_is_whole(|symmetry| OblateBell {
+            dt: 0.004,
+            ..mirrored_bell(symmetry, 0.0)
+        });
+        assert_ne!(with.last(), without.last(), "the kernel changes the bell");
+    }
+
+    #[test]
+    fn the_stabiliser_keys_are_checked_and_left_out_of_the_json_while_unset() {
+        for (bell, key) in [
+            (
+                OblateBell {
+                    thickness_modulus: -1.0,
+                    ..OblateBell::default()
+                },
+                "thickness_modulus",
+            ),
+            (
+                OblateBell {
+                    barrier_modulus: f64::NAN,
+                    ..OblateBell::default()
+                },
+                "barrier_modulus",
+            ),
+            (
+                OblateBell {
+                    barrier_onset: 1.5,
+                    ..OblateBell::default()
+                },
+                "barrier_onset",
+            ),
+        ] {
+            assert_eq!(bell.validate().unwrap_err().0, key);
+        }
+        let json = serde_json::to_value(OblateBell::default()).unwrap();
+        for key in [
+            "thickness_modulus",
+            "barrier_modulus",
+            "barrier_onset",
+            "kernel",
+        ] {
+            assert!(json.get(key).is_none(), "{key}");
+        }
+        let set: OblateBell = serde_json::from_value(serde_json::json!({
+            "kernel": "composite_bspline", "thickness_modulus": 100.0
+        }))
+        .unwrap();
+        assert_eq!(set.kernel, Kernel::CompositeBspline);
+        let json = serde_json::to_value(&set).unwrap();
+        assert_eq!(json["kernel"], "composite_bspline");
+        assert_eq!(json["thickness_modulus"], 100.0);
     }
 
     #[test]
