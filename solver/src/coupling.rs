@@ -1333,6 +1333,7 @@ mod tests {
             worst_b = worst_b.max(divergence(&bspline, x));
             worst_ib4 = worst_ib4.max(divergence(&base, x));
         }
+        eprintln!("relative divergence: composite B-spline {worst_b:.1e}, ib4 {worst_ib4:.1e}");
         assert!(worst_b < 1e-6, "composite B-spline: {worst_b}");
         assert!(worst_ib4 > 1e-2, "ib4: {worst_ib4}");
         // The B-spline kernel still spreads a unit force to unit total, component by
