@@ -18,6 +18,7 @@
 //! mean zero.
 
 use crate::fft::PeriodicFft;
+use crate::fringe::Fringe;
 use crate::grid::Grid;
 use crate::mirror_fft::MirrorFft;
 use crate::momentum_rhs::{sweep, sweep_cui, Outputs, RhsCoeffs};
@@ -200,6 +201,32 @@ pub struct FluidSolver {
     pressure_increment: Option<(Vec<Complex64>, Vec<f64>)>,
     max_speed: [f64; 3],
     finite: bool,
+    fringe: Option<FringeForcing>,
+}
+
+/// A fringe ([`crate::fringe`]) with its decay factors for the step they were made for.
+struct FringeForcing {
+    fringe: Fringe,
+    dt: f64,
+    faces: Vec<f64>,
+    centres: Vec<f64>,
+    /// What the fringe has taken out since it was last read.
+    taken: FringeTaken,
+}
+
+/// What a fringe took out of the fluid over some steps (ρ included, whole cells of the box).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FringeTaken {
+    /// Momentum along the last axis, `∫∫ ρ (1 − e^{−λΔt})/Δt · u dV dt`. In a periodic box
+    /// every plane across that axis carries the same flux, so this is the mean flow's
+    /// share only: zero for a body's own wake.
+    pub momentum: f64,
+    /// The same over the fluid moving toward lower coordinates only (`u < 0` along the
+    /// last axis): the momentum of a downward jet the fringe brings to rest (≤ 0).
+    pub downward_momentum: f64,
+    /// Kinetic energy, `∫∫ ρ (1 − e^{−λΔt})/Δt · |u|² dV dt` (the work of the fringe's
+    /// force at the step's start, with the sign that makes it ≥ 0).
+    pub energy: f64,
 }
 
 impl FluidSolver {
@@ -238,6 +265,65 @@ impl FluidSolver {
             pressure_increment: None,
             max_speed: [0.0; 3],
             finite: true,
+            fringe: None,
+        }
+    }
+
+    /// Relaxes the velocity toward rest in `fringe`'s slab of the last axis from the next
+    /// step on (`None`: no fringe).
+    pub fn set_fringe(&mut self, fringe: Option<Fringe>) {
+        self.fringe = fringe.map(|fringe| FringeForcing {
+            fringe,
+            dt: f64::NAN,
+            faces: Vec::new(),
+            centres: Vec::new(),
+            taken: FringeTaken::default(),
+        });
+    }
+
+    /// What the fringe has taken out of the fluid since the last call, and zeroes the
+    /// count; `None` without a fringe.
+    pub fn take_fringe(&mut self) -> Option<FringeTaken> {
+        self.fringe.as_mut().map(|f| std::mem::take(&mut f.taken))
+    }
+
+    /// Adds the fringe's force `−ρ (1 − e^{−λΔt})/Δt · u^n` to the body force.
+    fn add_fringe_force(&mut self, dt: f64) {
+        let Some(fr) = self.fringe.as_mut() else {
+            return;
+        };
+        let dim = self.grid.dim();
+        let last = dim - 1;
+        let n = self.grid.n()[last];
+        if fr.dt != dt {
+            let h = self.grid.h()[last];
+            (fr.faces, fr.centres) = fr.fringe.factors(n, h, self.params.rho, dt);
+            fr.dt = dt;
+        }
+        let plane = self.grid.cells() / n;
+        let vol = self.grid.cell_volume();
+        for d in 0..dim {
+            let factors = if d == last { &fr.faces } else { &fr.centres };
+            let (u, f) = (&self.u[d], &mut self.force[d]);
+            for (k, &c) in factors.iter().enumerate() {
+                if c == 0.0 {
+                    continue;
+                }
+                let range = k * plane..(k + 1) * plane;
+                let (mut sum, mut down, mut sq) = (0.0, 0.0, 0.0);
+                for (fv, &uv) in f[range.clone()].iter_mut().zip(&u[range]) {
+                    *fv -= c * uv;
+                    sum += uv;
+                    down += uv.min(0.0);
+                    sq += uv * uv;
+                }
+                let w = c * vol * dt;
+                fr.taken.energy += w * sq;
+                if d == last {
+                    fr.taken.momentum += w * sum;
+                    fr.taken.downward_momentum += w * down;
+                }
+            }
         }
     }
 
@@ -362,6 +448,7 @@ impl FluidSolver {
     /// Advances the velocity by `dt` with the body force in [`FluidSolver::force_mut`],
     /// which is zeroed on return.
     pub fn step(&mut self, dt: f64) {
+        self.add_fringe_force(dt);
         self.explicit_rhs(dt);
         for d in 0..self.grid.dim() {
             self.fft

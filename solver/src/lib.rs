@@ -20,6 +20,7 @@
 //! | grid and field layout (periodic or mirror axes) | [`grid`] |
 //! | FFTs of periodic fields; the mirror transforms | [`fft`], [`mirror_fft`] |
 //! | Navier–Stokes (Crank–Nicolson + AB2, centred or CUI convection, exact projection) | [`fluid`] |
+//! | the fringe that brings the far field to rest | [`fringe`] |
 //! | Peskin's 4-point kernel | [`delta`] |
 //! | spreading and interpolation | [`coupling`] |
 //! | fibres: springs, beams, targets, driving forces | [`fiber`] |
@@ -44,6 +45,7 @@ pub mod fe;
 pub mod fft;
 pub mod fiber;
 pub mod fluid;
+pub mod fringe;
 pub mod grid;
 pub mod guard;
 pub mod integrator;

@@ -136,3 +136,10 @@ fn implicit_schemes_converge_at_their_orders_in_time() {
         512,
     ));
 }
+
+#[test]
+fn the_fringe_brings_a_parallel_flow_to_rest_inside_its_slab_only_and_counts_the_momentum() {
+    let checks = verify::far_field::fringe_damping(16);
+    assert_eq!(checks.len(), 18);
+    assert_all_pass(&checks);
+}

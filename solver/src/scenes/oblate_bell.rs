@@ -18,6 +18,7 @@ use crate::fe::material::{
 };
 use crate::fe::quadratic::{Element, QuadraticMesh};
 use crate::fluid::{Advection, FluidParams};
+use crate::fringe::Fringe;
 use crate::grid::Grid;
 use crate::guard::Diverged;
 use crate::guard::Divergence;
@@ -155,6 +156,13 @@ pub struct OblateBell {
     /// kinematics rather than by `κ`. Left out of the JSON form while `ib4`.
     #[serde(skip_serializing_if = "Kernel::is_ib4")]
     pub kernel: Kernel,
+    /// A slab across the box's height where the fluid is relaxed toward rest
+    /// ([`crate::fringe`]): `{ start, thickness, strength, ramp }` in units of L, the
+    /// slab at `start ≤ z < start + thickness` of the whole box (wrapping across the
+    /// periodic boundary). Each cycle then reports the momentum it took. Left out of the
+    /// JSON form while absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fringe: Option<Fringe>,
 }
 
 fn is_default_onset(v: &f64) -> bool {
@@ -240,6 +248,7 @@ impl Default for OblateBell {
             barrier_modulus: 0.0,
             barrier_onset: 0.8,
             kernel: Kernel::Ib4,
+            fringe: None,
         }
     }
 }
@@ -405,6 +414,17 @@ impl OblateBell {
                 "barrier_onset",
                 format!("must be in (0, 1], got {}", self.barrier_onset),
             ));
+        }
+        if let Some(f) = &self.fringe {
+            f.validate(self.domain[2]).map_err(|(k, r)| {
+                let key = match k {
+                    "start" => "fringe.start",
+                    "thickness" => "fringe.thickness",
+                    "strength" => "fringe.strength",
+                    _ => "fringe.ramp",
+                };
+                (key, r)
+            })?;
         }
         if self.cell_dilatation != 0.0 && self.dilatation == DilatationPatch::Cell {
             return Err((
@@ -869,6 +889,7 @@ impl OblateBellRun {
             x0,
             StepParams::new(0.0),
         );
+        sim.fluid_mut().set_fringe(p.fringe.clone());
         // Peak speeds of a swimming bell stay near a diameter per period. The tension
         // stiffens the margin most at full activation: the estimate is taken there.
         let period = 1.0 / p.frequency;
@@ -1110,6 +1131,23 @@ impl OblateBellRun {
         }
     }
 
+    /// The downward momentum and the energy the fringe took in the steps since the last
+    /// call, of the whole box (a mirror box holds a half or a quarter of it); zeros
+    /// without one.
+    fn fringe_taken(&mut self) -> [f64; 2] {
+        let parts = self
+            .params
+            .symmetry
+            .mirrors()
+            .iter()
+            .filter(|&&m| m)
+            .count();
+        let whole = (1 << parts) as f64;
+        self.sim.fluid_mut().take_fringe().map_or([0.0; 2], |t| {
+            [whole * t.downward_momentum, whole * t.energy]
+        })
+    }
+
     /// Advances `n` steps, sampling every `every`; stops at a divergence.
     pub fn run(&mut self, n: u64, every: u64, out: &mut Vec<BellSample>) -> Result<(), Diverged> {
         for k in 0..n {
@@ -1155,6 +1193,15 @@ pub struct BellCycle {
     pub cot: Option<f64>,
     /// Strouhal number `f D_max^rad / U_avg` (eq. 5.2.4; absent unless the bell advanced).
     pub strouhal: Option<f64>,
+    /// The downward momentum (along z, ≤ 0) the fringe brought to rest over the cycle, of
+    /// the whole box: the wake's jet leaving the box (the net momentum through any plane of
+    /// a periodic box is the same, zero for a bell's own wake). Absent without a fringe.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fringe_momentum: Option<f64>,
+    /// The kinetic energy the fringe took out over the cycle, of the whole box. Absent
+    /// without a fringe.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fringe_energy: Option<f64>,
 }
 
 /// What one bell job reports.
@@ -1272,6 +1319,9 @@ struct Progress {
     /// Estimates made so far (adaptive runs).
     #[serde(default)]
     estimates: u64,
+    /// Downward momentum and energy the fringe took in the open cycle so far.
+    #[serde(default)]
+    fringe: [f64; 2],
 }
 
 impl Progress {
@@ -1294,6 +1344,7 @@ impl Progress {
             rule: Vec::new(),
             estimate_radius: first.margin_radius,
             estimates: 0,
+            fringe: [0.0; 2],
         }
     }
 }
@@ -1371,7 +1422,10 @@ impl OblateJob {
             left -= 1;
             let dt = self.run.sim.params().dt;
             let now = self.run.stroke_state();
+            let taken = self.run.fringe_taken();
             let p = &mut self.progress;
+            p.fringe[0] += taken[0];
+            p.fringe[1] += taken[1];
             p.work += (now[1] - p.last[1]).abs() * self.run.margin_tension(now[0]);
             p.min_radius = p.min_radius.min(now[1]);
             p.max_radius = p.max_radius.max(now[1]);
@@ -1455,7 +1509,10 @@ impl OblateJob {
             work: p.work,
             cot: metrics::cost_of_transport(p.work, advance.abs()),
             strouhal: metrics::strouhal(f, radial_excursion, mean_speed),
+            fringe_momentum: self.run.params.fringe.as_ref().map(|_| p.fringe[0]),
+            fringe_energy: self.run.params.fringe.as_ref().map(|_| p.fringe[1]),
         });
+        p.fringe = [0.0; 2];
         p.cycle_start = last;
         p.min_radius = last.margin_radius;
         p.max_radius = last.margin_radius;
@@ -2008,13 +2065,20 @@ mod tests {
     }
 
     #[test]
-    fn the_divergence_free_kernel_and_the_stabilisers_keep_the_quarter_box_the_whole_box() {
+    fn the_divergence_free_kernel_the_stabilisers_and_the_fringe_keep_the_quarter_box_the_whole_box(
+    ) {
         // The folds at the mirror planes are kernel-blind: the composite B-spline bell in
         // the quarter box is still the whole box's to round-off.
         let bell = |symmetry| OblateBell {
             kernel: Kernel::CompositeBspline,
             thickness_modulus: 50.0,
             barrier_modulus: 50.0,
+            fringe: Some(Fringe {
+                start: 1.9,
+                thickness: 0.5,
+                strength: 10.0,
+                ramp: None,
+            }),
             dt: 0.004,
             ..mirrored_bell(symmetry, 0.0)
         };

@@ -6,11 +6,13 @@
 //!
 //! Layout: [`check`] (the result type), [`fluid`] (Taylor–Green, ABC), [`fibre`] (2D IB
 //! cases), [`fe`] (IBFE forces and shells), [`implicit`] (implicit fibre coupling),
-//! [`mirror`] (mirror-symmetric boxes), [`locking`] (the solid's elements), [`shear`] (the under-resolved shear layer); this
+//! [`mirror`] (mirror-symmetric boxes), [`locking`] (the solid's elements), [`shear`] (the under-resolved shear layer), [`far_field`]
+//! (the fringe); this
 //! file names the cases and runs one by name. The cases import only [`check`] and each
 //! other's building blocks, never this file.
 
 pub mod check;
+pub mod far_field;
 pub mod fe;
 pub mod fibre;
 pub mod fluid;
@@ -66,6 +68,10 @@ pub const CASES: &[(&str, &str)] = &[
     (
         "mirror",
         "mirror-symmetric boxes: fluid in half and quarter boxes = the full periodic box restricted (random field and force, centred and CUI, 20 steps, 1e-12); folded spreading and interpolation = the full box with images (1e-14); Taylor-Green with mirror axes keeps its order",
+    ),
+    (
+        "fringe",
+        "the fringe (Nordstrom et al. 1999): a parallel flow decays as u0 exp(-lambda(z) t) plane by plane (1e-12), untouched outside the slab (1e-13), energy as predicted; its momentum count is what the box lost (2D, 3D, 3D with a mirror axis)",
     ),
     (
         "ellipse",
@@ -132,6 +138,7 @@ pub fn run(name: &str) -> Result<CaseReport, String> {
         }
         "shear-layer" => shear::shear_layer(&[64, 128]),
         "mirror" => mirror::mirror_checks(),
+        "fringe" => far_field::fringe_damping(32),
         "ellipse" => ellipse(&EllipseCase::default()).checks,
         "membrane-pressure" => membrane_pressure(64),
         "adjoint" => fibre::adjoint(),
