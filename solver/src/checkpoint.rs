@@ -70,6 +70,10 @@ struct Header {
     /// Opaque state of the caller (e.g. a scene's running measurements), as JSON.
     #[serde(default)]
     extra: String,
+    /// Whole cells the box has been shifted by per axis (a frame following the body);
+    /// absent while it has not moved.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    shift: Option<Vec<i64>>,
 }
 
 /// Writes `sim` to `path` atomically. `config` identifies the run's configuration (e.g. a
@@ -103,6 +107,11 @@ pub fn save_with_extra<S: Immersed<D>, const D: usize>(
         config: config.to_string(),
         velocities: true,
         extra: extra.to_string(),
+        shift: sim
+            .shift()
+            .iter()
+            .any(|&c| c != 0)
+            .then(|| sim.shift().to_vec()),
     };
     let mut buf = Vec::new();
     buf.extend_from_slice(MAGIC);
@@ -284,5 +293,13 @@ pub fn load_with_extra<S: Immersed<D>, const D: usize>(
         velocities,
     );
     sim.set_dt(dt);
+    let mut shift = [0i64; D];
+    if let Some(saved) = &header.shift {
+        if saved.len() != D {
+            return Err(CheckpointError::Corrupt("shift".into()));
+        }
+        shift.copy_from_slice(saved);
+    }
+    sim.set_shift(shift);
     Ok(header.extra)
 }

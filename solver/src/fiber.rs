@@ -371,6 +371,14 @@ impl FiberModel {
 }
 
 impl Immersed<2> for FiberModel {
+    fn translate(&mut self, delta: [f64; 2]) {
+        // The tethers' fixed points belong to the lab: seen from the moved box they move.
+        for t in &mut self.targets {
+            t.anchor[0] += delta[0];
+            t.anchor[1] += delta[1];
+        }
+    }
+
     fn node_count(&self) -> usize {
         self.nodes
     }

@@ -287,6 +287,38 @@ impl FluidSolver {
         self.fringe.as_mut().map(|f| std::mem::take(&mut f.taken))
     }
 
+    /// Relabels every field by `cells` whole cells along periodic axis `axis`: the value
+    /// at cell `i` becomes the one at `i + cells` (wrapping), which is the flow seen from
+    /// a box moved `cells` cells along the axis. Exact: nothing is interpolated.
+    pub fn shift_cells(&mut self, axis: usize, cells: i64) {
+        assert!(
+            axis < self.grid.dim() && !self.grid.mirror()[axis],
+            "a shift needs a periodic axis"
+        );
+        let n = self.grid.n();
+        let k = cells.rem_euclid(n[axis] as i64) as usize;
+        if k == 0 {
+            return;
+        }
+        // Along axis a the field is a sequence of runs of `stride` values, `n[a]` of them
+        // per block; rotating each block by `k` runs is the shift.
+        let stride: usize = n[..axis].iter().product();
+        let block = stride * n[axis];
+        let rotate = |v: &mut [f64]| {
+            for b in v.chunks_mut(block) {
+                b.rotate_left(k * stride);
+            }
+        };
+        for d in 0..self.grid.dim() {
+            rotate(&mut self.u[d]);
+            rotate(&mut self.conv_prev[d]);
+            rotate(&mut self.force[d]);
+        }
+        if let Some((_, p)) = self.pressure.as_mut() {
+            rotate(p);
+        }
+    }
+
     /// Adds the fringe's force `−ρ (1 − e^{−λΔt})/Δt · u^n` to the body force.
     fn add_fringe_force(&mut self, dt: f64) {
         let Some(fr) = self.fringe.as_mut() else {

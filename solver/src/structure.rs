@@ -58,6 +58,13 @@ pub trait Immersed<const D: usize> {
         limits: &crate::guard::GuardLimits,
     ) -> Result<(), Divergence>;
 
+    /// Moves whatever positions the structure keeps of its own (cached placements, anchors)
+    /// by `delta`, after the integrator moved every node by it: the box was shifted by
+    /// whole cells ([`crate::integrator::Simulation::shift_cells`]). None by default.
+    fn translate(&mut self, delta: [f64; D]) {
+        let _ = delta;
+    }
+
     /// The structure's forces split for an implicit coupling, if it offers them.
     fn implicit_forces(&mut self) -> Option<&mut dyn ImplicitForces<D>> {
         None

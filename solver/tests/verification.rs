@@ -143,3 +143,10 @@ fn the_fringe_brings_a_parallel_flow_to_rest_inside_its_slab_only_and_counts_the
     assert_eq!(checks.len(), 18);
     assert_all_pass(&checks);
 }
+
+#[test]
+fn a_bell_shifted_by_whole_cells_is_the_unshifted_bell_in_the_lab_frame() {
+    let checks = verify::far_field::shift_invariance(12, 12);
+    assert_eq!(checks.len(), 8);
+    assert_all_pass(&checks);
+}

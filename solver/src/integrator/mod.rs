@@ -62,6 +62,9 @@ pub struct Simulation<S: Immersed<D>, const D: usize> {
     step: u64,
     /// The implicit coupling's solver, when the coupling is not the explicit rule.
     implicit: Option<Box<ImplicitCoupling<D>>>,
+    /// Whole cells the box has been shifted by along each axis
+    /// ([`Simulation::shift_cells`]): a position in the lab is the box's plus this times h.
+    shift: [i64; D],
 }
 
 impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
@@ -92,9 +95,47 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
             time: 0.0,
             step: 0,
             implicit: None,
+            shift: [0; D],
         };
         sim.refresh_node_velocity();
         sim
+    }
+
+    /// Moves the box `cells` whole cells along periodic axis `axis` (a frame that follows
+    /// the structure): the fluid's fields are relabelled and every position moves by
+    /// `−cells h`, exactly what the flow looks like from the moved box; nothing is
+    /// interpolated. The shifts add up in [`Simulation::shift`].
+    pub fn shift_cells(&mut self, axis: usize, cells: i64) {
+        if cells == 0 {
+            return;
+        }
+        self.fluid.shift_cells(axis, cells);
+        let delta = -(cells as f64) * self.fluid.grid().h()[axis];
+        for x in self.x.iter_mut().chain(self.x_half.iter_mut()) {
+            x[axis] += delta;
+        }
+        let mut d = [0.0; D];
+        d[axis] = delta;
+        self.structure.translate(d);
+        self.shift[axis] += cells;
+        self.invalidate_implicit();
+    }
+
+    /// Whole cells the box has been shifted by along each axis: lab = box + shift · h.
+    pub fn shift(&self) -> [i64; D] {
+        self.shift
+    }
+
+    /// The lab-frame offset of the box, `shift · h` per axis.
+    pub fn offset(&self) -> [f64; D] {
+        let h = self.fluid.grid().h();
+        std::array::from_fn(|a| self.shift[a] as f64 * h[a])
+    }
+
+    /// Sets the accumulated shift (a checkpoint's; the fields and positions it restores
+    /// are the shifted box's).
+    pub(crate) fn set_shift(&mut self, shift: [i64; D]) {
+        self.shift = shift;
     }
 
     /// The fluid solver.

@@ -163,6 +163,30 @@ pub struct OblateBell {
     /// JSON form while absent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fringe: Option<Fringe>,
+    /// `lab` (the box stays put) or `follow`: whenever the centroid of the bell's nodes
+    /// has drifted a whole cell from where it started along a periodic axis, the box is
+    /// shifted by whole cells after it ([`Simulation::shift_cells`]), exactly. Everything
+    /// the job reports stays in the lab frame. Left out of the JSON form while `lab`.
+    #[serde(skip_serializing_if = "Frame::is_lab")]
+    pub frame: Frame,
+}
+
+/// The frame a bell's box moves with (see [`OblateBell::frame`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Frame {
+    /// The box stays where it is.
+    #[default]
+    Lab,
+    /// The box follows the bell by whole cells along its periodic axes.
+    Follow,
+}
+
+impl Frame {
+    /// Whether this is the default (the lab), left out of serialised parameters.
+    pub fn is_lab(&self) -> bool {
+        *self == Frame::Lab
+    }
 }
 
 fn is_default_onset(v: &f64) -> bool {
@@ -249,6 +273,7 @@ impl Default for OblateBell {
             barrier_onset: 0.8,
             kernel: Kernel::Ib4,
             fringe: None,
+            frame: Frame::Lab,
         }
     }
 }
@@ -717,6 +742,9 @@ pub struct OblateBellRun {
     origin: [f64; 3],
     /// The buffer of [`OblateBellRun::whole_positions`] in a mirror box.
     whole: std::cell::RefCell<Vec<[f64; 3]>>,
+    /// Where the centroid of the nodes started, in the box (a following frame keeps it
+    /// within a cell of there).
+    anchor: [f64; 3],
 }
 
 impl OblateBellRun {
@@ -908,6 +936,7 @@ impl OblateBellRun {
         let steps_per_cycle = (1.0 / (p.frequency * dt)).ceil().max(1.0);
         let dt0 = 1.0 / (p.frequency * steps_per_cycle);
         sim.set_dt(dt0);
+        let anchor = centroid(sim.positions());
         Ok(OblateBellRun {
             sim,
             dt0,
@@ -925,6 +954,7 @@ impl OblateBellRun {
             images,
             origin,
             whole: std::cell::RefCell::new(Vec::new()),
+            anchor,
         })
     }
 
@@ -933,16 +963,27 @@ impl OblateBellRun {
     /// part (rebuilt in a buffer kept for it, so a step's measurement allocates nothing).
     pub fn whole_positions(&self) -> WholePositions<'_> {
         let x = self.sim.positions();
+        let shifted = self.sim.shift() != [0; 3];
+        let lab = self.sim.offset();
         let Some(images) = &self.images else {
             // The whole mesh's vertices: a quadratic bell's midpoints come after them.
-            return WholePositions::Simulated(&x[..self.nodes.reference.len()]);
+            let x = &x[..self.nodes.reference.len()];
+            if !shifted {
+                return WholePositions::Simulated(x);
+            }
+            let mut buf = self.whole.borrow_mut();
+            buf.clear();
+            buf.extend(x.iter().map(|p| std::array::from_fn(|a| p[a] + lab[a])));
+            drop(buf);
+            return WholePositions::Reflected(self.whole.borrow());
         };
-        let o = self.origin;
+        // A mirror axis never shifts, so the offset is along the others only.
+        let o: [f64; 3] = std::array::from_fn(|a| self.origin[a] + lab[a]);
         let mut buf = self.whole.borrow_mut();
         buf.clear();
         buf.extend(images.iter().map(|&(k, s)| {
             let p = x[k as usize];
-            [o[0] + s[0] * p[0], o[1] + s[1] * p[1], p[2]]
+            [o[0] + s[0] * p[0], o[1] + s[1] * p[1], p[2] + o[2]]
         }));
         drop(buf);
         WholePositions::Reflected(self.whole.borrow())
@@ -1148,10 +1189,34 @@ impl OblateBellRun {
         })
     }
 
+    /// One step, after which a following frame moves the box by the whole cells the
+    /// bell's centroid has drifted along each periodic axis.
+    pub fn step(&mut self) -> Result<(), Diverged> {
+        self.sim.step()?;
+        if self.params.frame == Frame::Follow {
+            let c = centroid(self.sim.positions());
+            let h = self.sim.grid().h();
+            let mirror = self.sim.grid().mirror();
+            for a in 0..3 {
+                let cells = ((c[a] - self.anchor[a]) / h[a]).trunc() as i64;
+                if !mirror[a] && cells != 0 {
+                    self.sim.shift_cells(a, cells);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Moves the box `cells` whole cells along periodic axis `axis` (see
+    /// [`Simulation::shift_cells`]); the reported positions stay in the lab frame.
+    pub fn shift_cells(&mut self, axis: usize, cells: i64) {
+        self.sim.shift_cells(axis, cells);
+    }
+
     /// Advances `n` steps, sampling every `every`; stops at a divergence.
     pub fn run(&mut self, n: u64, every: u64, out: &mut Vec<BellSample>) -> Result<(), Diverged> {
         for k in 0..n {
-            self.sim.step()?;
+            self.step()?;
             if (k + 1) % every.max(1) == 0 {
                 out.push(self.sample());
             }
@@ -1257,6 +1322,20 @@ pub struct OblateReport {
     pub series: Vec<BellSample>,
     /// Wall seconds of the stepping.
     pub wall_seconds: f64,
+    /// With a following frame: the whole cells the box has moved along x, y and z.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub box_shift: Option<[i64; 3]>,
+}
+
+/// The mean of the positions.
+fn centroid(x: &[[f64; 3]]) -> [f64; 3] {
+    let mut c = [0.0; 3];
+    for p in x {
+        for a in 0..3 {
+            c[a] += p[a];
+        }
+    }
+    c.map(|v| v / x.len().max(1) as f64)
 }
 
 /// Mean change per cycle of a sampled quantity averaged over each cycle's samples
@@ -1414,7 +1493,7 @@ impl OblateJob {
                     break;
                 }
             }
-            if let Err(e) = self.run.sim.step() {
+            if let Err(e) = self.run.step() {
                 self.progress.diverged = Some(e);
                 self.close_cycle();
                 break;
@@ -1563,6 +1642,7 @@ impl OblateJob {
             tilt_rate_mean_deg: mean_rate(|s| s.tilt_deg),
             series: p.series.clone(),
             wall_seconds: p.wall_seconds,
+            box_shift: (run.params.frame == Frame::Follow).then(|| run.sim.shift()),
         }
     }
 
@@ -1938,6 +2018,16 @@ mod tests {
             dt_fraction: 0.8,
             ..mirrored_bell(Symmetry::Quarter, 0.0)
         };
+        let tag = format!("{element:?}-{dilatation:?}");
+        job_report_of(&p, threads, stop, &tag)
+    }
+
+    /// The report of job `p` run on `threads[0]` threads up to step `stop`, checkpointed,
+    /// resumed in a new job and finished on `threads[1]` (straight through if `stop` is
+    /// None), with the wall time zeroed.
+    fn job_report_of(p: &OblateBell, threads: [usize; 2], stop: Option<u64>, tag: &str) -> String {
+        let p = p.clone();
+        let element = p.element;
         let pool = |t: usize| {
             rayon::ThreadPoolBuilder::new()
                 .num_threads(t)
@@ -1953,7 +2043,7 @@ mod tests {
         });
         if stop.is_some() {
             let dir = std::env::temp_dir().join(format!(
-                "jellybatch-quarter-resume-{}-{}-{}-{element:?}-{dilatation:?}",
+                "jellybatch-quarter-resume-{}-{}-{}-{tag}",
                 std::process::id(),
                 threads[0],
                 threads[1]
@@ -2134,6 +2224,58 @@ mod tests {
         let json = serde_json::to_value(&set).unwrap();
         assert_eq!(json["kernel"], "composite_bspline");
         assert_eq!(json["thickness_modulus"], 100.0);
+    }
+
+    #[test]
+    fn a_following_box_with_a_fringe_resumes_bit_for_bit_and_reports_in_the_lab() {
+        // h = L/24: the bell's centroid drifts whole cells within the cycle.
+        let bell = |frame| OblateBell {
+            cells_per_length: 24,
+            domain: [2.0, 2.0, 2.5],
+            dt: 0.0,
+            adaptive_dt: true,
+            dt_fraction: 0.8,
+            frame,
+            fringe: Some(Fringe {
+                start: 2.0,
+                thickness: 0.5,
+                strength: 10.0,
+                ramp: None,
+            }),
+            ..mirrored_bell(Symmetry::Quarter, 0.0)
+        };
+        let follow = bell(Frame::Follow);
+        let straight = job_report_of(&follow, [1, 1], None, "follow");
+        assert_eq!(
+            job_report_of(&follow, [2, 1], Some(41), "follow"),
+            straight,
+            "checkpointed on two threads mid-run, resumed on one"
+        );
+        let report: OblateReport = serde_json::from_str(&straight).unwrap();
+        let shift = report
+            .box_shift
+            .expect("a following frame reports its shift");
+        assert_eq!(shift[..2], [0, 0], "a quarter box moves along z only");
+        assert!(shift[2] >= 1, "the box followed the bell: {shift:?}");
+        // The apex rises in the lab, not in the box: its lab height is what the box
+        // started with plus the shift.
+        let lab: OblateReport =
+            serde_json::from_str(&job_report_of(&bell(Frame::Lab), [1, 1], None, "lab")).unwrap();
+        let (rise_follow, rise_lab) = (
+            report.cycles[0].apex[1] - report.cycles[0].apex[0],
+            lab.cycles[0].apex[1] - lab.cycles[0].apex[0],
+        );
+        assert!(rise_follow > 0.0);
+        // The fringe stays 1 L ahead of the following bell but closes in on the lab one;
+        // in one cycle they swim alike.
+        assert!(
+            (rise_follow / rise_lab - 1.0).abs() < 0.05,
+            "{rise_follow} vs {rise_lab}"
+        );
+        let fringe = report.cycles[0]
+            .fringe_momentum
+            .expect("the fringe reports");
+        assert!(fringe < 0.0, "the fringe stops the downward jet: {fringe}");
     }
 
     #[test]

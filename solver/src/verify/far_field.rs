@@ -124,3 +124,112 @@ pub fn fringe_damping(n: usize) -> Vec<Check> {
     checks.extend(parallel_flow(&mirrored, 1, "3D mirror x, u_y(z)"));
     checks
 }
+
+/// The largest difference between two velocity fields after relabelling `b` by `cells`
+/// whole cells along `axis` (what [`FluidSolver::shift_cells`] does), over the largest
+/// value.
+fn shifted_difference(grid: &Grid, a: &[Vec<f64>], b: &[Vec<f64>], axis: usize, cells: i64) -> f64 {
+    let n = grid.n();
+    let (mut diff, mut scale) = (0.0f64, 0.0f64);
+    for d in 0..grid.dim() {
+        for k in 0..n[2] {
+            for j in 0..n[1] {
+                for i in 0..n[0] {
+                    let mut src = [i, j, k];
+                    src[axis] = (src[axis] as i64 + cells).rem_euclid(n[axis] as i64) as usize;
+                    let va = a[d][grid.index(i, j, k)];
+                    let vb = b[d][grid.index(src[0], src[1], src[2])];
+                    diff = diff.max((va - vb).abs());
+                    scale = scale.max(vb.abs());
+                }
+            }
+        }
+    }
+    diff / scale.max(f64::MIN_POSITIVE)
+}
+
+/// Shift invariance of the bell: a run shifted by whole cells part-way equals the
+/// unshifted run, its fluid relabelled and its positions reported in the lab frame, to
+/// round-off. In the quarter box along the swimming axis z and in the half box (the
+/// turning bell's) along x, there with a fringe on; `cells` across the bell, `steps` each side
+/// of the shift.
+pub fn shift_invariance(cells: usize, steps: u64) -> Vec<Check> {
+    use crate::fe::bell_mesh::BellShape;
+    use crate::scenes::oblate_bell::{OblateBell, OblateBellRun, Symmetry};
+    let mut checks = Vec::new();
+    for (symmetry, axis, shift, wave) in [
+        (Symmetry::Quarter, 2, 5i64, 0.0),
+        (Symmetry::Half, 0, -3, 1.0),
+    ] {
+        let p = OblateBell {
+            cells_per_length: cells,
+            domain: [2.0, 2.0, 3.0],
+            center: [1.0, 1.0, 1.0],
+            shape: BellShape {
+                mirrored: true,
+                ..Default::default()
+            },
+            dt: 0.004,
+            wave_travel: wave,
+            symmetry,
+            fringe: (axis != 2).then_some(Fringe {
+                start: 2.4,
+                thickness: 0.6,
+                strength: 10.0,
+                ramp: None,
+            }),
+            ..Default::default()
+        };
+        let label = format!("{symmetry:?} box, {shift} cells along axis {axis}");
+        let run = || OblateBellRun::new(&p).expect("bell");
+        let (mut a, mut b) = (run(), run());
+        let mut sink = Vec::new();
+        a.run(steps, steps, &mut sink).expect("steps");
+        a.shift_cells(axis, shift);
+        a.run(steps, steps, &mut sink).expect("steps");
+        b.run(2 * steps, 2 * steps, &mut sink).expect("steps");
+        let (xa, xb) = (a.whole_positions(), b.whole_positions());
+        let moved = xb
+            .iter()
+            .zip(&b.nodes.reference)
+            .fold(0.0f64, |m, (x, r)| m.max((x[2] - r[2] - p.center[2]).abs()));
+        let pos = xa.iter().zip(xb.iter()).fold(0.0f64, |m, (u, v)| {
+            (0..3).fold(m, |m, i| m.max((u[i] - v[i]).abs()))
+        });
+        drop((xa, xb));
+        let grid = a.sim.grid().clone();
+        let fluid = shifted_difference(
+            &grid,
+            a.sim.fluid().velocity(),
+            b.sim.fluid().velocity(),
+            axis,
+            shift,
+        );
+        let (sa, sb) = (a.sample(), b.sample());
+        checks.push(Check::at_most(
+            &format!("{label}: lab positions, shifted - unshifted (the bell moved {moved:.2e})"),
+            pos,
+            1e-12,
+        ));
+        checks.push(Check::at_most(
+            &format!("{label}: fluid velocity, shifted - relabelled unshifted, / max"),
+            fluid,
+            1e-11,
+        ));
+        checks.push(Check::at_most(
+            &format!("{label}: apex height, margin radius and offset angle"),
+            (sa.apex_z - sb.apex_z)
+                .abs()
+                .max((sa.margin_radius - sb.margin_radius).abs())
+                .max((sa.offset_deg - sb.offset_deg).abs() * 1e-2),
+            1e-12,
+        ));
+        checks.push(Check::within(
+            &format!("{label}: the box's shift"),
+            a.sim.shift()[axis] as f64,
+            shift as f64,
+            shift as f64,
+        ));
+    }
+    checks
+}

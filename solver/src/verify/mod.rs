@@ -74,6 +74,10 @@ pub const CASES: &[(&str, &str)] = &[
         "the fringe (Nordstrom et al. 1999): a parallel flow decays as u0 exp(-lambda(z) t) plane by plane (1e-12), untouched outside the slab (1e-13), energy as predicted; its momentum count is what the box lost (2D, 3D, 3D with a mirror axis)",
     ),
     (
+        "frame-shift",
+        "a bell run shifted by whole cells part-way (quarter box along z; half box along x, with a fringe) equals the unshifted run: lab positions and cycle figures to 1e-12, the fluid relabelled to 1e-11",
+    ),
+    (
         "ellipse",
         "IBAMR's fibre ellipse (K = 1, mu = 0.01): n = 2 period, decay rate, area conservation",
     ),
@@ -139,6 +143,7 @@ pub fn run(name: &str) -> Result<CaseReport, String> {
         "shear-layer" => shear::shear_layer(&[64, 128]),
         "mirror" => mirror::mirror_checks(),
         "fringe" => far_field::fringe_damping(32),
+        "frame-shift" => far_field::shift_invariance(16, 25),
         "ellipse" => ellipse(&EllipseCase::default()).checks,
         "membrane-pressure" => membrane_pressure(64),
         "adjoint" => fibre::adjoint(),
