@@ -91,6 +91,16 @@ impl Fringe {
         Ok(())
     }
 
+    /// The scene key of one of [`Fringe::validate`]'s keys (`fringe.thickness`, …).
+    pub fn key(k: &str) -> &'static str {
+        match k {
+            "start" => "fringe.start",
+            "thickness" => "fringe.thickness",
+            "strength" => "fringe.strength",
+            _ => "fringe.ramp",
+        }
+    }
+
     /// `λ` at coordinate `z` along a last axis `length` long.
     pub fn rate(&self, z: f64, length: f64) -> f64 {
         let s = (z - self.start).rem_euclid(length);

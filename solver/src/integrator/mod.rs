@@ -46,6 +46,17 @@ pub trait Observer<S: Immersed<D>, const D: usize> {
     fn interval(&self) -> u64;
 }
 
+/// The mean of the positions.
+fn centroid<const D: usize>(x: &[[f64; D]]) -> [f64; D] {
+    let mut c = [0.0; D];
+    for p in x {
+        for a in 0..D {
+            c[a] += p[a];
+        }
+    }
+    c.map(|v| v / x.len().max(1) as f64)
+}
+
 /// A fluid, an immersed structure and the positions of its nodes.
 pub struct Simulation<S: Immersed<D>, const D: usize> {
     fluid: FluidSolver,
@@ -65,6 +76,9 @@ pub struct Simulation<S: Immersed<D>, const D: usize> {
     /// Whole cells the box has been shifted by along each axis
     /// ([`Simulation::shift_cells`]): a position in the lab is the box's plus this times h.
     shift: [i64; D],
+    /// A frame that follows the structure: where the centroid of its nodes started, in
+    /// the box ([`Simulation::follow_from_here`]).
+    follow: Option<[f64; D]>,
 }
 
 impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
@@ -96,6 +110,7 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
             step: 0,
             implicit: None,
             shift: [0; D],
+            follow: None,
         };
         sim.refresh_node_velocity();
         sim
@@ -119,6 +134,28 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
         self.structure.translate(d);
         self.shift[axis] += cells;
         self.invalidate_implicit();
+    }
+
+    /// From now on, after every step, moves the box by the whole cells the centroid of the
+    /// nodes has drifted from where it is now, along every periodic axis (a frame that
+    /// follows the structure; [`Simulation::shift_cells`]).
+    pub fn follow_from_here(&mut self) {
+        self.follow = Some(centroid(&self.x));
+    }
+
+    fn follow_step(&mut self) {
+        let Some(anchor) = self.follow else {
+            return;
+        };
+        let c = centroid(&self.x);
+        let h = self.fluid.grid().h();
+        let mirror = self.fluid.grid().mirror();
+        for a in 0..D {
+            let cells = ((c[a] - anchor[a]) / h[a]).trunc() as i64;
+            if !mirror[a] && cells != 0 {
+                self.shift_cells(a, cells);
+            }
+        }
     }
 
     /// Whole cells the box has been shifted by along each axis: lab = box + shift · h.
@@ -291,7 +328,9 @@ impl<S: Immersed<D>, const D: usize> Simulation<S, D> {
         }
         self.time += dt;
         self.step += 1;
-        self.check().map_err(|reason| at(reason, self))
+        self.check().map_err(|reason| at(reason, self))?;
+        self.follow_step();
+        Ok(())
     }
 
     fn check(&self) -> Result<(), Divergence> {

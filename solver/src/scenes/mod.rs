@@ -17,3 +17,24 @@ pub mod metrics;
 pub mod oblate_bell;
 pub mod overrides;
 pub mod prolate_bell;
+
+use serde::{Deserialize, Serialize};
+
+/// The frame a bell's box moves with: the lab's, or one that follows the bell by whole
+/// cells ([`crate::integrator::Simulation::follow_from_here`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Frame {
+    /// The box stays where it is.
+    #[default]
+    Lab,
+    /// The box follows the bell by whole cells along its periodic axes.
+    Follow,
+}
+
+impl Frame {
+    /// Whether this is the default (the lab), left out of serialised parameters.
+    pub fn is_lab(&self) -> bool {
+        *self == Frame::Lab
+    }
+}

@@ -24,6 +24,7 @@ use crate::guard::Diverged;
 use crate::guard::Divergence;
 use crate::integrator::{DtEstimate, PowerIteration, Simulation, StepParams, POWER_ITERATIONS};
 use crate::scenes::overrides::{self, OverrideError};
+pub use crate::scenes::Frame;
 use crate::scenes::{limits, metrics};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -169,24 +170,6 @@ pub struct OblateBell {
     /// the job reports stays in the lab frame. Left out of the JSON form while `lab`.
     #[serde(skip_serializing_if = "Frame::is_lab")]
     pub frame: Frame,
-}
-
-/// The frame a bell's box moves with (see [`OblateBell::frame`]).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Frame {
-    /// The box stays where it is.
-    #[default]
-    Lab,
-    /// The box follows the bell by whole cells along its periodic axes.
-    Follow,
-}
-
-impl Frame {
-    /// Whether this is the default (the lab), left out of serialised parameters.
-    pub fn is_lab(&self) -> bool {
-        *self == Frame::Lab
-    }
 }
 
 fn is_default_onset(v: &f64) -> bool {
@@ -441,15 +424,8 @@ impl OblateBell {
             ));
         }
         if let Some(f) = &self.fringe {
-            f.validate(self.domain[2]).map_err(|(k, r)| {
-                let key = match k {
-                    "start" => "fringe.start",
-                    "thickness" => "fringe.thickness",
-                    "strength" => "fringe.strength",
-                    _ => "fringe.ramp",
-                };
-                (key, r)
-            })?;
+            f.validate(self.domain[2])
+                .map_err(|(k, r)| (Fringe::key(k), r))?;
         }
         if self.cell_dilatation != 0.0 && self.dilatation == DilatationPatch::Cell {
             return Err((
@@ -742,9 +718,6 @@ pub struct OblateBellRun {
     origin: [f64; 3],
     /// The buffer of [`OblateBellRun::whole_positions`] in a mirror box.
     whole: std::cell::RefCell<Vec<[f64; 3]>>,
-    /// Where the centroid of the nodes started, in the box (a following frame keeps it
-    /// within a cell of there).
-    anchor: [f64; 3],
 }
 
 impl OblateBellRun {
@@ -936,7 +909,9 @@ impl OblateBellRun {
         let steps_per_cycle = (1.0 / (p.frequency * dt)).ceil().max(1.0);
         let dt0 = 1.0 / (p.frequency * steps_per_cycle);
         sim.set_dt(dt0);
-        let anchor = centroid(sim.positions());
+        if p.frame == Frame::Follow {
+            sim.follow_from_here();
+        }
         Ok(OblateBellRun {
             sim,
             dt0,
@@ -954,7 +929,6 @@ impl OblateBellRun {
             images,
             origin,
             whole: std::cell::RefCell::new(Vec::new()),
-            anchor,
         })
     }
 
@@ -1189,22 +1163,9 @@ impl OblateBellRun {
         })
     }
 
-    /// One step, after which a following frame moves the box by the whole cells the
-    /// bell's centroid has drifted along each periodic axis.
+    /// One step (a following frame then moves the box, [`Simulation::follow_from_here`]).
     pub fn step(&mut self) -> Result<(), Diverged> {
-        self.sim.step()?;
-        if self.params.frame == Frame::Follow {
-            let c = centroid(self.sim.positions());
-            let h = self.sim.grid().h();
-            let mirror = self.sim.grid().mirror();
-            for a in 0..3 {
-                let cells = ((c[a] - self.anchor[a]) / h[a]).trunc() as i64;
-                if !mirror[a] && cells != 0 {
-                    self.sim.shift_cells(a, cells);
-                }
-            }
-        }
-        Ok(())
+        self.sim.step()
     }
 
     /// Moves the box `cells` whole cells along periodic axis `axis` (see
@@ -1325,17 +1286,6 @@ pub struct OblateReport {
     /// With a following frame: the whole cells the box has moved along x, y and z.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub box_shift: Option<[i64; 3]>,
-}
-
-/// The mean of the positions.
-fn centroid(x: &[[f64; 3]]) -> [f64; 3] {
-    let mut c = [0.0; 3];
-    for p in x {
-        for a in 0..3 {
-            c[a] += p[a];
-        }
-    }
-    c.map(|v| v / x.len().max(1) as f64)
 }
 
 /// Mean change per cycle of a sampled quantity averaged over each cycle's samples

@@ -18,12 +18,13 @@
 
 use crate::checkpoint::{self, CheckpointError};
 use crate::fiber::{CurveSpec, FiberModel, PairForce, Vec2, Waveform};
+use crate::fringe::Fringe;
 use crate::guard::Diverged;
 use crate::integrator::{
     Coupling, DtEstimate, ImplicitSettings, ImplicitStats, Observer, Simulation, StepParams,
 };
 use crate::scenes::overrides::{self, OverrideError};
-use crate::scenes::{limits, metrics};
+use crate::scenes::{limits, metrics, Frame};
 use crate::{Advection, FluidParams, Grid};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -123,6 +124,14 @@ pub struct ProlateBell {
     pub dt_basis: DtBasis,
     /// Time-series rows per cycle.
     pub samples_per_cycle: usize,
+    /// A slab across the box's height where the fluid is relaxed toward rest
+    /// ([`crate::fringe`]), in units of L. Left out of the JSON form while absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fringe: Option<Fringe>,
+    /// `lab` or `follow` (the box follows the bell by whole cells; every figure stays in
+    /// the lab frame). Left out of the JSON form while `lab`.
+    #[serde(default, skip_serializing_if = "Frame::is_lab")]
+    pub frame: Frame,
 }
 
 impl Default for ProlateBell {
@@ -155,6 +164,8 @@ impl Default for ProlateBell {
             dt_fraction: 1.0,
             dt_basis: DtBasis::Coupling,
             samples_per_cycle: 100,
+            fringe: None,
+            frame: Frame::Lab,
         }
     }
 }
@@ -381,6 +392,10 @@ impl ProlateBell {
         }
         if !self.center.iter().all(|c| (0.0..=1.0).contains(c)) {
             return Err(("center", "fractions of the box must lie in [0, 1]".into()));
+        }
+        if let Some(f) = &self.fringe {
+            f.validate(self.domain[1])
+                .map_err(|(k, r)| (Fringe::key(k), r))?;
         }
         limits::check_box(&self.domain, self.cells_per_length)?;
         // Free vibration runs cycles of 1/f_ref, a driven job of 1/f.
@@ -888,7 +903,8 @@ impl Observer<FiberModel, 2> for BellProbe {
         let t = sim.time();
         let step = sim.steps();
         let diameter = width(x, self.widest, 2 * m - self.widest);
-        let centroid_y = x.iter().map(|p| p[1]).sum::<f64>() / n as f64;
+        // In the lab frame: a following box has moved by whole cells.
+        let centroid_y = x.iter().map(|p| p[1]).sum::<f64>() / n as f64 + sim.offset()[1];
         let velocity_y = u.iter().map(|p| p[1]).sum::<f64>() / n as f64;
         let margin_radial_speed = 0.5 * (u[2 * m][0] - u[0][0]);
         let force = self.waveform.as_ref().map_or(0.0, |w| w.at(t));
@@ -1054,6 +1070,10 @@ impl BellRun {
             geom.start.clone(),
             StepParams::new(0.0),
         );
+        sim.fluid_mut().set_fringe(params.fringe.clone());
+        if params.frame == Frame::Follow {
+            sim.follow_from_here();
+        }
         let frequency = params.frequency(mode);
         let period = 1.0 / frequency;
         let estimate = sim.estimate_dt(params.expected_speed(mode), 0.5);
@@ -1352,5 +1372,64 @@ mod tests {
             .with_overrides(&[("mu_scale".into(), "-1".into())])
             .unwrap_err();
         assert!(e.to_string().contains("mu_scale"), "{e}");
+    }
+}
+
+#[cfg(test)]
+mod far_field_tests {
+    use super::*;
+
+    #[test]
+    fn a_following_box_swims_like_the_lab_box_and_a_fringe_that_does_not_fit_is_refused() {
+        let p = ProlateBell {
+            cells_per_length: 16,
+            domain: [3.0, 4.0],
+            ..ProlateBell::default()
+        };
+        let report = |p: &ProlateBell| {
+            let mut r = run(p, Mode::Driven, 2.0).unwrap();
+            r.wall_seconds = 0.0;
+            r.ms_per_step = 0.0;
+            r
+        };
+        let lab = report(&p);
+        let follow = report(&ProlateBell {
+            frame: Frame::Follow,
+            ..p.clone()
+        });
+        assert!(
+            matches!(lab.outcome, RunOutcome::Completed),
+            "{:?}",
+            lab.outcome
+        );
+        assert_eq!(lab.cycles.len(), follow.cycles.len());
+        // Relabelled, not re-solved: the same swimming to round-off, in the lab frame.
+        for (a, b) in lab.cycles.iter().zip(&follow.cycles) {
+            let (a, b) = (
+                serde_json::to_value(a).unwrap(),
+                serde_json::to_value(b).unwrap(),
+            );
+            for key in ["mean_speed", "amplitude"] {
+                let (x, y) = (a[key].as_f64().unwrap(), b[key].as_f64().unwrap());
+                assert!(
+                    (x - y).abs() <= 1e-9 * x.abs().max(1e-3),
+                    "{key}: {x} vs {y}"
+                );
+            }
+        }
+        assert!(
+            lab.cycles[1].mean_speed > 0.05,
+            "the bell swims a few cells"
+        );
+        let bad = ProlateBell {
+            fringe: Some(Fringe {
+                start: 3.0,
+                thickness: 2.5,
+                strength: 5.0,
+                ramp: None,
+            }),
+            ..p.clone()
+        };
+        assert_eq!(bad.validate().unwrap_err().0, "fringe.thickness");
     }
 }
