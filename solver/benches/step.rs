@@ -2,7 +2,8 @@
 //!
 //! * `2d_512`: a 512² periodic fluid with a 1000-marker fibre (springs + beams), one full
 //!   IB step, against 2 real FFT round trips (its floor: one per velocity component);
-//! * `3d_128`: a 128³ fluid step, against 3 round trips;
+//! * `3d_128`: a 128³ fluid step, against 3 round trips, and with a fringe across a fifth of
+//!   the box's height (its cost is the difference);
 //! * `3d_spread_order`: spreading 50 000 points on a sphere in surface order, in random
 //!   order and re-sorted by cell.
 //!
@@ -15,6 +16,7 @@ use criterion::{criterion_group, Criterion};
 use solver::coupling::{cell_order, spread};
 use solver::fft::{Complex64, PeriodicFft};
 use solver::fiber::{CurveSpec, FiberModel};
+use solver::fringe::Fringe;
 use solver::integrator::{Simulation, StepParams};
 use solver::verify::{ellipse_markers, taylor_green_field};
 use solver::{FluidParams, FluidSolver, Grid};
@@ -45,6 +47,18 @@ fn fluid_3d() -> FluidSolver {
     let mut f = FluidSolver::new(&grid, fluid_params());
     let (u, _) = taylor_green_field(&grid);
     f.set_velocity(u);
+    f
+}
+
+/// [`fluid_3d`] with a fringe over a fifth of the height (the slab of a 5 L box, 1 L).
+fn fluid_3d_fringe() -> FluidSolver {
+    let mut f = fluid_3d();
+    f.set_fringe(Some(Fringe {
+        start: 0.8,
+        thickness: 0.2,
+        strength: 10.0,
+        ramp: None,
+    }));
     f
 }
 
@@ -158,6 +172,8 @@ fn benches(c: &mut Criterion) {
     g.sample_size(10);
     let mut f3 = fluid_3d();
     g.bench_function("fluid_step", |b| b.iter(|| f3.step(1e-4)));
+    let mut f3f = fluid_3d_fringe();
+    g.bench_function("fluid_step_with_fringe", |b| b.iter(|| f3f.step(1e-4)));
     let grid3 = Grid::new_3d([128, 128, 128], [1.0, 1.0, 1.0]).unwrap();
     let mut rt3 = RoundTrips::new(&grid3, 3);
     g.bench_function("fft_round_trips_x3", |b| b.iter(|| rt3.run()));
@@ -196,6 +212,8 @@ fn summary() {
     let mut rt3 = RoundTrips::new(&grid3, 3);
     let mut st3 = StencilFloor::new(&grid3, 15);
     let step3 = median_ms(|| f3.step(1e-4), 9);
+    let mut f3f = fluid_3d_fringe();
+    let step3f = median_ms(|| f3f.step(1e-4), 9);
     let fft3 = median_ms(|| rt3.run(), 9);
     let sten3 = median_ms(|| st3.run(), 9);
     println!("\nsummary (medians of the same process; floor = FFT round trips + stencil sweeps):");
@@ -210,6 +228,12 @@ fn summary() {
             step / (fft + sten)
         );
     }
+    println!(
+        "  3D 128³ fluid step with a fringe over 1/5 of the height: {step3f:.2} ms, \
+         {:.3}x the step without (the fringe's share {:.1} %)",
+        step3f / step3,
+        100.0 * (step3f - step3) / step3
+    );
 }
 
 criterion_group!(core, benches);
