@@ -5,7 +5,7 @@
 //! evolving viscous flows", SIAM J. Sci. Comput. 20).
 //!
 //! The forcing is `f = −ρ λ(s) (u − u_∞)` with `u_∞ = 0` (the far field is at rest) and the
-//! smooth profile of Nordström et al. (their eq. 9):
+//! smooth profile of Nordström et al. (their step function S):
 //!
 //! ```text
 //! λ(s) = λ_max [S(s / r) − S((s − t) / r + 1)],
