@@ -11,7 +11,7 @@
 //! again in the same process.
 
 mod common;
-use common::median_ms;
+use common::{median_ms, min_ms};
 use criterion::{criterion_group, Criterion};
 use solver::coupling::{cell_order, spread};
 use solver::fft::{Complex64, PeriodicFft};
@@ -212,8 +212,14 @@ fn summary() {
     let mut rt3 = RoundTrips::new(&grid3, 3);
     let mut st3 = StencilFloor::new(&grid3, 15);
     let step3 = median_ms(|| f3.step(1e-4), 9);
+    // The fringe's share is a few per cent: the two steps are timed in turns and the
+    // fastest of each kept (other work on the machine only ever adds time).
     let mut f3f = fluid_3d_fringe();
-    let step3f = median_ms(|| f3f.step(1e-4), 9);
+    let (mut plain, mut fringed) = (f64::MAX, f64::MAX);
+    for _ in 0..25 {
+        plain = plain.min(min_ms(|| f3.step(1e-4), 1));
+        fringed = fringed.min(min_ms(|| f3f.step(1e-4), 1));
+    }
     let fft3 = median_ms(|| rt3.run(), 9);
     let sten3 = median_ms(|| st3.run(), 9);
     println!("\nsummary (medians of the same process; floor = FFT round trips + stencil sweeps):");
@@ -229,10 +235,10 @@ fn summary() {
         );
     }
     println!(
-        "  3D 128³ fluid step with a fringe over 1/5 of the height: {step3f:.2} ms, \
-         {:.3}x the step without (the fringe's share {:.1} %)",
-        step3f / step3,
-        100.0 * (step3f - step3) / step3
+        "  3D 128³ fluid step with a fringe over 1/5 of the height: {fringed:.2} ms against \
+         {plain:.2} ms without (fastest of 25 in turns): {:.3}x, the fringe's share {:.1} %",
+        fringed / plain,
+        100.0 * (fringed - plain) / plain
     );
 }
 
