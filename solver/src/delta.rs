@@ -152,25 +152,18 @@ mod tests {
     #[test]
     fn the_bspline_weights_are_a_partition_of_unity_and_the_cubics_slope_is_the_quadratics_difference(
     ) {
-        let cubic = |r: f64| {
-            let (m, w) = (r.floor(), bspline3_weights(r - r.floor()));
-            // Weight of lattice point 0 for a point at r: index 0 = m + a − 1.
+        // The weight of lattice point 0 for a point at r: index 0 = m + a − 1.
+        let at_origin = |weights: fn(f64) -> [f64; 4], r: f64| {
+            let m = r.floor();
             let a = -(m as i64) + 1;
             if (0..4).contains(&a) {
-                w[a as usize]
+                weights(r - m)[a as usize]
             } else {
                 0.0
             }
         };
-        let quad = |r: f64| {
-            let (m, w) = (r.floor(), bspline2_weights(r - r.floor()));
-            let a = -(m as i64) + 1;
-            if (0..4).contains(&a) {
-                w[a as usize]
-            } else {
-                0.0
-            }
-        };
+        let cubic = |r: f64| at_origin(bspline3_weights, r);
+        let quad = |r: f64| at_origin(bspline2_weights, r);
         for s in 0..200 {
             let t = s as f64 / 200.0;
             let (c, q) = (bspline3_weights(t), bspline2_weights(t));

@@ -280,15 +280,7 @@ impl<const D: usize> FeBody<D> {
     /// The stress of cell `c` with the volumetric term from its patch's pressure.
     fn patched_stress(&self, d: &Patches, c: usize, x: &[[f64; D]], t: f64) -> Mat<D> {
         let f = self.mesh.deformation_gradient(c, x);
-        let mut p = [[0.0; D]; D];
-        for law in &self.laws {
-            let q = law.pk1_shear(c, &f, t);
-            for i in 0..D {
-                for j in 0..D {
-                    p[i][j] += q[i][j];
-                }
-            }
-        }
+        let mut p = self.sum_of_laws(|law| law.pk1_shear(c, &f, t));
         let j = det(&f);
         let pbar = d.coefficient(c);
         if pbar != 0.0 {
@@ -350,9 +342,14 @@ impl<const D: usize> FeBody<D> {
     /// The total stress `P` of cell `c`.
     fn stress(&self, c: usize, x: &[[f64; D]], t: f64) -> super::tensor::Mat<D> {
         let f = self.mesh.deformation_gradient(c, x);
+        self.sum_of_laws(|law| law.pk1(c, &f, t))
+    }
+
+    /// `Σ_laws stress(law)`, in the laws' order.
+    fn sum_of_laws(&self, stress: impl Fn(&dyn Law<D>) -> Mat<D>) -> Mat<D> {
         let mut p = [[0.0; D]; D];
         for law in &self.laws {
-            let q = law.pk1(c, &f, t);
+            let q = stress(law.as_ref());
             for i in 0..D {
                 for j in 0..D {
                     p[i][j] += q[i][j];

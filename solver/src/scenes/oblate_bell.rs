@@ -385,37 +385,13 @@ impl OblateBell {
             ("wave_travel", self.wave_travel),
             ("dt", self.dt),
             ("reestimate_radius", self.reestimate_radius),
+            ("cell_dilatation", self.cell_dilatation),
+            ("thickness_modulus", self.thickness_modulus),
+            ("barrier_modulus", self.barrier_modulus),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err((k, format!("must be non-negative and finite, got {v}")));
             }
-        }
-        if !(self.cell_dilatation.is_finite() && self.cell_dilatation >= 0.0) {
-            return Err((
-                "cell_dilatation",
-                format!(
-                    "must be non-negative and finite, got {}",
-                    self.cell_dilatation
-                ),
-            ));
-        }
-        if !(self.thickness_modulus.is_finite() && self.thickness_modulus >= 0.0) {
-            return Err((
-                "thickness_modulus",
-                format!(
-                    "must be non-negative and finite, got {}",
-                    self.thickness_modulus
-                ),
-            ));
-        }
-        if !(self.barrier_modulus.is_finite() && self.barrier_modulus >= 0.0) {
-            return Err((
-                "barrier_modulus",
-                format!(
-                    "must be non-negative and finite, got {}",
-                    self.barrier_modulus
-                ),
-            ));
         }
         if !(self.barrier_onset > 0.0 && self.barrier_onset <= 1.0) {
             return Err((
@@ -1163,11 +1139,6 @@ impl OblateBellRun {
         })
     }
 
-    /// One step (a following frame then moves the box, [`Simulation::follow_from_here`]).
-    pub fn step(&mut self) -> Result<(), Diverged> {
-        self.sim.step()
-    }
-
     /// Moves the box `cells` whole cells along periodic axis `axis` (see
     /// [`Simulation::shift_cells`]); the reported positions stay in the lab frame.
     pub fn shift_cells(&mut self, axis: usize, cells: i64) {
@@ -1177,7 +1148,7 @@ impl OblateBellRun {
     /// Advances `n` steps, sampling every `every`; stops at a divergence.
     pub fn run(&mut self, n: u64, every: u64, out: &mut Vec<BellSample>) -> Result<(), Diverged> {
         for k in 0..n {
-            self.step()?;
+            self.sim.step()?;
             if (k + 1) % every.max(1) == 0 {
                 out.push(self.sample());
             }
@@ -1443,7 +1414,7 @@ impl OblateJob {
                     break;
                 }
             }
-            if let Err(e) = self.run.step() {
+            if let Err(e) = self.run.sim.step() {
                 self.progress.diverged = Some(e);
                 self.close_cycle();
                 break;
