@@ -212,6 +212,8 @@ struct FringeForcing {
     centres: Vec<f64>,
     /// What the fringe has taken out since it was last read.
     taken: FringeTaken,
+    /// What it took in the last step alone.
+    last_step: FringeTaken,
 }
 
 /// What a fringe took out of the fluid over some steps (ρ included, whole cells of the box).
@@ -278,6 +280,7 @@ impl FluidSolver {
             faces: Vec::new(),
             centres: Vec::new(),
             taken: FringeTaken::default(),
+            last_step: FringeTaken::default(),
         });
     }
 
@@ -285,6 +288,12 @@ impl FluidSolver {
     /// count; `None` without a fringe.
     pub fn take_fringe(&mut self) -> Option<FringeTaken> {
         self.fringe.as_mut().map(|f| std::mem::take(&mut f.taken))
+    }
+
+    /// What the fringe took out of the fluid in the last step alone (`None` without a
+    /// fringe). An observer, which sees the fluid but may not reset its count, sums these.
+    pub fn fringe_last_step(&self) -> Option<FringeTaken> {
+        self.fringe.as_ref().map(|f| f.last_step)
     }
 
     /// Relabels every field by `cells` whole cells along periodic axis `axis`: the value
@@ -334,6 +343,7 @@ impl FluidSolver {
         }
         let plane = self.grid.cells() / n;
         let vol = self.grid.cell_volume();
+        let mut step = FringeTaken::default();
         for d in 0..dim {
             let factors = if d == last { &fr.faces } else { &fr.centres };
             let (u, f) = (&self.u[d], &mut self.force[d]);
@@ -350,13 +360,17 @@ impl FluidSolver {
                     sq += uv * uv;
                 }
                 let w = c * vol * dt;
-                fr.taken.energy += w * sq;
+                step.energy += w * sq;
                 if d == last {
-                    fr.taken.momentum += w * sum;
-                    fr.taken.downward_momentum += w * down;
+                    step.momentum += w * sum;
+                    step.downward_momentum += w * down;
                 }
             }
         }
+        fr.taken.energy += step.energy;
+        fr.taken.momentum += step.momentum;
+        fr.taken.downward_momentum += step.downward_momentum;
+        fr.last_step = step;
     }
 
     /// The grid.

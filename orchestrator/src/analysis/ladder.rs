@@ -23,9 +23,14 @@ impl Rung {
     /// The rung's setting as a label: a number in its shortest form, an array as the
     /// study file writes it (`[5.0,9.0]`), since a box is not named by its width alone.
     pub fn label(&self) -> String {
-        match &self.setting {
+        let setting = match &self.setting {
             Value::Array(_) => self.setting.to_string(),
             _ => fmt(self.at),
+        };
+        if self.also.is_empty() {
+            setting
+        } else {
+            format!("{setting} {}", self.also)
         }
     }
 }
@@ -35,10 +40,14 @@ impl Rung {
 pub struct Rung {
     /// The job's key.
     pub key: String,
-    /// Its value of the ladder's parameter (an array by its first component).
+    /// Its value of the ladder's parameter; an array (a box) by the product of its
+    /// components (its area or volume), see [`rung_at`].
     pub at: f64,
     /// That value as the study file would write it.
     pub setting: Value,
+    /// The job's other swept values that are words or numbers (`frame=follow`): what
+    /// tells apart rungs of a zipped sweep that share the ladder's setting.
+    pub also: String,
     /// What the rung cost, in seconds of one core (see [`cost_seconds`]).
     pub cost_seconds: Option<f64>,
     /// Peak resident memory, kB.
@@ -165,6 +174,17 @@ fn richardson_triple(h: &[f64]) -> Option<[usize; 3]> {
     best.map(|b| b.1)
 }
 
+/// Where a setting stands on its ladder: a number as itself, an array of numbers (a box)
+/// by their product. A box ladder whose rungs change the height at one width (or mix
+/// heights and widths) is then ordered by the fluid it holds, which is also what a rung
+/// costs; by the first component alone (the width) such rungs would tie.
+pub fn rung_at(setting: &Value) -> Option<f64> {
+    match setting {
+        Value::Array(a) if !a.is_empty() => a.iter().map(Value::as_f64).product(),
+        v => v.as_f64(),
+    }
+}
+
 /// Evaluates a ladder on the jobs of its study.
 pub fn evaluate(spec: &LadderSpec, jobs: &[JobRow]) -> Result<Evaluated, String> {
     let exprs: Vec<MetricExpr> = spec
@@ -177,12 +197,28 @@ pub fn evaluate(spec: &LadderSpec, jobs: &[JobRow]) -> Result<Evaluated, String>
         .iter()
         .filter(|j| j.sub == spec.sub)
         .filter_map(|j| {
-            let at = j.param(&spec.by)?;
+            let setting = j
+                .resolved
+                .as_ref()
+                .unwrap_or(&j.spec)
+                .params
+                .get(&spec.by)?;
+            let at = rung_at(setting)?;
             let ok = j.state == "succeeded";
             Some(Rung {
                 key: j.key.clone(),
                 at,
-                setting: j.resolved.as_ref().unwrap_or(&j.spec).params[spec.by.as_str()].clone(),
+                setting: setting.clone(),
+                also: j
+                    .labels
+                    .iter()
+                    .filter(|(k, v)| *k != &spec.by && (v.is_string() || v.is_number()))
+                    .map(|(k, v)| match v {
+                        Value::String(s) => format!("{k}={s}"),
+                        v => format!("{k}={v}"),
+                    })
+                    .collect::<Vec<_>>()
+                    .join(" "),
                 cost_seconds: cost_seconds(j),
                 peak_rss_kb: j.metric("peak_rss_kb", "cost"),
                 values: exprs
@@ -261,11 +297,23 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_box_stands_on_its_ladder_by_its_volume_so_heights_at_one_width_do_not_tie() {
+        let at = |v: Value| rung_at(&v).unwrap();
+        assert_eq!(at(serde_json::json!(32)), 32.0);
+        assert_eq!(at(serde_json::json!([2.5, 2.5, 5.0])), 31.25);
+        assert!(at(serde_json::json!([2.5, 2.5, 8.0])) < at(serde_json::json!([2.5, 2.5, 10.0])));
+        assert!(at(serde_json::json!([2.5, 2.5, 15.0])) < at(serde_json::json!([4.0, 4.0, 8.0])));
+        assert_eq!(rung_at(&serde_json::json!([2.5, "x"])), None);
+        assert_eq!(rung_at(&serde_json::json!("lab")), None);
+    }
+
+    #[test]
     fn a_rung_is_recommended_only_if_every_finer_rung_agrees_too() {
         let rung = |at: f64, error: f64, wall: f64| Rung {
             key: format!("k{at}"),
             at,
             setting: Value::from(at),
+            also: String::new(),
             cost_seconds: Some(wall),
             peak_rss_kb: None,
             values: vec![Some(1.0)],

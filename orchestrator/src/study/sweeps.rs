@@ -196,6 +196,11 @@ fn item(
     let toml::Value::Table(t) = v else {
         return Ok(Item::Literal(to_json(v)));
     };
+    // A table with neither key is a value of a table-valued key (a fringe), taken as
+    // written; the scene checks its fields.
+    if !t.contains_key("result_of") && !t.contains_key("metric") {
+        return Ok(Item::Literal(to_json(v)));
+    }
     if !t.contains_key("result_of") {
         return Err(cx.err(
             span.clone(),
@@ -309,4 +314,46 @@ pub(super) fn combine_axes(
         points = next;
     }
     Ok(points)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    const ZIPPED_FRINGES: &str = r#"
+study = { name = "far", scene = "ch3", description = "boxes that differ in frame and fringe" }
+[[sub]]
+name = "box"
+mode = "driven"
+cycles = 2
+combine = "zip"
+[sub.sweep]
+domain = [[3.0, 5.0], [3.0, 8.0]]
+frame = ["lab", "follow"]
+fringe = [{ start = 0.0, thickness = 0.75, strength = 0.0 }, { start = 7.25, thickness = 0.75, strength = 10.0 }]
+"#;
+
+    #[test]
+    fn a_table_in_a_sweep_list_is_a_value_unless_it_names_a_result() {
+        let study = crate::study::parse(Path::new("far.toml"), ZIPPED_FRINGES).unwrap();
+        assert_eq!(study.jobs.len(), 2);
+        let fringe = &study.jobs[1].spec.params["fringe"];
+        assert_eq!(fringe["start"], 7.25);
+        assert_eq!(fringe["strength"], 10.0);
+        assert_eq!(study.jobs[1].spec.params["frame"], "follow");
+        assert_ne!(study.jobs[0].key, study.jobs[1].key);
+
+        // A fringe the scene cannot read is refused at the key, as in `set`.
+        let bad = ZIPPED_FRINGES.replace("strength = 10.0", "strenght = 10.0");
+        let e = crate::study::parse(Path::new("far.toml"), &bad).unwrap_err();
+        assert!(e.to_string().contains("fringe"), "{e}");
+
+        // A dependent value that lost its `result_of` is still an error, not a value.
+        let lost = ZIPPED_FRINGES.replace(
+            "{ start = 7.25, thickness = 0.75, strength = 10.0 }",
+            "{ metric = \"window.mean_speed\" }",
+        );
+        let e = crate::study::parse(Path::new("far.toml"), &lost).unwrap_err();
+        assert!(e.to_string().contains("dependent value"), "{e}");
+    }
 }

@@ -701,6 +701,13 @@ pub struct CycleMetrics {
     pub power: f64,
     /// `P_in / D` (eq. 3.3.3); absent unless the bell moved forward.
     pub cot: Option<f64>,
+    /// The downward momentum (along y, ≤ 0) the fringe brought to rest over the cycle:
+    /// the wake's. Absent without a fringe.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fringe_momentum: Option<f64>,
+    /// The kinetic energy the fringe took out over the cycle. Absent without a fringe.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fringe_energy: Option<f64>,
 }
 
 /// Averages over a window of cycles (the seed's pulses 20–25).
@@ -788,6 +795,9 @@ pub struct BellProbe {
     cycle_steps: u64,
     cycle_dmin: f64,
     cycle_dmax: f64,
+    /// The downward momentum and the energy the fringe took in the open cycle.
+    #[serde(default)]
+    cycle_fringe: [f64; 2],
     /// Time-series rows (see [`SERIES_COLUMNS`]).
     pub series: Vec<[f64; 9]>,
     /// Diameter turning points.
@@ -830,6 +840,7 @@ impl BellProbe {
             cycle_steps: 0,
             cycle_dmin: f64::INFINITY,
             cycle_dmax: f64::NEG_INFINITY,
+            cycle_fringe: [0.0; 2],
             series: Vec::new(),
             extrema: Vec::new(),
             candidate: None,
@@ -967,6 +978,11 @@ impl Observer<FiberModel, 2> for BellProbe {
         }
         self.cycle_power += power;
         self.cycle_steps += 1;
+        let fringe = sim.fluid().fringe_last_step();
+        if let Some(taken) = fringe {
+            self.cycle_fringe[0] += taken.downward_momentum;
+            self.cycle_fringe[1] += taken.energy;
+        }
         if step.is_multiple_of(self.steps_per_cycle) {
             let period = 1.0 / self.frequency;
             let distance = centroid_y - self.cycle_start_y;
@@ -985,7 +1001,10 @@ impl Observer<FiberModel, 2> for BellProbe {
                 inverse_strouhal: metrics::inverse_strouhal(self.frequency, amplitude, mean_speed),
                 power: p,
                 cot: metrics::cost_of_transport(p, distance),
+                fringe_momentum: fringe.map(|_| self.cycle_fringe[0]),
+                fringe_energy: fringe.map(|_| self.cycle_fringe[1]),
             });
+            self.cycle_fringe = [0.0; 2];
             self.cycle_start_y = centroid_y;
             self.cycle_power = 0.0;
             self.cycle_steps = 0;
@@ -1380,7 +1399,8 @@ mod far_field_tests {
     use super::*;
 
     #[test]
-    fn a_following_box_swims_like_the_lab_box_and_a_fringe_that_does_not_fit_is_refused() {
+    fn a_following_box_swims_like_the_lab_box_its_fringe_reports_the_wake_and_one_that_does_not_fit_is_refused(
+    ) {
         let p = ProlateBell {
             cells_per_length: 16,
             domain: [3.0, 4.0],
@@ -1420,6 +1440,38 @@ mod far_field_tests {
         assert!(
             lab.cycles[1].mean_speed > 0.05,
             "the bell swims a few cells"
+        );
+        assert!(lab.cycles.iter().all(|c| c.fringe_momentum.is_none()));
+
+        // A slab of strength 0 changes no bit; one of strength 10 reports, per cycle, the
+        // wake's downward momentum it brought to rest and the energy it took.
+        let slab = |strength| Fringe {
+            start: 3.25,
+            thickness: 0.75,
+            strength,
+            ramp: None,
+        };
+        let idle = report(&ProlateBell {
+            frame: Frame::Follow,
+            fringe: Some(slab(0.0)),
+            ..p.clone()
+        });
+        for (a, b) in follow.cycles.iter().zip(&idle.cycles) {
+            assert_eq!(a.mean_speed.to_bits(), b.mean_speed.to_bits());
+            assert_eq!(b.fringe_momentum, Some(0.0));
+        }
+        let damped = report(&ProlateBell {
+            frame: Frame::Follow,
+            fringe: Some(slab(10.0)),
+            ..p.clone()
+        });
+        for c in &damped.cycles {
+            let (m, e) = (c.fringe_momentum.unwrap(), c.fringe_energy.unwrap());
+            assert!(m <= 0.0 && e >= 0.0, "cycle {}: {m} {e}", c.cycle);
+        }
+        assert!(
+            damped.cycles[1].fringe_momentum.unwrap() < 0.0,
+            "by the second cycle the wake reaches the slab"
         );
         let bad = ProlateBell {
             fringe: Some(Fringe {
