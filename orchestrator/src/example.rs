@@ -1,9 +1,9 @@
 //! The small built-in example: IBAMR's elastic ellipse relaxing toward a circle in a
 //! periodic box of fluid, printed as a short time series and a summary.
 
-use solver::fiber::{CurveSpec, FiberModel};
 use solver::integrator::{Simulation, StepParams};
 use solver::observe::{enclosed_area, Recorder};
+use solver::structure::fibre::{CurveSpec, FiberModel};
 use solver::verify::ellipse_markers;
 use solver::{FluidParams, Grid};
 use std::process::ExitCode;

@@ -549,7 +549,7 @@ impl SceneRun {
     }
 
     /// The field snapshot now (vorticity with the structure's outline).
-    pub fn field_slice(&self) -> solver::vorticity::FieldSlice {
+    pub fn field_slice(&self) -> solver::observe::vorticity::FieldSlice {
         self.job.field_slice()
     }
 

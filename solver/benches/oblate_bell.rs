@@ -17,11 +17,11 @@ mod common;
 use common::min_ms;
 use criterion::{criterion_group, Criterion};
 use solver::coupling::{interpolate, spread};
-use solver::fe::bell_mesh::BellShape;
-use solver::fe::dilatation::DilatationPatch;
-use solver::fft::PeriodicFft;
-use solver::mirror_fft::MirrorFft;
+use solver::fluid::fft::PeriodicFft;
+use solver::fluid::mirror_fft::MirrorFft;
 use solver::scenes::oblate_bell::{OblateBell, OblateBellRun, Symmetry};
+use solver::structure::fe::bell_mesh::BellShape;
+use solver::structure::fe::dilatation::DilatationPatch;
 use solver::structure::Immersed;
 use solver::{FluidParams, FluidSolver, GuardLimits};
 

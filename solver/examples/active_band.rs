@@ -8,7 +8,7 @@ fn main() {
         let bell = p.shape.mesh(1.0 / n as f64).unwrap();
         let m = &bell.mesh;
         let tip = -p.shape.d;
-        let rules = solver::fe::quadrature::Rules::new(3, 3);
+        let rules = solver::structure::fe::quadrature::Rules::new(3, 3);
         let (mut centroid, mut vertices, mut averaged) = (0.0, 0.0, 0.0);
         for c in 0..m.cell_count() {
             let v = m.cell(c);

@@ -14,8 +14,11 @@
 //! Markers are visited in the order given. Keep them in an order that walks the grid
 //! locally (along a fibre, or by cell, see [`cell_order`]): random order costs ~3× in 3D.
 
-use crate::delta::{bspline2_weights, bspline3_weights, stencil, Kernel};
-use crate::grid::{image, Grid};
+pub mod delta;
+pub mod mobility;
+
+use crate::coupling::delta::{bspline2_weights, bspline3_weights, stencil, Kernel};
+use crate::fluid::grid::{image, Grid};
 
 /// What a stencil needs of the grid, read once per call rather than once per marker
 /// (`Grid::h` divides).

@@ -1,8 +1,8 @@
 //! A run stopped, checkpointed and resumed ends bit for bit where an uninterrupted run ends.
 
 use solver::checkpoint::{load, save, CheckpointError};
-use solver::fiber::{CurveSpec, FiberModel, PairForce, Waveform};
 use solver::integrator::{Coupling, ImplicitSettings, Simulation, StepParams};
+use solver::structure::fibre::{CurveSpec, FiberModel, PairForce, Waveform};
 use solver::verify::ellipse_markers;
 use solver::{FluidParams, Grid};
 

@@ -1,7 +1,7 @@
 //! The guard stops a bad run with a typed reason instead of stepping on garbage.
 
-use solver::fiber::{CurveSpec, FiberModel};
 use solver::integrator::{Simulation, StepParams};
+use solver::structure::fibre::{CurveSpec, FiberModel};
 use solver::verify::ellipse_markers;
 use solver::{Divergence, FluidParams, Grid, GuardLimits};
 

@@ -1,9 +1,9 @@
 //! A time step allocates nothing: fluid, spreading, interpolation, forces and guard all
 //! work in buffers made at construction (IBFE: after the first steps size them).
 
-use solver::fiber::{CurveSpec, FiberModel, PairForce, Waveform};
 use solver::integrator::{Coupling, ImplicitSettings, PowerIteration, Simulation, StepParams};
 use solver::scenes::oblate_bell::{OblateBell, OblateBellRun};
+use solver::structure::fibre::{CurveSpec, FiberModel, PairForce, Waveform};
 use solver::verify::ellipse_markers;
 use solver::{FluidParams, FluidSolver, Grid};
 use std::alloc::{GlobalAlloc, Layout, System};

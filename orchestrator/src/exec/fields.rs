@@ -10,7 +10,7 @@
 use crate::chart::{render_field, FieldPlot};
 use serde::{Deserialize, Serialize};
 use solver::checkpoint::write_atomically;
-use solver::vorticity::FieldSlice;
+use solver::observe::vorticity::FieldSlice;
 use std::path::{Path, PathBuf};
 
 #[derive(Serialize, Deserialize)]

@@ -16,7 +16,7 @@
 //! 3. `X^{n+1}` solves
 //!    `X^{n+1} = X^n + Δt J[(1 − θ) u^n + θ u^{n+1}]`, `u^{n+1} = u_a + R S θ F(X^{n+1})`,
 //!    i.e. `X − b − θ²Δt M F(X) = 0` with `b = X^n + Δt J[(1 − θ) u^n + θ u_a]` and
-//!    `M = J R S` the Lagrangian mobility of the step ([`crate::mobility`]), by Newton's
+//!    `M = J R S` the Lagrangian mobility of the step ([`crate::coupling::mobility`]), by Newton's
 //!    method, each linear system `(I + θ²Δt M K) δ = −r` (`K = ∂²E/∂X²`) by FGMRES
 //!    preconditioned with overlapping blocks of nodes (below);
 //! 4. the fluid's velocity gets the response to `S θ F(X^{n+1})`.
@@ -48,12 +48,12 @@
 //! Each block is factorised with partial pivoting in work space of its own, made at
 //! construction.
 
+use crate::coupling::mobility::{LatticeMobility, NodeStencil};
 use crate::coupling::{interpolate, spread};
+use crate::fluid::grid::Grid;
 use crate::fluid::FluidSolver;
-use crate::grid::Grid;
 use crate::guard::Divergence;
-use crate::krylov::Gmres;
-use crate::mobility::{LatticeMobility, NodeStencil};
+use crate::integrator::krylov::Gmres;
 use crate::structure::{Immersed, ImplicitForces};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};

@@ -10,12 +10,13 @@
 //!
 //! All work arrays are allocated at construction; a step allocates nothing.
 
+use crate::fluid::grid::Grid;
 use crate::fluid::{FluidParams, FluidSolver};
-use crate::grid::Grid;
 use crate::guard::{Diverged, Divergence, GuardLimits};
 use crate::structure::Immersed;
 
 mod implicit;
+pub mod krylov;
 use implicit::StepParts;
 pub use implicit::{Coupling, ImplicitCoupling, ImplicitSettings, ImplicitStats, OFF_CENTRING};
 

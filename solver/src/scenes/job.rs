@@ -6,7 +6,7 @@
 use super::oblate_bell::{OblateJob, SAMPLE_COLUMNS};
 use super::prolate_bell::{BellRun, RunOutcome, SERIES_COLUMNS};
 use crate::guard::Diverged;
-use crate::vorticity::FieldSlice;
+use crate::observe::vorticity::FieldSlice;
 use serde_json::{Map, Value};
 use std::path::Path;
 

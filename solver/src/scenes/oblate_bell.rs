@@ -9,23 +9,23 @@
 //! flap of length `d`); `η_tot` in Table 4.1 is the modulus at the apex, so
 //! `η_var = η_tot − η_base`; the period is `1/frequency` (ω = f = 0.5 in ch. 4–5).
 
-use crate::delta::Kernel;
-use crate::fe::bell_mesh::{thickness_directions, BellShape};
-use crate::fe::body::FeBody;
-use crate::fe::dilatation::DilatationPatch;
-use crate::fe::material::{
-    ActiveTension, InversionBarrier, Law, NeoHookean, ShearForm, ThicknessStiffness,
-};
-use crate::fe::quadratic::{Element, QuadraticMesh};
+use crate::coupling::delta::Kernel;
+use crate::fluid::fringe::Fringe;
+use crate::fluid::grid::Grid;
 use crate::fluid::{Advection, FluidParams};
-use crate::fringe::Fringe;
-use crate::grid::Grid;
 use crate::guard::Diverged;
 use crate::guard::Divergence;
 use crate::integrator::{DtEstimate, PowerIteration, Simulation, StepParams, POWER_ITERATIONS};
 use crate::scenes::overrides::{self, OverrideError};
 pub use crate::scenes::Frame;
 use crate::scenes::{limits, metrics};
+use crate::structure::fe::bell_mesh::{thickness_directions, BellShape};
+use crate::structure::fe::body::FeBody;
+use crate::structure::fe::dilatation::DilatationPatch;
+use crate::structure::fe::material::{
+    ActiveTension, InversionBarrier, Law, NeoHookean, ShearForm, ThicknessStiffness,
+};
+use crate::structure::fe::quadratic::{Element, QuadraticMesh};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -115,7 +115,7 @@ pub struct OblateBell {
     #[serde(skip_serializing_if = "Symmetry::is_none")]
     pub symmetry: Symmetry,
     /// The solid's element: `tet4` (linear tetrahedra, one stress per cell) or `tet10`
-    /// (quadratic tetrahedra with one dilatation each, [`crate::fe::quadratic`]), which
+    /// (quadratic tetrahedra with one dilatation each, [`crate::structure::fe::quadratic`]), which
     /// locks neither in volume nor in bending. A `tet10` bell is meshed with elements of
     /// twice `shape.edge_per_h`, so that its nodes (vertices and edge midpoints) stand as
     /// far apart as a `tet4` bell's. Left out of the JSON form while `tet4`.
@@ -127,7 +127,7 @@ pub struct OblateBell {
     pub shear: ShearForm,
     /// What one dilatation of the volumetric term `κ` spans: `cell` (each cell or
     /// element) or `column` (each through-thickness column of the bell's block, all its
-    /// layers: [`crate::fe::dilatation`]). Left out of the JSON form while `cell`.
+    /// layers: [`crate::structure::fe::dilatation`]). Left out of the JSON form while `cell`.
     #[serde(skip_serializing_if = "DilatationPatch::is_cell")]
     pub dilatation: DilatationPatch,
     /// With `dilatation = "column"`: the modulus `k` of each cell's deviation from its
@@ -137,7 +137,7 @@ pub struct OblateBell {
     #[serde(skip_serializing_if = "is_zero")]
     pub cell_dilatation: f64,
     /// The modulus `k_t` of a stiffness against the shell's thickness change alone,
-    /// `k_t/2 (ln λ₃)²` per volume ([`crate::fe::material::ThicknessStiffness`]): it
+    /// `k_t/2 (ln λ₃)²` per volume ([`crate::structure::fe::material::ThicknessStiffness`]): it
     /// holds cells far thinner than the grid against being crushed by interpolation
     /// error without stiffening the shell's area or bending. Left out of the JSON form
     /// while 0.
@@ -145,20 +145,20 @@ pub struct OblateBell {
     pub thickness_modulus: f64,
     /// The modulus `k_b` of a barrier against a cell's turning over that is idle while
     /// the cell's volume ratio stays above `barrier_onset`
-    /// ([`crate::fe::material::InversionBarrier`]). Left out of the JSON form while 0.
+    /// ([`crate::structure::fe::material::InversionBarrier`]). Left out of the JSON form while 0.
     #[serde(skip_serializing_if = "is_zero")]
     pub barrier_modulus: f64,
     /// `J₀` of the barrier, in (0, 1]. Left out of the JSON form while 0.8.
     #[serde(skip_serializing_if = "is_default_onset")]
     pub barrier_onset: f64,
     /// The delta kernel of spreading and interpolation: `ib4` (Peskin's four-point) or
-    /// `composite_bspline` ([`crate::delta::Kernel::CompositeBspline`]), whose
+    /// `composite_bspline` ([`crate::coupling::delta::Kernel::CompositeBspline`]), whose
     /// interpolated velocity is divergence-free, so that the bell keeps its volume by its
     /// kinematics rather than by `κ`. Left out of the JSON form while `ib4`.
     #[serde(skip_serializing_if = "Kernel::is_ib4")]
     pub kernel: Kernel,
     /// A slab across the box's height where the fluid is relaxed toward rest
-    /// ([`crate::fringe`]): `{ start, thickness, strength, ramp }` in units of L, the
+    /// ([`crate::fluid::fringe`]): `{ start, thickness, strength, ramp }` in units of L, the
     /// slab at `start ≤ z < start + thickness` of the whole box (wrapping across the
     /// periodic boundary). Each cycle then reports the momentum it took. Left out of the
     /// JSON form while absent.
@@ -528,7 +528,7 @@ impl OblateBell {
         &self,
         corners: &[[f64; 3]; 4],
         tip: f64,
-        rules: &crate::fe::quadrature::Rules,
+        rules: &crate::structure::fe::quadrature::Rules,
     ) -> f64 {
         let z: [f64; 4] = std::array::from_fn(|j| corners[j][2] - tip);
         let (lo, hi) = z
@@ -688,7 +688,7 @@ pub struct OblateBellRun {
     /// weight `β · volume / margin volume`, for the margin-mean tension of eq. 5.2.2.
     margin_cells: Vec<(f64, f64)>,
     /// In a mirror box: for each node of the whole bell, its image in the part and the
-    /// signs of x and y (see [`crate::fe::bell_mesh::ReducedBell::images`]).
+    /// signs of x and y (see [`crate::structure::fe::bell_mesh::ReducedBell::images`]).
     images: Option<Vec<(u32, [f64; 2])>>,
     /// Where the box's origin lies in the whole box.
     origin: [f64; 3],
@@ -748,7 +748,7 @@ impl OblateBellRun {
         let mut vartheta = Vec::with_capacity(cells);
         let mut margin_cell = Vec::with_capacity(cells);
         let mesh_volume: Vec<f64> = (0..cells).map(|c| mesh.volume(c)).collect();
-        let rules = crate::fe::quadrature::Rules::new(3, BETA_LEVEL);
+        let rules = crate::structure::fe::quadrature::Rules::new(3, BETA_LEVEL);
         for c in 0..cells {
             let v = mesh.cell(c);
             let centroid: [f64; 3] = std::array::from_fn(|i| {
@@ -941,8 +941,8 @@ impl OblateBellRun {
 
     /// The y-vorticity on the xz-plane through the bell's initial axis, with the cut of the
     /// bell's surface by that plane as its outline (seed Fig. 4.2).
-    pub fn field_slice(&self) -> crate::vorticity::FieldSlice {
-        use crate::vorticity::{plane_cut, plane_index, vorticity_y_plane};
+    pub fn field_slice(&self) -> crate::observe::vorticity::FieldSlice {
+        use crate::observe::vorticity::{plane_cut, plane_index, vorticity_y_plane};
         let g = self.sim.grid();
         let [nx, _, nz] = g.n();
         let [hx, hy, hz] = g.h();
@@ -990,7 +990,7 @@ impl OblateBellRun {
                 w.iter().map(|&v| v as f32).collect(),
             )
         };
-        crate::vorticity::FieldSlice {
+        crate::observe::vorticity::FieldSlice {
             t: self.sim.time(),
             label: format!("ω_y at y = {:.2}", y0 + o[1]),
             na,

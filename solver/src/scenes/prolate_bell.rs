@@ -17,14 +17,14 @@
 //! opening faces −y; the bell swims toward +y.
 
 use crate::checkpoint::{self, CheckpointError};
-use crate::fiber::{CurveSpec, FiberModel, PairForce, Vec2, Waveform};
-use crate::fringe::Fringe;
+use crate::fluid::fringe::Fringe;
 use crate::guard::Diverged;
 use crate::integrator::{
     Coupling, DtEstimate, ImplicitSettings, ImplicitStats, Observer, Simulation, StepParams,
 };
 use crate::scenes::overrides::{self, OverrideError};
 use crate::scenes::{limits, metrics, Frame};
+use crate::structure::fibre::{CurveSpec, FiberModel, PairForce, Vec2, Waveform};
 use crate::{Advection, FluidParams, Grid};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -125,7 +125,7 @@ pub struct ProlateBell {
     /// Time-series rows per cycle.
     pub samples_per_cycle: usize,
     /// A slab across the box's height where the fluid is relaxed toward rest
-    /// ([`crate::fringe`]), in units of L. Left out of the JSON form while absent.
+    /// ([`crate::fluid::fringe`]), in units of L. Left out of the JSON form while absent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fringe: Option<Fringe>,
     /// `lab` or `follow` (the box follows the bell by whole cells; every figure stays in
@@ -1143,13 +1143,13 @@ impl BellRun {
     }
 
     /// The vorticity now, with the bell's markers as its outline (a snapshot plot's data).
-    pub fn field_slice(&self) -> crate::vorticity::FieldSlice {
+    pub fn field_slice(&self) -> crate::observe::vorticity::FieldSlice {
         let g = self.sim.grid();
         let [nx, ny, _] = g.n();
         let [hx, hy, _] = g.h();
         let [lx, ly, _] = g.len();
-        let w = crate::vorticity::vorticity_2d(g, self.sim.fluid().velocity());
-        crate::vorticity::FieldSlice {
+        let w = crate::observe::vorticity::vorticity_2d(g, self.sim.fluid().velocity());
+        crate::observe::vorticity::FieldSlice {
             t: self.sim.time(),
             label: "ω_z".into(),
             na: nx,

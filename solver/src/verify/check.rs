@@ -1,7 +1,7 @@
 //! What a verification case returns: measured values beside the expected value or band
 //! ([`Check`]), and the small helpers the cases share.
 
-use crate::grid::Grid;
+use crate::fluid::grid::Grid;
 use serde::Serialize;
 
 /// One measured quantity and what it must be.

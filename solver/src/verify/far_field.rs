@@ -1,9 +1,9 @@
-//! The far field: the fringe that brings the fluid back to rest ([`crate::fringe`]).
+//! The far field: the fringe that brings the fluid back to rest ([`crate::fluid::fringe`]).
 
 use super::check::Check;
+use crate::fluid::fringe::Fringe;
+use crate::fluid::grid::Grid;
 use crate::fluid::{FluidParams, FluidSolver};
-use crate::fringe::Fringe;
-use crate::grid::Grid;
 
 /// A parallel flow `u_a(z)` (component `a`, varying along the last axis only) under the
 /// fringe, inviscid, with convection on: it stays parallel, the convection term and the
@@ -154,8 +154,8 @@ fn shifted_difference(grid: &Grid, a: &[Vec<f64>], b: &[Vec<f64>], axis: usize, 
 /// turning bell's) along x, there with a fringe on; `cells` across the bell, `steps` each side
 /// of the shift.
 pub fn shift_invariance(cells: usize, steps: u64) -> Vec<Check> {
-    use crate::fe::bell_mesh::BellShape;
     use crate::scenes::oblate_bell::{OblateBell, OblateBellRun, Symmetry};
+    use crate::structure::fe::bell_mesh::BellShape;
     let mut checks = Vec::new();
     for (symmetry, axis, shift, wave) in [
         (Symmetry::Quarter, 2, 5i64, 0.0),

@@ -2,11 +2,11 @@
 //! motions, analytic stresses, and the adjoint coupling at quadrature points.
 
 use super::check::Check;
-use crate::fe::body::FeBody;
-use crate::fe::material::{cauchy, ActiveTension, Law, LinearFibres, NeoHookean};
-use crate::fe::mesh::{box_simplices, Mesh};
-use crate::fe::tensor::{det, Mat};
-use crate::grid::Grid;
+use crate::fluid::grid::Grid;
+use crate::structure::fe::body::FeBody;
+use crate::structure::fe::material::{cauchy, ActiveTension, Law, LinearFibres, NeoHookean};
+use crate::structure::fe::mesh::{box_simplices, Mesh};
+use crate::structure::fe::tensor::{det, Mat};
 use crate::structure::Immersed;
 
 pub(super) fn lcg(seed: u64) -> impl FnMut() -> f64 {
@@ -323,7 +323,8 @@ pub fn thick_ring_split(
     let h = mfac / n as f64;
     let n_s = ((2.0 * std::f64::consts::PI * r) / h).ceil() as usize;
     let n_w = ((w / h).round() as usize).max(1);
-    let (mesh, s) = crate::fe::mesh::periodic_strip(2.0 * std::f64::consts::PI * r, w, n_s, n_w);
+    let (mesh, s) =
+        crate::structure::fe::mesh::periodic_strip(2.0 * std::f64::consts::PI * r, w, n_s, n_w);
     let x = s
         .iter()
         .map(|p| {

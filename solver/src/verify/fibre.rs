@@ -4,12 +4,12 @@
 
 use super::check::{lcg, pressure_plateaus, Check};
 use crate::coupling::{interpolate, spread};
-use crate::fiber::{CurveSpec, FiberModel, Vec2};
+use crate::fluid::grid::Grid;
 use crate::fluid::FluidParams;
-use crate::grid::Grid;
 use crate::guard::Diverged;
 use crate::integrator::{Coupling, ImplicitSettings, Observer, Simulation, StepParams};
 use crate::observe::{enclosed_area, Recorder};
+use crate::structure::fibre::{CurveSpec, FiberModel, Vec2};
 use std::f64::consts::PI;
 
 /// IBAMR's fibre ellipse in the unit periodic box: semi-axes `a = 0.35`, `b = 5/28`, the

@@ -2,8 +2,8 @@
 //! observed order) and the 3D ABC flow, for each convection scheme.
 
 use super::check::Check;
+use crate::fluid::grid::Grid;
 use crate::fluid::{Advection, FluidParams, FluidSolver};
-use crate::grid::Grid;
 use std::f64::consts::PI;
 
 /// A discretely divergence-free Taylor–Green field with wave number one per box length:

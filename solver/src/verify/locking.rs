@@ -13,11 +13,11 @@
 
 use super::check::Check;
 use super::fe::{deformed_box, fd_error, lcg};
-use crate::fe::body::FeBody;
-use crate::fe::material::{Law, NeoHookean, ShearForm};
-use crate::fe::mesh::{box_simplices, Mesh};
-use crate::fe::quadratic::{Element, QuadraticMesh};
-use crate::fe::tensor::Mat;
+use crate::structure::fe::body::FeBody;
+use crate::structure::fe::material::{Law, NeoHookean, ShearForm};
+use crate::structure::fe::mesh::{box_simplices, Mesh};
+use crate::structure::fe::quadratic::{Element, QuadraticMesh};
+use crate::structure::fe::tensor::Mat;
 
 /// Cook's membrane's vertical tip displacement at ν = 0.4999, E = 250, plane strain, a
 /// uniform shear of 100 on the edge x = 48: the quadratic element with mean dilatation

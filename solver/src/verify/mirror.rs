@@ -9,8 +9,8 @@
 
 use super::check::Check;
 use crate::coupling::{interpolate, spread};
+use crate::fluid::grid::{image, Grid};
 use crate::fluid::{Advection, FluidParams, FluidSolver};
-use crate::grid::{image, Grid};
 use std::f64::consts::PI;
 
 /// The periodic box a box with mirror axes stands for: twice the cells and the length
@@ -277,15 +277,15 @@ impl RingAgreement {
 /// IBAMR IBFE ex1's stretched thick ring (R = 1/4, w = 1/16, γ = 0.15, `P = F/w`) in fluid
 /// of μ = 0.01 on the periodic unit box (`n × n`, dt = h/4), against its half `x ≥ 1/2`
 /// in a box of `n/2 × n` cells whose x faces are mirror planes through the ring's axis:
-/// the half mesh ([`crate::fe::mesh::half_strip`]) with the nodes on the plane held on it.
+/// the half mesh ([`crate::structure::fe::mesh::half_strip`]) with the nodes on the plane held on it.
 /// The ring has an even number of elements around so that the whole mesh is the half and
 /// its reflection, node positions included (the left half is built by reflecting the
 /// right, so the two boxes start from the same bits).
 pub fn ring_against_full_box(n: usize, steps: u64) -> Result<RingAgreement, String> {
-    use crate::fe::body::FeBody;
-    use crate::fe::material::{Law, LinearFibres};
-    use crate::fe::mesh::{half_strip, periodic_strip};
     use crate::integrator::{Simulation, StepParams};
+    use crate::structure::fe::body::FeBody;
+    use crate::structure::fe::material::{Law, LinearFibres};
+    use crate::structure::fe::mesh::{half_strip, periodic_strip};
     let (r, w, gamma) = (0.25f64, 0.0625f64, 0.15f64);
     let h = 1.0 / n as f64;
     let n_s = ((2.0 * PI * r) / h).ceil() as usize;

@@ -22,10 +22,10 @@
 //! convection").
 
 use super::check::Check;
-use crate::fft::PeriodicFft;
+use crate::fluid::fft::PeriodicFft;
+use crate::fluid::grid::Grid;
 use crate::fluid::{Advection, FluidParams, FluidSolver};
-use crate::grid::Grid;
-use crate::vorticity::vorticity_2d;
+use crate::observe::vorticity::vorticity_2d;
 use std::f64::consts::PI;
 use std::time::Instant;
 

@@ -31,11 +31,11 @@
 //! formula through an accessor; interior points address their x neighbours directly, four
 //! of them at a time (the formula generic over a lane type, so the same bits), and only
 //! the two seam points of each row wrap. Dimension and component are const parameters, so the neighbour offsets are
-//! constants. A sweep covers a run of z planes ([`crate::planes`]), so that several
+//! constants. A sweep covers a run of z planes ([`crate::fluid::planes`]), so that several
 //! threads can share one.
 
-use crate::grid::image;
-use crate::planes::PlaneSlices;
+use crate::fluid::grid::image;
+use crate::fluid::planes::PlaneSlices;
 use std::ops::{Add, Mul, Sub};
 
 /// Coefficients of one step.
@@ -48,7 +48,7 @@ pub(crate) struct RhsCoeffs {
     pub convection: bool,
     pub inv_h: [f64; 3],
     pub inv_h2: [f64; 3],
-    /// Mirror axes ([`crate::grid::Grid::with_mirrors`]): neighbours beyond a plane are
+    /// Mirror axes ([`crate::fluid::grid::Grid::with_mirrors`]): neighbours beyond a plane are
     /// reflections, the normal component's with a sign.
     pub mirror: [bool; 3],
 }

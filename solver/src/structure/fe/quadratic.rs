@@ -527,7 +527,7 @@ impl<const D: usize> QuadraticSolid<D> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fe::mesh::box_simplices;
+    use crate::structure::fe::mesh::box_simplices;
 
     #[test]
     fn a_promoted_mesh_has_shared_midpoints_and_pieces_that_tile_it() {

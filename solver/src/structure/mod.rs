@@ -4,8 +4,15 @@
 //! turn a configuration into a force on the grid (fibres spread nodal forces; finite
 //! elements spread at quadrature points) and how to read the grid velocity back at its
 //! nodes, with the two operations adjoint to each other.
+//!
+//! The two kinds of structure live below: [`fibre`] (2D springs, beams, targets, driving
+//! forces; seed §2.2) and [`fe`] (the IBFE body: meshes, material laws, quadrature, the
+//! bell mesh; seed §2.3).
 
-use crate::grid::Grid;
+pub mod fe;
+pub mod fibre;
+
+use crate::fluid::grid::Grid;
 use crate::guard::Divergence;
 
 /// An immersed structure in `D` dimensions.
@@ -91,6 +98,6 @@ pub trait ImplicitForces<const D: usize> {
     fn visit_stiffness(&self, x: &[[f64; D]], visit: &mut dyn FnMut(usize, usize, [[f64; D]; D]));
 
     /// Records the total nodal force the coupling spread this step (what
-    /// [`crate::fiber::FiberModel::last_forces`] reports).
+    /// [`crate::structure::fibre::FiberModel::last_forces`] reports).
     fn record_forces(&mut self, f: &[[f64; D]]);
 }

@@ -7,8 +7,32 @@
 //! `(i, j, k)`, i.e. at coordinate `i h_d` along axis `d` and at the cell centre
 //! along the other axes. All fields use the same linear layout, x fastest.
 
-use crate::delta::Kernel;
 use serde::{Deserialize, Serialize};
+
+/// The regularised delta function that spreads forces and interpolates velocities
+/// (its weights: [`crate::coupling::delta`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Kernel {
+    /// Peskin's four-point function ([`crate::coupling::delta::phi`]) along every axis, for every component.
+    #[default]
+    Ib4,
+    /// The composite B-spline kernel (docs/model-notes.md, "A divergence-free
+    /// interpolation"): velocity component `d` is weighted by the cubic B-spline along
+    /// axis `d` and by the quadratic one along the others. Since `B₃' (s) = B₂(s + ½) −
+    /// B₂(s − ½)`, the interpolated velocity's divergence is the quadratic B-spline
+    /// interpolation of the MAC divergence: zero at every point for a projected field,
+    /// so an immersed body keeps its volume by its kinematics. 3D only.
+    CompositeBspline,
+}
+
+impl Kernel {
+    /// Whether this is Peskin's four-point kernel (the default, left out of serialised
+    /// grids and parameters).
+    pub fn is_ib4(&self) -> bool {
+        *self == Kernel::Ib4
+    }
+}
 
 /// A periodic box `[0, Lx) × [0, Ly) (× [0, Lz))` split into `Nx × Ny (× Nz)` cells.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

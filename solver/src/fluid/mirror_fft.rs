@@ -24,11 +24,11 @@
 //! transform, and any other periodic axis a complex one. The spectrum is then
 //! `n_0 × n_1 × (n_last/2 + 1)` (x fastest). Lines along an axis other than x are
 //! gathered a few neighbouring columns at a time into a contiguous buffer, as in
-//! [`crate::fft`]; in 3D the passes are shared among rayon's threads, each task with its
+//! [`crate::fluid::fft`]; in 3D the passes are shared among rayon's threads, each task with its
 //! own work space, and every line is transformed by the same plan whatever the thread
 //! count, so the result does not depend on it.
 
-use crate::grid::Grid;
+use crate::fluid::grid::Grid;
 use rustfft::num_complex::Complex64;
 use rustfft::{Fft, FftPlanner};
 use std::ops::Range;
@@ -806,7 +806,7 @@ impl MirrorFft {
 mod tests {
     use super::*;
 
-    use crate::fft::tests::pseudo_random;
+    use crate::fluid::fft::tests::pseudo_random;
 
     fn grids() -> Vec<Grid> {
         vec![

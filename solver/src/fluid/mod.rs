@@ -16,17 +16,29 @@
 //! Fourier space, so the Crank–Nicolson solve and the projection are exact: one forward
 //! and one inverse FFT per velocity component per step, nothing iterative. Pressure has
 //! mean zero.
+//!
+//! The folder holds what the solver is built of: [`grid`] (the MAC layout, periodic or
+//! mirror axes), [`fft`] and [`mirror_fft`] (the transforms that make the solves exact),
+//! the momentum sweep (`momentum_rhs`, centred or CUI, over `planes`), and [`fringe`], the
+//! slab that brings the far field to rest.
 
-use crate::fft::PeriodicFft;
-use crate::fringe::Fringe;
-use crate::grid::Grid;
-use crate::mirror_fft::MirrorFft;
-use crate::momentum_rhs::{sweep, sweep_cui, Outputs, RhsCoeffs};
-use crate::planes::{for_planes, tasks_for, PlaneSlices};
+pub mod fft;
+pub mod fringe;
+pub mod grid;
+pub mod mirror_fft;
+mod momentum_rhs;
+mod planes;
+
+use crate::fluid::fft::PeriodicFft;
+use crate::fluid::fringe::Fringe;
+use crate::fluid::grid::Grid;
+use crate::fluid::mirror_fft::MirrorFft;
+use crate::fluid::momentum_rhs::{sweep, sweep_cui, Outputs, RhsCoeffs};
+use crate::fluid::planes::{for_planes, tasks_for, PlaneSlices};
 use rustfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
-/// How the convection term `∇·(u u)` is discretised (see [`crate::momentum_rhs`]). Both are
+/// How the convection term `∇·(u u)` is discretised (see [`crate::fluid::momentum_rhs`]). Both are
 /// in conservative flux form with the centred average as advecting velocity and
 /// Adams–Bashforth in time, and both conserve the total momentum.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -121,7 +133,7 @@ struct AxisSymbols {
 
 impl AxisSymbols {
     /// A mirror axis of `n` cells: sine and cosine modes `m < n` (see
-    /// [`crate::mirror_fft`]), with the real symbol `d_m = 2 sin(π m / 2n) / h` of the
+    /// [`crate::fluid::mirror_fft`]), with the real symbol `d_m = 2 sin(π m / 2n) / h` of the
     /// face → centre difference and `−d_m²` of the second difference.
     fn mirror(n: usize, h: f64) -> Self {
         let d = |m: usize| 2.0 * (std::f64::consts::PI * m as f64 / (2 * n) as f64).sin() / h;
@@ -204,7 +216,7 @@ pub struct FluidSolver {
     fringe: Option<FringeForcing>,
 }
 
-/// A fringe ([`crate::fringe`]) with its decay factors for the step they were made for.
+/// A fringe ([`crate::fluid::fringe`]) with its decay factors for the step they were made for.
 struct FringeForcing {
     fringe: Fringe,
     dt: f64,
@@ -531,7 +543,7 @@ impl FluidSolver {
         self.finite = s.iter().all(|&(_, f)| f);
     }
 
-    /// The explicit right-hand side of every component (see [`crate::momentum_rhs`]).
+    /// The explicit right-hand side of every component (see [`crate::fluid::momentum_rhs`]).
     fn explicit_rhs(&mut self, dt: f64) {
         let h = self.grid.h();
         // Adams–Bashforth extrapolation of the convection term to t + dt/2 over steps of

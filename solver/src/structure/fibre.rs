@@ -20,7 +20,7 @@
 //! element.
 
 use crate::coupling::{interpolate, spread};
-use crate::grid::Grid;
+use crate::fluid::grid::Grid;
 use crate::guard::{Divergence, GuardLimits};
 use crate::structure::{Immersed, ImplicitForces};
 

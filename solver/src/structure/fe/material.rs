@@ -15,7 +15,7 @@ pub trait Law<const D: usize>: Send + Sync {
     fn stiffness(&self, cell: usize) -> f64;
     /// The modulus `κ` of a volumetric term `κ/2 (ln J)²` that [`Law::pk1`] includes (0:
     /// none). An element that evaluates that term from its own dilatation
-    /// ([`crate::fe::quadratic::QuadraticSolid`]) takes the rest from [`Law::pk1_shear`].
+    /// ([`crate::structure::fe::quadratic::QuadraticSolid`]) takes the rest from [`Law::pk1_shear`].
     fn bulk_modulus(&self, _cell: usize) -> f64 {
         0.0
     }

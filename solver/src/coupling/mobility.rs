@@ -16,9 +16,9 @@
 //! That is exact — the same numbers an FFT solve per column would give, to round-off — and
 //! costs `7^D` table reads per entry instead of a Fourier solve per node.
 
-use crate::delta::stencil;
+use crate::coupling::delta::stencil;
+use crate::fluid::grid::Grid;
 use crate::fluid::FluidSolver;
-use crate::grid::Grid;
 use nalgebra::DMatrix;
 use wide::f64x4;
 

@@ -1,8 +1,8 @@
 //! Vorticity of the staggered (MAC) velocity and planar cuts of a finite-element body: what
 //! a snapshot plot of a job draws (seed Figs. 3.4, 4.2: vorticity with the bell on top).
 
-use crate::fe::mesh::Mesh;
-use crate::grid::Grid;
+use crate::fluid::grid::Grid;
+use crate::structure::fe::mesh::Mesh;
 
 /// A 2D scalar field on a uniform lattice with the structure's outline, in the plane's own
 /// coordinates `(a, b)` (`(x, y)` in 2D, `(x, z)` for a 3D slice).
@@ -161,7 +161,7 @@ mod tests {
 
     #[test]
     fn a_plane_through_a_cube_cuts_its_boundary_into_a_closed_square() {
-        let (mesh, x) = crate::fe::mesh::box_simplices([2, 2, 2], [1.0, 1.0, 1.0]);
+        let (mesh, x) = crate::structure::fe::mesh::box_simplices([2, 2, 2], [1.0, 1.0, 1.0]);
         let facets = mesh.boundary_facets();
         let segs = plane_cut(&mesh, &facets, &x, 0.3);
         let perimeter: f64 = segs

@@ -9,7 +9,7 @@
 //! depend on it. Work spaces are allocated in [`PeriodicFft::new`] and, once, when a pool
 //! with more threads first calls; a transform allocates nothing after that.
 
-use crate::grid::Grid;
+use crate::fluid::grid::Grid;
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 pub use rustfft::num_complex::Complex64;
 use rustfft::{Fft, FftPlanner};

@@ -5,31 +5,9 @@
 //! outside and 1/4 from inside, and the weights would not sum to one. See
 //! `docs/model-notes.md`.
 
-use serde::{Deserialize, Serialize};
-
-/// The regularised delta function that spreads forces and interpolates velocities.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Kernel {
-    /// Peskin's four-point function ([`phi`]) along every axis, for every component.
-    #[default]
-    Ib4,
-    /// The composite B-spline kernel (docs/model-notes.md, "A divergence-free
-    /// interpolation"): velocity component `d` is weighted by the cubic B-spline along
-    /// axis `d` and by the quadratic one along the others. Since `B₃' (s) = B₂(s + ½) −
-    /// B₂(s − ½)`, the interpolated velocity's divergence is the quadratic B-spline
-    /// interpolation of the MAC divergence: zero at every point for a projected field,
-    /// so an immersed body keeps its volume by its kinematics. 3D only.
-    CompositeBspline,
-}
-
-impl Kernel {
-    /// Whether this is Peskin's four-point kernel (the default, left out of serialised
-    /// grids and parameters).
-    pub fn is_ib4(&self) -> bool {
-        *self == Kernel::Ib4
-    }
-}
+/// Which kernel a grid spreads and interpolates with. It is named by the grid (the
+/// kernel's support sets what a grid can hold), so it is defined there.
+pub use crate::fluid::grid::Kernel;
 
 /// The cubic B-spline's weights at the lattice points `m − 1 … m + 2` of a point at
 /// `m + t`, `t ∈ [0, 1)`.

@@ -2,6 +2,10 @@
 //!
 //! A [`Recorder`] holds named columns, each a function of the simulation, and samples them
 //! every `interval` steps into an in-memory table that the caller writes wherever it likes.
+//!
+//! [`vorticity`] computes the MAC velocity's vorticity and planar cuts of an FE body, for snapshots.
+
+pub mod vorticity;
 
 use crate::integrator::{Observer, Simulation};
 use crate::structure::Immersed;

@@ -19,7 +19,7 @@ use super::quadratic::{QuadraticMesh, QuadraticSolid};
 use super::quadrature::Rules;
 use super::tensor::{det, inverse_transpose, transpose, Mat};
 use crate::coupling::{cell_order_into, interpolate, spread, Spreader};
-use crate::grid::Grid;
+use crate::fluid::grid::Grid;
 use crate::guard::{Divergence, GuardLimits};
 use crate::structure::Immersed;
 
@@ -241,7 +241,7 @@ impl<const D: usize> FeBody<D> {
 
     /// Takes the volumetric term of the laws ([`Law::bulk_modulus`]) over patches of the
     /// cells the laws index (`patch[c]`, numbered from 0: the quadratic elements, or the
-    /// linear cells), one dilatation per patch ([`crate::fe::dilatation`]), each cell's
+    /// linear cells), one dilatation per patch ([`crate::structure::fe::dilatation`]), each cell's
     /// deviation from its patch's held by the modulus `stabilization`.
     pub fn set_dilatation_patches(&mut self, patch: Vec<u32>, stabilization: f64) {
         assert_eq!(patch.len(), self.law_cells());
@@ -299,7 +299,7 @@ impl<const D: usize> FeBody<D> {
         p
     }
 
-    /// A body of quadratic elements ([`crate::fe::quadratic`]): the stress laws (their
+    /// A body of quadratic elements ([`crate::structure::fe::quadratic`]): the stress laws (their
     /// per-cell parameters indexed by element) act on the elements, the fluid sees their
     /// linear pieces. The node numbering is `q`'s.
     pub fn quadratic(q: QuadraticMesh<D>, laws: Vec<Box<dyn Law<D>>>) -> Self {
@@ -871,8 +871,8 @@ impl<const D: usize> Immersed<D> for FeBody<D> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fe::material::NeoHookean;
-    use crate::fe::mesh::box_simplices;
+    use crate::structure::fe::material::NeoHookean;
+    use crate::structure::fe::mesh::box_simplices;
 
     fn slab() -> (FeBody<3>, Vec<[f64; 3]>, Grid) {
         // A flat plate of tetrahedra, a few cells of a 1/16 grid across.
