@@ -222,8 +222,6 @@ struct FringeForcing {
     dt: f64,
     faces: Vec<f64>,
     centres: Vec<f64>,
-    /// What the fringe has taken out since it was last read.
-    taken: FringeTaken,
     /// What it took in the last step alone.
     last_step: FringeTaken,
 }
@@ -291,19 +289,13 @@ impl FluidSolver {
             dt: f64::NAN,
             faces: Vec::new(),
             centres: Vec::new(),
-            taken: FringeTaken::default(),
             last_step: FringeTaken::default(),
         });
     }
 
-    /// What the fringe has taken out of the fluid since the last call, and zeroes the
-    /// count; `None` without a fringe.
-    pub fn take_fringe(&mut self) -> Option<FringeTaken> {
-        self.fringe.as_mut().map(|f| std::mem::take(&mut f.taken))
-    }
-
     /// What the fringe took out of the fluid in the last step alone (`None` without a
-    /// fringe). An observer, which sees the fluid but may not reset its count, sums these.
+    /// fringe). A run that wants the total sums these, step by step; the fluid keeps no
+    /// running count, so there is nothing to reset or to checkpoint.
     pub fn fringe_last_step(&self) -> Option<FringeTaken> {
         self.fringe.as_ref().map(|f| f.last_step)
     }
@@ -379,9 +371,6 @@ impl FluidSolver {
                 }
             }
         }
-        fr.taken.energy += step.energy;
-        fr.taken.momentum += step.momentum;
-        fr.taken.downward_momentum += step.downward_momentum;
         fr.last_step = step;
     }
 

@@ -70,7 +70,7 @@ fn parallel_flow(grid: &Grid, a: usize, label: &str) -> Vec<Check> {
     let mut removed = 0.0;
     for _ in 0..steps {
         fluid.step(dt);
-        removed += fluid.take_fringe().map_or(f64::NAN, |t| t.momentum);
+        removed += fluid.fringe_last_step().map_or(f64::NAN, |t| t.momentum);
     }
     let lost = before - fluid.momentum()[last];
     vec![

@@ -171,10 +171,9 @@ impl OblateBellRun {
         }
     }
 
-    /// The downward momentum and the energy the fringe took in the steps since the last
-    /// call, of the whole box (a mirror box holds a half or a quarter of it); zeros
-    /// without one.
-    pub(super) fn fringe_taken(&mut self) -> [f64; 2] {
+    /// The downward momentum and the energy the fringe took in the last step, of the
+    /// whole box (a mirror box holds a half or a quarter of it); zeros without one.
+    pub(super) fn fringe_taken(&self) -> [f64; 2] {
         let parts = self
             .params
             .symmetry
@@ -183,7 +182,7 @@ impl OblateBellRun {
             .filter(|&&m| m)
             .count();
         let whole = (1 << parts) as f64;
-        self.sim.fluid_mut().take_fringe().map_or([0.0; 2], |t| {
+        self.sim.fluid().fringe_last_step().map_or([0.0; 2], |t| {
             [whole * t.downward_momentum, whole * t.energy]
         })
     }
