@@ -13,9 +13,12 @@
 //!    task of a Slurm job array — that writes only to its run directory. [`analysis`]
 //!    judges finished jobs (ladders, stability maps).
 //! 5. [`output`]: status, plan, report and export read the database and the analyses.
+//! 6. [`commands`]: the binary's subcommands, each a function that may call every stage
+//!    above; `main.rs` only parses the command line and calls one.
 
 pub mod analysis;
 pub mod chart;
+pub mod commands;
 pub mod db;
 pub mod exec;
 pub mod model;

@@ -7,9 +7,7 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
-mod example;
-mod simulate;
-
+use orchestrator::commands::{example, simulate};
 use orchestrator::db;
 use orchestrator::exec::{fields, rundir, runone, supervisor};
 use orchestrator::model::filter::Filter;

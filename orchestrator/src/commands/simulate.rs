@@ -1,6 +1,6 @@
 //! `jellybatch simulate SCENE`: one job of a scene, its report printed as JSON.
 
-use orchestrator::scene::Scene;
+use crate::scene::Scene;
 use solver::scenes::driver::{drive, Cadence, Observer};
 use solver::scenes::job::SceneJob;
 use solver::scenes::overrides::{parse_assignment, parse_value};
@@ -10,12 +10,17 @@ use std::time::Instant;
 
 /// What `simulate` was asked to do.
 pub struct SimulateArgs {
+    /// The scene's name (`ch3` … `ch6`).
     pub scene: String,
     /// The scene's first mode when not given.
     pub mode: Option<String>,
+    /// `key=value` overrides of the scene's parameters, as given.
     pub sets: Vec<String>,
+    /// The duration in cycles; the scene and mode's default when not given.
     pub cycles: Option<f64>,
+    /// Where to write the time series as CSV.
     pub series: Option<PathBuf>,
+    /// Only list the scene's parameters.
     pub list: bool,
 }
 

@@ -9,6 +9,8 @@ use solver::{FluidParams, Grid};
 use std::process::ExitCode;
 use std::time::Instant;
 
+/// Runs the example on an `n` x `n` grid to `t_end` and prints its series and summary (as
+/// JSON with `json`); bad input exits 2.
 pub fn run(n: usize, t_end: f64, json: bool) -> ExitCode {
     let grid = match Grid::new_2d(n, n, 1.0, 1.0) {
         Ok(g) => g,
