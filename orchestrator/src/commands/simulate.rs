@@ -1,5 +1,6 @@
 //! `jellybatch simulate SCENE`: one job of a scene, its report printed as JSON.
 
+use super::exit::bad_input;
 use crate::scene::Scene;
 use solver::scenes::driver::{drive, Cadence, Observer};
 use solver::scenes::job::SceneJob;
@@ -22,10 +23,23 @@ pub struct SimulateArgs {
     pub series: Option<PathBuf>,
     /// Only list the scene's parameters.
     pub list: bool,
+    /// Threads for the run.
+    pub threads: usize,
+}
+
+/// Runs one job of the scene on its own pool of `args.threads` threads.
+pub fn run(args: SimulateArgs) -> ExitCode {
+    if args.threads == 0 {
+        return bad_input("--threads must be at least 1");
+    }
+    match crate::exec::runone::job_pool(args.threads) {
+        Ok(pool) => pool.install(|| simulate(args)),
+        Err(e) => bad_input(&e),
+    }
 }
 
 /// Runs one job of the scene and prints its report.
-pub fn run(args: SimulateArgs) -> ExitCode {
+fn simulate(args: SimulateArgs) -> ExitCode {
     let scene = match Scene::by_name(&args.scene) {
         Ok(s) => s,
         Err(e) => return usage(&e.to_string()),
