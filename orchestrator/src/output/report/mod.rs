@@ -4,10 +4,10 @@
 //! force magnitude (seed Figs. 3.6–3.8), or natural frequency against k_b with the fitted
 //! power-law exponent (Fig. 3.3).
 //!
-//! Layout: [`values`] reads a job's numbers; [`axes`] picks and labels a chart's axes,
-//! [`fit`] fits power laws, [`footer`] says what a figure's numbers are; [`sweep`] and
-//! [`series`] build the figures of a sub-study, [`table`] its table, [`ladder`] a ladder's
-//! table, chart and recommendation; [`compose`] puts them together per study. This file
+//! Layout: `values` reads a job's numbers; `axes` picks and labels a chart's axes,
+//! `fit` fits power laws, `footer` says what a figure's numbers are; `sweep` and
+//! `series` build the figures of a sub-study, `table` its table, `ladder` a ladder's
+//! table, chart and recommendation; `compose` puts them together per study. This file
 //! only names the entry points.
 
 mod axes;
