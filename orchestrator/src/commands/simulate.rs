@@ -1,6 +1,7 @@
 //! `jellybatch simulate SCENE`: one job of a scene, its report printed as JSON.
 
-use orchestrator::scene::Scene;
+use super::exit::bad_input;
+use crate::scene::Scene;
 use solver::scenes::driver::{drive, Cadence, Observer};
 use solver::scenes::job::SceneJob;
 use solver::scenes::overrides::{parse_assignment, parse_value};
@@ -10,17 +11,35 @@ use std::time::Instant;
 
 /// What `simulate` was asked to do.
 pub struct SimulateArgs {
+    /// The scene's name (`ch3` … `ch6`).
     pub scene: String,
     /// The scene's first mode when not given.
     pub mode: Option<String>,
+    /// `key=value` overrides of the scene's parameters, as given.
     pub sets: Vec<String>,
+    /// The duration in cycles; the scene and mode's default when not given.
     pub cycles: Option<f64>,
+    /// Where to write the time series as CSV.
     pub series: Option<PathBuf>,
+    /// Only list the scene's parameters.
     pub list: bool,
+    /// Threads for the run.
+    pub threads: usize,
+}
+
+/// Runs one job of the scene on its own pool of `args.threads` threads.
+pub fn run(args: SimulateArgs) -> ExitCode {
+    if args.threads == 0 {
+        return bad_input("--threads must be at least 1");
+    }
+    match crate::exec::runone::job_pool(args.threads) {
+        Ok(pool) => pool.install(|| simulate(args)),
+        Err(e) => bad_input(&e),
+    }
 }
 
 /// Runs one job of the scene and prints its report.
-pub fn run(args: SimulateArgs) -> ExitCode {
+fn simulate(args: SimulateArgs) -> ExitCode {
     let scene = match Scene::by_name(&args.scene) {
         Ok(s) => s,
         Err(e) => return usage(&e.to_string()),
