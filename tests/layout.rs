@@ -1,14 +1,17 @@
 //! The module import graph of both crates has no circle: each module's imports are read
-//! from its `crate::…`, `super::…`, `self::…` and submodule paths (code before
-//! `#[cfg(test)]`; comments dropped), and the graph's strongly connected components must
+//! from its `crate::…`, `super::…`, `self::…` and submodule paths (test modules and
+//! comments dropped), and the graph's strongly connected components must
 //! all be single modules. `cargo test --release --test layout -- --nocapture` prints the
-//! graph, one module and its imports per line.
+//! graph, one module and its imports per line, then the same graph with each folder as
+//! one node, which must have no circle either: the folders are the stages of the data
+//! flow, each leaning only on those before it. No source file is over 1000 lines, and
+//! the solver's root holds at most 8 files.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-/// Module name (`exec::rundir`; `crate` for the root) → its file.
-fn modules(src: &Path) -> BTreeMap<String, PathBuf> {
+/// Every `.rs` file under `dir`, sorted.
+fn rust_files(dir: &Path) -> Vec<PathBuf> {
     fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
         for e in std::fs::read_dir(dir).unwrap() {
             let p = e.unwrap().path();
@@ -19,8 +22,15 @@ fn modules(src: &Path) -> BTreeMap<String, PathBuf> {
             }
         }
     }
-    let mut files = Vec::new();
-    walk(src, &mut files);
+    let mut out = Vec::new();
+    walk(dir, &mut out);
+    out.sort();
+    out
+}
+
+/// Module name (`exec::rundir`; `crate` for the root) → its file.
+fn modules(src: &Path) -> BTreeMap<String, PathBuf> {
+    let files = rust_files(src);
     let has_lib = src.join("lib.rs").exists();
     let mut out = BTreeMap::new();
     for p in files {
@@ -47,20 +57,45 @@ fn modules(src: &Path) -> BTreeMap<String, PathBuf> {
     out
 }
 
-/// The code of a file before its tests, without comments.
+/// The code of a file without its test modules and comments. An inline `#[cfg(test)] mod
+/// … {` ends the code (test modules come last); a `#[cfg(test)] mod tests;` declaration is
+/// dropped alone, so re-exports after it still count; any other `#[cfg(test)]` item is
+/// read as code.
 fn code(path: &Path) -> String {
-    let text = std::fs::read_to_string(path).unwrap();
-    let text = match text.find("#[cfg(test)]") {
-        Some(i) => &text[..i],
-        None => &text[..],
-    };
-    text.lines()
+    code_of(&std::fs::read_to_string(path).unwrap())
+}
+
+/// [`code`] of a file's text.
+fn code_of(text: &str) -> String {
+    let lines: Vec<&str> = text
+        .lines()
         .map(|l| match l.find("//") {
             Some(i) => &l[..i],
             None => l,
         })
-        .collect::<Vec<_>>()
-        .join("\n")
+        .collect();
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < lines.len() {
+        if lines[i].trim() == "#[cfg(test)]" {
+            let next = lines[i + 1..].iter().position(|l| !l.trim().is_empty());
+            if let Some(k) = next.map(|k| i + 1 + k) {
+                let item = lines[k].trim();
+                let item = item.strip_prefix("pub(crate) ").unwrap_or(item);
+                let item = item.strip_prefix("pub ").unwrap_or(item);
+                if item.starts_with("mod ") && item.ends_with('{') {
+                    break;
+                }
+                if item.starts_with("mod ") && item.ends_with(';') {
+                    i = k + 1;
+                    continue;
+                }
+            }
+        }
+        out.push(lines[i]);
+        i += 1;
+    }
+    out.join("\n")
 }
 
 fn is_ident(c: char) -> bool {
@@ -178,6 +213,25 @@ fn graph(src: &Path) -> BTreeMap<String, BTreeSet<String>> {
     g
 }
 
+/// The graph of a crate's top-level modules: a folder and everything in it is one node,
+/// so a circle here is two stages of the data flow that lean on each other.
+fn folders(g: &BTreeMap<String, BTreeSet<String>>) -> BTreeMap<String, BTreeSet<String>> {
+    let top = |m: &str| m.split("::").next().unwrap().to_string();
+    let mut out: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for (m, deps) in g {
+        let from = top(m);
+        let entry = out.entry(from.clone()).or_default();
+        for d in deps {
+            let to = top(d);
+            // The crate root re-exports and declares every stage: it sits above them all.
+            if to != from && from != "crate" && to != "crate" {
+                entry.insert(to);
+            }
+        }
+    }
+    out
+}
+
 /// The strongly connected components of more than one module (Tarjan).
 fn circles(g: &BTreeMap<String, BTreeSet<String>>) -> Vec<Vec<String>> {
     struct State<'a> {
@@ -260,6 +314,16 @@ fn check(krate: &str) {
         found.len()
     );
     assert!(found.is_empty(), "{krate}: import circles {found:?}");
+    let stages = folders(&g);
+    println!("  folders (a folder and its files as one):");
+    for (m, deps) in &stages {
+        println!(
+            "    {m}: {}",
+            deps.iter().cloned().collect::<Vec<_>>().join(", ")
+        );
+    }
+    let found = circles(&stages);
+    assert!(found.is_empty(), "{krate}: folder circles {found:?}");
     // The reader must see something: a graph of the stages, not an empty parse.
     assert!(
         g.len() > 10 && edges > 20,
@@ -299,6 +363,39 @@ fn a_circle_is_found() {
             vec!["d".into(), "e".into(), "f".into()]
         ]
     );
+    // Folders: `a::x` → `b` and `b::y` → `a` is a circle of folders though not of modules.
+    let g: BTreeMap<String, BTreeSet<String>> = [
+        ("a", vec![]),
+        ("a::x", vec!["b"]),
+        ("b", vec![]),
+        ("b::y", vec!["a"]),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v.into_iter().map(String::from).collect()))
+    .collect();
+    assert!(circles(&g).is_empty());
+    assert_eq!(
+        circles(&folders(&g)),
+        vec![vec!["a".to_string(), "b".into()]]
+    );
+    // The code reader: a test-only function is code, a test module declaration is not,
+    // a re-export after it is, and an inline test module ends the file.
+    let text = "use crate::a::X;\n#[cfg(test)]\nfn probe() { crate::b::y() }\n#[cfg(test)]\nmod tests;\npub use crate::c::Z; // crate::d\n#[cfg(test)]\npub(crate) mod tests2 {\n    use crate::e::W;\n}\n";
+    let kept = code_of(text);
+    for (m, want) in [
+        ("a", true),
+        ("b", true),
+        ("tests;", false),
+        ("c", true),
+        ("d", false),
+        ("e", false),
+    ] {
+        assert_eq!(
+            kept.contains(&format!("crate::{m}")) || kept.contains(m) && m.ends_with(';'),
+            want,
+            "{m} in {kept:?}"
+        );
+    }
     // And the path reader: grouped, nested-super and child-module paths.
     let children: BTreeSet<String> = ["implicit".to_string()].into();
     let p = paths(
@@ -317,4 +414,54 @@ fn a_circle_is_found() {
         .map(|v| v.into_iter().map(String::from).collect::<Vec<_>>())
         .collect::<Vec<_>>()
     );
+}
+
+/// Files allowed over [`MAX_LINES`], each with the reason. None today.
+const LONG_FILES: &[(&str, &str)] = &[];
+
+/// A source file longer than this holds more than one concept.
+const MAX_LINES: usize = 1000;
+
+/// The files of `krate/src` over [`MAX_LINES`] lines that are not named in [`LONG_FILES`].
+fn long_files(krate: &str) -> Vec<(String, usize)> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let mut out = Vec::new();
+    for p in rust_files(&root.join(krate).join("src")) {
+        let rel = p
+            .strip_prefix(&root)
+            .unwrap()
+            .to_string_lossy()
+            .into_owned();
+        let lines = std::fs::read_to_string(&p).unwrap().lines().count();
+        if lines > MAX_LINES && !LONG_FILES.iter().any(|(f, _)| *f == rel) {
+            out.push((rel, lines));
+        }
+    }
+    out
+}
+
+#[test]
+fn no_source_file_is_over_1000_lines() {
+    let mut long = long_files("solver");
+    long.extend(long_files("orchestrator"));
+    assert!(long.is_empty(), "files over {MAX_LINES} lines: {long:?}");
+    // The count itself: the whole crate, read as one file, is far over the limit.
+    let total: usize = rust_files(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../solver/src"))
+        .iter()
+        .map(|p| std::fs::read_to_string(p).unwrap().lines().count())
+        .sum();
+    assert!(total > 10 * MAX_LINES, "solver/src: {total} lines in all");
+}
+
+#[test]
+fn the_solver_root_holds_at_most_8_files() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../solver/src");
+    let files: Vec<String> = std::fs::read_dir(&src)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_file())
+        .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    assert!(files.len() <= 8, "solver/src holds {files:?}");
+    assert!(files.iter().any(|f| f == "lib.rs"), "solver/src: {files:?}");
 }
