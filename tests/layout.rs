@@ -382,19 +382,15 @@ fn a_circle_is_found() {
     // a re-export after it is, and an inline test module ends the file.
     let text = "use crate::a::X;\n#[cfg(test)]\nfn probe() { crate::b::y() }\n#[cfg(test)]\nmod tests;\npub use crate::c::Z; // crate::d\n#[cfg(test)]\npub(crate) mod tests2 {\n    use crate::e::W;\n}\n";
     let kept = code_of(text);
-    for (m, want) in [
-        ("a", true),
-        ("b", true),
-        ("tests;", false),
-        ("c", true),
-        ("d", false),
-        ("e", false),
+    for (piece, want) in [
+        ("crate::a", true),
+        ("crate::b", true),
+        ("mod tests;", false),
+        ("crate::c", true),
+        ("crate::d", false),
+        ("crate::e", false),
     ] {
-        assert_eq!(
-            kept.contains(&format!("crate::{m}")) || kept.contains(m) && m.ends_with(';'),
-            want,
-            "{m} in {kept:?}"
-        );
+        assert_eq!(kept.contains(piece), want, "{piece} in {kept:?}");
     }
     // And the path reader: grouped, nested-super and child-module paths.
     let children: BTreeSet<String> = ["implicit".to_string()].into();
