@@ -2,6 +2,17 @@
 
 use std::process::Command;
 
+/// The JSON report of a `jellybatch` run that must succeed (its stderr if it did not).
+fn report(args: &[&str]) -> serde_json::Value {
+    let out = jellybatch(args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 fn jellybatch(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_jellybatch"))
         .args(args)
@@ -19,13 +30,7 @@ fn driven_ch3_prints_per_cycle_metrics_and_writes_the_series() {
     let mut args = vec!["simulate", "ch3", "--mode", "driven", "--set", "f=1.5"];
     args.extend(TINY);
     args.extend(["--cycles", "2", "--series", series.to_str().unwrap()]);
-    let out = jellybatch(&args);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = report(&args);
     assert_eq!(v["mode"], "driven");
     assert_eq!(v["outcome"]["status"], "completed");
     assert_eq!(v["params"]["f"], 1.5);
@@ -53,13 +58,7 @@ fn implicit_coupling_takes_the_advective_step_and_swims_like_the_explicit_rule()
         args.extend(TINY);
         args.extend(["--cycles", "2"]);
         args.extend(extra);
-        let out = jellybatch(&args);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice(&out.stdout).unwrap()
+        report(&args)
     };
     let explicit = run(&[]);
     let implicit = run(&["--set", "coupling=implicit", "--set", "dt_fraction=0.5"]);
@@ -110,13 +109,7 @@ fn free_vibration_reports_turning_points() {
         "1",
     ];
     args.extend(TINY);
-    let out = jellybatch(&args);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = report(&args);
     let e = v["vibration"]["extrema"].as_array().unwrap();
     assert!(!e.is_empty() && e[0]["max"] == true, "{e:?}");
     assert!(v["cycles"].as_array().unwrap().is_empty());
@@ -173,13 +166,7 @@ fn ch4_to_ch6_run_one_3d_bell_job_each_and_reject_unknown_keys() {
     for scene in ["ch4", "ch6"] {
         let mut args = vec!["simulate", scene];
         args.extend(tiny);
-        let out = jellybatch(&args);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let v = report(&args);
         assert!(v["diverged"].is_null());
         let c = &v["cycles"][0];
         assert!(c["contraction"].as_f64().unwrap() > 0.1, "{scene}: {c}");

@@ -87,6 +87,25 @@ fn all_keys<T: DeserializeOwned>(map: &serde_json::Map<String, serde_json::Value
     keys
 }
 
+/// `base` with the `key=value` strings of `sets` applied in order ([`apply`]), then
+/// checked by `validate`, whose `Err((key, reason))` names the first bad parameter.
+pub fn apply_checked<T: Serialize + DeserializeOwned>(
+    base: &T,
+    sets: &[(String, String)],
+    validate: impl Fn(&T) -> Result<(), (&'static str, String)>,
+) -> Result<T, OverrideError> {
+    let sets: Vec<(String, serde_json::Value)> = sets
+        .iter()
+        .map(|(k, v)| (k.clone(), parse_value(v)))
+        .collect();
+    let p: T = apply(base, &sets)?;
+    validate(&p).map_err(|(key, reason)| OverrideError::Invalid {
+        key: key.to_string(),
+        reason,
+    })?;
+    Ok(p)
+}
+
 /// `base` with each `(key, value)` applied in order. Unknown keys and ill-typed values are
 /// errors naming the key.
 pub fn apply<T: Serialize + DeserializeOwned>(

@@ -192,17 +192,7 @@ impl std::str::FromStr for Mode {
 impl ProlateBell {
     /// The parameters with `key=value` overrides applied and checked.
     pub fn with_overrides(&self, sets: &[(String, String)]) -> Result<Self, OverrideError> {
-        let sets: Vec<(String, serde_json::Value)> = sets
-            .iter()
-            .map(|(k, v)| (k.clone(), overrides::parse_value(v)))
-            .collect();
-        let p: ProlateBell = overrides::apply(self, &sets)?;
-        p.validate()
-            .map_err(|(key, reason)| OverrideError::Invalid {
-                key: key.to_string(),
-                reason,
-            })?;
-        Ok(p)
+        overrides::apply_checked(self, sets, Self::validate)
     }
 
     /// Checks the parameters; `Err((key, reason))` names the first bad one.
