@@ -19,7 +19,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     // A supervisor outlives a closed pipe or terminal (its writes go through
     // platform::console); everything else ends quietly when its reader goes away.
-    if !matches!(cli.command, Command::Run { .. } | Command::RunOne { .. }) {
+    if !matches!(cli.command, Command::Run(_) | Command::RunOne { .. }) {
         orchestrator::platform::console::quit_on_closed_pipe();
     }
     let db = cli.db;
@@ -45,26 +45,7 @@ fn main() -> ExitCode {
             jobs,
             json,
         } => plan::plan(&db, &files, calibrate, profile.as_deref(), jobs, json),
-        Command::Run {
-            jobs,
-            heartbeat,
-            grace,
-            max_attempts,
-            cores,
-            executor,
-            slurm,
-        } => run::run(
-            &db,
-            run::RunArgs {
-                jobs,
-                heartbeat,
-                grace,
-                max_attempts,
-                cores,
-                executor,
-                slurm,
-            },
-        ),
+        Command::Run(args) => run::run(&db, args),
         Command::RunOne { dir, threads } => runone::run_one(&dir, threads),
         Command::Status {
             study,

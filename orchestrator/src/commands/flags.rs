@@ -83,32 +83,7 @@ pub enum Command {
         json: bool,
     },
     /// Run queued jobs, at most N at once, until none are left (Ctrl-C: checkpoint and stop).
-    Run {
-        /// Jobs at once (default: the machine's cores).
-        #[arg(long, default_value_t = default_jobs())]
-        jobs: usize,
-        /// Heartbeat and progress interval, seconds.
-        #[arg(long, default_value_t = 5.0)]
-        heartbeat: f64,
-        /// Seconds children get to checkpoint after an interrupt before they are killed.
-        #[arg(long, default_value_t = 60.0)]
-        grace: f64,
-        /// Start at most this many attempts, then stop.
-        #[arg(long)]
-        max_attempts: Option<usize>,
-        /// Cores the jobs may use in all (default: the machine's). A job that starts with
-        /// nothing left queued behind it gets every core the running jobs leave idle, as
-        /// threads; the others get one each.
-        #[arg(long, default_value_t = default_jobs())]
-        cores: usize,
-        /// Where attempts run: local (child processes) or slurm (job arrays; the run
-        /// directories must be on a filesystem the nodes share).
-        #[arg(long, default_value = "local")]
-        executor: String,
-        /// The Slurm options.
-        #[command(flatten)]
-        slurm: SlurmFlags,
-    },
+    Run(RunArgs),
     /// Run one attempt of one job in its run directory (what `run` spawns; also the task of
     /// a cluster job array).
     RunOne {
@@ -250,6 +225,35 @@ pub enum Command {
         #[arg(long, default_value_t = 1)]
         threads: usize,
     },
+}
+
+/// `run`'s flags.
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// Jobs at once (default: the machine's cores).
+    #[arg(long, default_value_t = default_jobs())]
+    pub jobs: usize,
+    /// Heartbeat and progress interval, seconds.
+    #[arg(long, default_value_t = 5.0)]
+    pub heartbeat: f64,
+    /// Seconds children get to checkpoint after an interrupt before they are killed.
+    #[arg(long, default_value_t = 60.0)]
+    pub grace: f64,
+    /// Start at most this many attempts, then stop.
+    #[arg(long)]
+    pub max_attempts: Option<usize>,
+    /// Cores the jobs may use in all (default: the machine's). A job that starts with
+    /// nothing left queued behind it gets every core the running jobs leave idle, as
+    /// threads; the others get one each.
+    #[arg(long, default_value_t = default_jobs())]
+    pub cores: usize,
+    /// Where attempts run: local (child processes) or slurm (job arrays; the run
+    /// directories must be on a filesystem the nodes share).
+    #[arg(long, default_value = "local")]
+    pub executor: String,
+    /// The Slurm options.
+    #[command(flatten)]
+    pub slurm: SlurmFlags,
 }
 
 /// `run`'s Slurm options (with `--executor slurm`; they override a study's `[slurm]`).

@@ -2,28 +2,10 @@
 //! they ended.
 
 use super::exit::{bad_input, say};
-use super::flags::SlurmFlags;
+use super::flags::RunArgs;
 use crate::exec::supervisor;
 use std::path::Path;
 use std::process::ExitCode;
-
-/// `run`'s arguments.
-pub struct RunArgs {
-    /// Jobs at once.
-    pub jobs: usize,
-    /// Heartbeat and progress interval, seconds.
-    pub heartbeat: f64,
-    /// Seconds children get to checkpoint after an interrupt.
-    pub grace: f64,
-    /// Attempts to start at most.
-    pub max_attempts: Option<usize>,
-    /// Cores the jobs may use in all.
-    pub cores: usize,
-    /// `local` or `slurm`, as given.
-    pub executor: String,
-    /// The Slurm options, which need `--executor slurm`.
-    pub slurm: SlurmFlags,
-}
 
 /// `run`'s exit code when a job it ran ended failed or diverged (README, "Exit codes").
 const EXIT_JOBS_FAILED: u8 = 3;

@@ -8,6 +8,8 @@
 
 mod queries;
 mod queue;
+#[cfg(test)]
+mod scratch;
 mod slurm;
 mod store;
 mod submit;

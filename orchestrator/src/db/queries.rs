@@ -567,30 +567,11 @@ impl Db {
 mod tests {
     use super::*;
 
-    const STUDY: &str = r#"
-[study]
-name = "eta"
-scene = "ch3"
-[base]
-cells_per_length = 24
-domain = [2, 2.5]
-[[sub]]
-name = "fv"
-mode = "free-vibration"
-cycles = 1
-[sub.sweep]
-kb_scale = [0.5, 1.0, 2.0]
-"#;
-
     /// `run` and `status` read the same ETA: the estimates scaled by the running jobs'
     /// speed, the running job by what it has left, and the wall time at least its rest.
     #[test]
     fn the_eta_learns_from_the_running_jobs_speed() {
-        let dir = std::env::temp_dir().join(format!("jb-eta-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        let mut db = Db::open(&dir.join("jb.db")).unwrap();
-        let study = crate::study::parse(std::path::Path::new("eta.toml"), STUDY).unwrap();
-        db.submit(&study).unwrap();
+        let (mut db, study, dir) = super::super::scratch::submitted("eta", "0.5, 1.0, 2.0");
         let before = db.eta(2, None).unwrap();
         let estimates: f64 = study.jobs.iter().map(|j| j.cost_seconds).sum();
         assert_eq!(before.source, "the estimates");

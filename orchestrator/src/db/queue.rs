@@ -548,21 +548,6 @@ impl Db {
 mod tests {
     use super::*;
 
-    const STUDY: &str = r#"
-[study]
-name = "losses"
-scene = "ch3"
-[base]
-cells_per_length = 24
-domain = [2, 2.5]
-[[sub]]
-name = "fv"
-mode = "free-vibration"
-cycles = 1
-[sub.sweep]
-kb_scale = [1.0]
-"#;
-
     fn loss(progressed: bool) -> Finish {
         Finish::LostInSlurm(SlurmLoss {
             state: Some("TIMEOUT".into()),
@@ -576,11 +561,7 @@ kb_scale = [1.0]
     /// checkpoints), starts the count again.
     #[test]
     fn losses_without_progress_end_a_job_only_when_they_come_in_a_row() {
-        let dir = std::env::temp_dir().join(format!("jb-losses-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        let mut db = Db::open(&dir.join("jb.db")).unwrap();
-        let study = crate::study::parse(Path::new("losses.toml"), STUDY).unwrap();
-        db.submit(&study).unwrap();
+        let (mut db, _, dir) = super::super::scratch::submitted("losses", "1.0");
         let worker = db.register_worker().unwrap();
         let end = |db: &mut Db, f: Finish| {
             let c = db.claim(worker).unwrap().expect("the job is queued");

@@ -118,14 +118,7 @@ pub fn run(db: &Db, study: Option<&str>, out: &Path, html: bool) -> Result<Vec<P
                     .map(|f| (f, format!("{}-{sub}-series", s.name))),
             ];
             for (fig, stem) in figs.into_iter().flatten() {
-                let (png, svg) = render(&fig, &out.join(&stem)).map_err(|e| e.to_string())?;
-                println!("    chart: {} (and .svg)", png.display());
-                page.blocks.push(Block::Figure {
-                    svg: svg.clone(),
-                    caption: fig.title.clone(),
-                });
-                files.push(png);
-                files.push(svg);
+                add_figure(&fig, &out.join(&stem), &mut page, &mut files)?;
             }
         }
         for (i, spec) in crate::study::analyses::maps_of(&s.text)?.iter().enumerate() {
@@ -187,14 +180,7 @@ pub fn run(db: &Db, study: Option<&str>, out: &Path, html: bool) -> Result<Vec<P
             page.blocks.push(Block::Pre(lines));
             if let Some(fig) = ladder_figure(&s.name, e) {
                 let stem = out.join(format!("{}-ladder{}-{}", s.name, i + 1, e.spec.by));
-                let (png, svg) = render(&fig, &stem).map_err(|e| e.to_string())?;
-                println!("    chart: {} (and .svg)", png.display());
-                page.blocks.push(Block::Figure {
-                    svg: svg.clone(),
-                    caption: fig.title.clone(),
-                });
-                files.push(png);
-                files.push(svg);
+                add_figure(&fig, &stem, &mut page, &mut files)?;
             }
         }
     }
@@ -211,6 +197,24 @@ pub fn run(db: &Db, study: Option<&str>, out: &Path, html: bool) -> Result<Vec<P
 }
 
 /// The database's path, for the page's header (absolute where it can be).
+/// Renders a figure to `stem.png` and `stem.svg`, says so, and puts it on the page.
+fn add_figure(
+    fig: &crate::chart::Figure,
+    stem: &Path,
+    page: &mut crate::output::html::Page,
+    files: &mut Vec<PathBuf>,
+) -> Result<(), String> {
+    let (png, svg) = render(fig, stem).map_err(|e| e.to_string())?;
+    println!("    chart: {} (and .svg)", png.display());
+    page.blocks.push(crate::output::html::Block::Figure {
+        svg: svg.clone(),
+        caption: fig.title.clone(),
+    });
+    files.push(png);
+    files.push(svg);
+    Ok(())
+}
+
 fn db_name(db: &Db) -> String {
     std::fs::canonicalize(db.path())
         .unwrap_or_else(|_| db.path().to_path_buf())
