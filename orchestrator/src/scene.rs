@@ -310,7 +310,7 @@ impl Scene {
     }
 
     /// Expected wall seconds of a job on one core of this machine, from its step count and
-    /// the measured cost per grid cell and marker (README, "ch. 3 benchmark").
+    /// the measured cost per grid cell and marker (`cargo bench -p solver --bench prolate_bell`, docs/speed.md).
     pub fn estimate_seconds(self, params: &Value, mode: &str, cycles: f64) -> f64 {
         match self {
             Scene::Ch3 => {

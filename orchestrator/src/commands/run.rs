@@ -7,7 +7,7 @@ use crate::exec::supervisor;
 use std::path::Path;
 use std::process::ExitCode;
 
-/// `run`'s exit code when a job it ran ended failed or diverged (README, "Exit codes").
+/// `run`'s exit code when a job it ran ended failed or diverged (docs/reference.md, "Exit codes").
 const EXIT_JOBS_FAILED: u8 = 3;
 /// `run`'s exit code when a signal stopped it.
 const EXIT_INTERRUPTED_RUN: u8 = 130;

@@ -1,7 +1,7 @@
 //! `jellybatch export --csv`: one row per job, parameters then metrics, and a companion
 //! `columns.json` with the unit and meaning of every column.
 //!
-//! Columns, in order (stable; README "Export"): `study, sub, key, state, reason, scene,
+//! Columns, in order (stable; docs/reference.md, "Export columns"): `study, sub, key, state, reason, scene,
 //! mode, cycles, attempts`; then every scene parameter as the job ran with it (dependent
 //! values resolved, the step of a diverged retry scaled), arrays split by axis
 //! (`domain_x`, `domain_y`, `domain_z`) and tables by key (`shape.a_ex`); then
