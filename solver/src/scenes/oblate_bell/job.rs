@@ -1,15 +1,19 @@
 //! A bell job of a fixed number of cycles that advances in pieces ([`OblateJob`]): it
 //! closes the cycles, re-chooses an adaptive run's step per segment, and checkpoints and
 //! resumes bit for bit. A runner drives it through [`crate::scenes::job::SceneJob`],
-//! implemented beside that trait.
+//! implemented here: the job adapter, with the figures a study records from its report.
 
 use super::params::OblateBell;
 use super::report::{cycle_mean_rate, BellCycle, OblateReport};
 use super::run::OblateBellRun;
 use super::sample::BellSample;
+use super::sample::SAMPLE_COLUMNS;
 use crate::guard::Diverged;
+use crate::observe::vorticity::FieldSlice;
+use crate::scenes::job::{flatten_cycles, JobReport, SceneJob};
 use crate::scenes::{metrics, Frame};
 use serde::{Deserialize, Serialize};
+use std::path::Path;
 
 /// Pieces of a cycle of an adaptive run: each has its own step, and ends at a sample.
 pub const SEGMENTS_PER_CYCLE: u64 = 20;
@@ -373,6 +377,100 @@ impl OblateBellRun {
         };
         while !job.advance(u64::MAX) {}
         job.report()
+    }
+}
+
+impl SceneJob for OblateJob {
+    fn advance(&mut self, steps: u64) -> bool {
+        OblateJob::advance(self, steps)
+    }
+    fn steps(&self) -> (u64, u64) {
+        (self.run.sim.steps(), self.total_steps())
+    }
+    fn steps_per_cycle(&self) -> u64 {
+        self.run.steps_per_cycle()
+    }
+    /// A hundredth of a cycle: a 3D step costs 0.2–0.7 s, and a tenth of a cycle (about
+    /// 100 steps) kept a Ctrl-C waiting for up to a minute under load.
+    fn checks_per_cycle(&self) -> u64 {
+        100
+    }
+    /// An eighth of a cycle (the xz-slice is small; seed Fig. 4.2 draws eight per cycle).
+    fn snapshots_per_cycle(&self) -> u64 {
+        8
+    }
+    fn field_slice(&self) -> FieldSlice {
+        self.run.field_slice()
+    }
+    fn save_checkpoint(&self, path: &Path) -> Result<(), String> {
+        OblateJob::save_checkpoint(self, path).map_err(|e| e.to_string())
+    }
+    fn resume(&mut self, path: &Path) -> Result<(), String> {
+        OblateJob::resume(self, path).map_err(|e| e.to_string())
+    }
+    fn series_columns(&self) -> &'static [&'static str] {
+        &SAMPLE_COLUMNS
+    }
+    fn series_rows(&self) -> Vec<Vec<f64>> {
+        self.series().iter().map(|s| s.row().to_vec()).collect()
+    }
+    fn job_report(&self) -> JobReport {
+        let mut report = self.report();
+        report.series.clear();
+        let value = serde_json::to_value(&report).expect("report serialises");
+        let mut metrics = Vec::new();
+        flatten_cycles(&value, &mut metrics);
+        metrics.push(("max_volume_drift".into(), report.max_volume_drift));
+        for (k, v) in [
+            ("turn_rate_deg", report.turn_rate_deg),
+            ("tilt_rate_deg", report.tilt_rate_deg),
+            ("turn_rate_mean_deg", report.turn_rate_mean_deg),
+            ("tilt_rate_mean_deg", report.tilt_rate_mean_deg),
+        ] {
+            if let Some(v) = v {
+                metrics.push((k.into(), v));
+            }
+        }
+        metrics.push(("dt".into(), report.dt));
+        if let Some([lo, hi]) = report.dt_range {
+            metrics.push(("dt_min".into(), lo));
+            metrics.push(("dt_max".into(), hi));
+        }
+        let steps = self.run.sim.steps() as f64;
+        let cost = vec![
+            ("steps".to_string(), steps),
+            ("wall_seconds".to_string(), report.wall_seconds),
+            (
+                "ms_per_step".to_string(),
+                1e3 * report.wall_seconds / steps.max(1.0),
+            ),
+        ];
+        JobReport {
+            diverged: report.diverged.clone(),
+            metrics,
+            cost,
+            report: value,
+            columns: self.series_columns(),
+        }
+    }
+    fn time(&self) -> f64 {
+        self.run.sim.time()
+    }
+    fn describe(&self) -> String {
+        let run = &self.run;
+        format!(
+            "grid {:?}, {} cells, dt {:.3e} (estimate {:.3e}), {} steps per cycle{}",
+            run.sim.grid().n(),
+            run.sim.structure().mesh.cell_count(),
+            run.sim.params().dt,
+            run.estimate.limit(),
+            run.steps_per_cycle(),
+            if run.params.adaptive_dt {
+                " at the start; re-estimated every 1/20 cycle"
+            } else {
+                ""
+            }
+        )
     }
 }
 

@@ -18,9 +18,11 @@
 //!
 //! The parameters are in `params`, the model in the run's units in `model`, the bell's
 //! markers in `geometry`, the step plan in `steps`; `probe` watches a run, `measurements`
-//! holds what it reports, `run` sets a job up, advances, checkpoints and reports it.
+//! holds what it reports, `run` sets a job up, advances, checkpoints and reports it, and
+//! `job` is the adapter a runner drives it by.
 
 mod geometry;
+mod job;
 mod measurements;
 mod model;
 mod params;
