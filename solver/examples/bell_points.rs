@@ -1,6 +1,6 @@
 //! Mesh size against quadrature-point count for the ch. 4 bell in its reference shape:
 //! `cargo run --release -p solver --example bell_points -- 32 1.0:2 1.0:4` (edge per h : layers).
-use solver::structure::fe::bell_mesh::BellShape;
+use solver::scenes::oblate_bell::mesh::BellShape;
 use solver::structure::fe::body::FeBody;
 use solver::structure::fe::material::{Law, NeoHookean};
 use solver::Grid;

@@ -20,7 +20,7 @@ fn main() {
         cells_per_length: n,
         dt,
         symmetry,
-        shape: solver::structure::fe::bell_mesh::BellShape {
+        shape: solver::scenes::oblate_bell::mesh::BellShape {
             mirrored: true,
             ..base.shape.clone()
         },

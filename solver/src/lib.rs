@@ -26,13 +26,13 @@
 //! | spreading and interpolation; the implicit coupling's mobility | [`coupling`], [`coupling::mobility`] |
 //! | what the integrator needs from a structure | [`structure`] |
 //! | fibres: springs, beams, targets, driving forces | [`structure::fibre`] |
-//! | IBFE: meshes, material laws, the FE body, quadrature, the bell mesh | [`structure::fe`] |
+//! | IBFE: meshes, material laws, the FE body, quadrature | [`structure::fe`] |
 //! | the midpoint-rule integrator, the implicit fibre coupling, the stable-dt estimate | [`integrator`] (+ [`integrator::krylov`]) |
 //! | typed divergence reasons (every stage may raise one) | [`guard`] |
 //! | observables; vorticity snapshots | [`observe`], [`observe::vorticity`] |
 //! | checkpoints and the one atomic file writer | [`checkpoint`] |
 //! | the one interface and run loop a runner drives a scene by, its cycle figures | [`scenes`] ([`scenes::job`], [`scenes::driver`], [`scenes::metrics`]) |
-//! | the ch. 3 prolate fibre bell; the ch. 4–6 oblate IBFE bell | [`scenes::prolate_bell`], [`scenes::oblate_bell`] |
+//! | the ch. 3 prolate fibre bell; the ch. 4–6 oblate IBFE bell and its mesh | [`scenes::prolate_bell`], [`scenes::oblate_bell`] ([`scenes::oblate_bell::mesh`]) |
 //! | verification cases with known answers | [`verify`] |
 //!
 //! No module imports one that imports it back (`tests/layout.rs` checks the graph).

@@ -154,8 +154,8 @@ fn shifted_difference(grid: &Grid, a: &[Vec<f64>], b: &[Vec<f64>], axis: usize, 
 /// turning bell's) along x, there with a fringe on; `cells` across the bell, `steps` each side
 /// of the shift.
 pub fn shift_invariance(cells: usize, steps: u64) -> Vec<Check> {
+    use crate::scenes::oblate_bell::mesh::BellShape;
     use crate::scenes::oblate_bell::{OblateBell, OblateBellRun, Symmetry};
-    use crate::structure::fe::bell_mesh::BellShape;
     let mut checks = Vec::new();
     for (symmetry, axis, shift, wave) in [
         (Symmetry::Quarter, 2, 5i64, 0.0),

@@ -9,13 +9,15 @@
 //! flap of length `d`); `η_tot` in Table 4.1 is the modulus at the apex, so
 //! `η_var = η_tot − η_base`; the period is `1/frequency` (ω = f = 0.5 in ch. 4–5).
 //!
-//! The files follow the data: `params` (the parameter set) and `activation` (the active
-//! tension's fields) feed `run`, which builds and steps the bell; `sample` and `measure`
+//! The files follow the data: `mesh` (the bell's shape as tetrahedra), `params` (the
+//! parameter set) and `activation` (the active tension's fields) feed `run`, which builds
+//! and steps the bell; `sample` and `measure`
 //! read its state; `report` holds the figures that a `job` closes cycle by cycle.
 
 mod activation;
 mod job;
 mod measure;
+pub mod mesh;
 mod params;
 mod report;
 mod run;

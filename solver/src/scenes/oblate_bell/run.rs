@@ -9,8 +9,8 @@ use crate::fluid::FluidParams;
 use crate::guard::Diverged;
 use crate::guard::Divergence;
 use crate::integrator::{DtEstimate, PowerIteration, Simulation, StepParams, POWER_ITERATIONS};
+use crate::scenes::oblate_bell::mesh::{thickness_directions, BellShape};
 use crate::scenes::Frame;
-use crate::structure::fe::bell_mesh::{thickness_directions, BellShape};
 use crate::structure::fe::body::FeBody;
 use crate::structure::fe::dilatation::DilatationPatch;
 use crate::structure::fe::material::{
@@ -61,7 +61,7 @@ pub struct OblateBellRun {
     /// weight `β · volume / margin volume`, for the margin-mean tension of eq. 5.2.2.
     pub(super) margin_cells: Vec<(f64, f64)>,
     /// In a mirror box: for each node of the whole bell, its image in the part and the
-    /// signs of x and y (see [`crate::structure::fe::bell_mesh::ReducedBell::images`]).
+    /// signs of x and y (see [`crate::scenes::oblate_bell::mesh::ReducedBell::images`]).
     pub(super) images: Option<Vec<(u32, [f64; 2])>>,
     /// Where the box's origin lies in the whole box.
     pub(super) origin: [f64; 3],

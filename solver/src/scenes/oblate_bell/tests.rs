@@ -8,8 +8,8 @@ use super::run::OblateBellRun;
 use super::sample::BellSample;
 use crate::coupling::delta::Kernel;
 use crate::fluid::fringe::Fringe;
+use crate::scenes::oblate_bell::mesh::BellShape;
 use crate::scenes::Frame;
-use crate::structure::fe::bell_mesh::BellShape;
 use crate::structure::fe::dilatation::DilatationPatch;
 use crate::structure::fe::quadratic::Element;
 

@@ -2,7 +2,6 @@
 //! simplices in 2D and 3D ([`mesh`]), stress laws ([`material`]), equal-weight quadrature
 //! by refinement ([`quadrature`]) and the body that couples them to the fluid ([`body`]).
 
-pub mod bell_mesh;
 pub mod body;
 pub mod dilatation;
 pub mod material;

@@ -9,7 +9,7 @@
 //! block collapses onto the axis; the tetrahedra that degenerate there are dropped (they
 //! have no volume), the rest still tile the shell.
 
-use super::mesh::Mesh;
+use crate::structure::fe::mesh::Mesh;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
