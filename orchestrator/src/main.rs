@@ -66,22 +66,6 @@ fn main() -> ExitCode {
         Command::Retry { study, keys } => queue::retry(&db, study.as_deref(), &keys),
         Command::Verify { cases, json, list } => verify::verify(cases, json, list),
         Command::Example { n, t_end, json } => example::run(n, t_end, json),
-        Command::Simulate {
-            scene,
-            mode,
-            sets,
-            cycles,
-            series,
-            list_params,
-            threads,
-        } => simulate::run(simulate::SimulateArgs {
-            scene,
-            mode,
-            sets,
-            cycles,
-            series,
-            list: list_params,
-            threads,
-        }),
+        Command::Simulate(args) => simulate::run(args),
     }
 }

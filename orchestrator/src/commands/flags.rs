@@ -201,30 +201,34 @@ pub enum Command {
     },
     /// Run one job of a scene and print its report as JSON (e.g. `simulate ch3 --mode driven
     /// --set f=0.86 --cycles 5`).
-    Simulate {
-        /// The scene: ch3, ch4, ch5, ch6.
-        scene: String,
-        /// The experiment: free-vibration or driven (ch3; the default is free-vibration),
-        /// swim (ch4, ch5), turn (ch6).
-        #[arg(long)]
-        mode: Option<String>,
-        /// Override a scene parameter, `key=value` (repeatable; see --list-params).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        sets: Vec<String>,
-        /// Duration in cycles (driven: of 1/f; free vibration: of 1/f_ref).
-        #[arg(long)]
-        cycles: Option<f64>,
-        /// Write the time series to this CSV file.
-        #[arg(long)]
-        series: Option<std::path::PathBuf>,
-        /// Print the scene's parameters and their defaults as JSON and exit.
-        #[arg(long)]
-        list_params: bool,
-        /// Threads for the run (3D scenes use them; the results do not depend on the
-        /// number).
-        #[arg(long, default_value_t = 1)]
-        threads: usize,
-    },
+    Simulate(SimulateArgs),
+}
+
+/// `simulate`'s flags.
+#[derive(clap::Args)]
+pub struct SimulateArgs {
+    /// The scene: ch3, ch4, ch5, ch6.
+    pub scene: String,
+    /// The experiment: free-vibration or driven (ch3; the default is free-vibration),
+    /// swim (ch4, ch5), turn (ch6).
+    #[arg(long)]
+    pub mode: Option<String>,
+    /// Override a scene parameter, `key=value` (repeatable; see --list-params).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Duration in cycles (driven: of 1/f; free vibration: of 1/f_ref).
+    #[arg(long)]
+    pub cycles: Option<f64>,
+    /// Write the time series to this CSV file.
+    #[arg(long)]
+    pub series: Option<std::path::PathBuf>,
+    /// Print the scene's parameters and their defaults as JSON and exit.
+    #[arg(long)]
+    pub list_params: bool,
+    /// Threads for the run (3D scenes use them; the results do not depend on the
+    /// number).
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
 }
 
 /// `run`'s flags.

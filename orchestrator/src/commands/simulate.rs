@@ -1,31 +1,13 @@
 //! `jellybatch simulate SCENE`: one job of a scene, its report printed as JSON.
 
 use super::exit::bad_input;
+use super::flags::SimulateArgs;
 use crate::scene::Scene;
 use solver::scenes::driver::{drive, Cadence, Observer};
 use solver::scenes::job::SceneJob;
 use solver::scenes::overrides::{parse_assignment, parse_value};
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
-
-/// What `simulate` was asked to do.
-pub struct SimulateArgs {
-    /// The scene's name (`ch3` … `ch6`).
-    pub scene: String,
-    /// The scene's first mode when not given.
-    pub mode: Option<String>,
-    /// `key=value` overrides of the scene's parameters, as given.
-    pub sets: Vec<String>,
-    /// The duration in cycles; the scene and mode's default when not given.
-    pub cycles: Option<f64>,
-    /// Where to write the time series as CSV.
-    pub series: Option<PathBuf>,
-    /// Only list the scene's parameters.
-    pub list: bool,
-    /// Threads for the run.
-    pub threads: usize,
-}
 
 /// Runs one job of the scene on its own pool of `args.threads` threads.
 pub fn run(args: SimulateArgs) -> ExitCode {
@@ -44,7 +26,7 @@ fn simulate(args: SimulateArgs) -> ExitCode {
         Ok(s) => s,
         Err(e) => return usage(&e.to_string()),
     };
-    if args.list {
+    if args.list_params {
         list_params(scene);
         return ExitCode::SUCCESS;
     }
