@@ -8,9 +8,9 @@
 //!
 //! The module is a leaf: it depends only on `plotters`, `serde` and `std`.
 //!
-//! Layout: [`model`] (the data a caller hands in) stands alone; [`theme`] and [`text`]
-//! (font, metrics, glyph placement) come next, then [`axis`] and [`geometry`]; [`render`]
-//! writes one drawing to both formats; [`panel`] and [`field`] draw the figure kinds. This
+//! Layout: [`model`] (the data a caller hands in) stands alone; `theme` and `text`
+//! (font, metrics, glyph placement) come next, then `axis` and `geometry`; [`render`]
+//! writes one drawing to both formats; `panel` and `field` draw the figure kinds. This
 //! file only names the entry points.
 
 mod axis;

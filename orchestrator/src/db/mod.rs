@@ -2,9 +2,9 @@
 //! SQLite file (WAL; every write a short `BEGIN IMMEDIATE` transaction; never a transaction
 //! held while a job runs). Readers (`status`, `report`, `export`) open it read-only.
 //!
-//! Layout: [`store`] (the file, schema, transactions, errors), [`submit`] (studies in),
-//! [`queue`] (the claim protocol a supervisor speaks), [`slurm`] (submissions and tasks of
-//! the Slurm executor) and [`queries`] (what readers ask).
+//! Layout: `store` (the file, schema, transactions, errors), `submit` (studies in),
+//! `queue` (the claim protocol a supervisor speaks), `slurm` (submissions and tasks of
+//! the Slurm executor) and `queries` (what readers ask).
 
 mod queries;
 mod queue;

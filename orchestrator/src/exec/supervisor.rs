@@ -1,5 +1,5 @@
 //! `jellybatch run`: the dispatcher. It claims jobs from the database, longest expected
-//! first, hands each attempt to an executor — [`local`](crate::exec::local) child
+//! first, hands each attempt to an executor — [`local`] child
 //! processes `jellybatch run-one DIR`, at most `jobs` at once, or [`slurm`] job arrays of
 //! the same command — and records how each attempt ended. It is the only writer of the
 //! database; attempts write only to their run directories.

@@ -1,7 +1,7 @@
 //! Writing to a terminal that may go away. A supervisor runs overnight: its stderr may be a
 //! pipe whose reader quit (`run 2>&1 | head`), a terminal that hung up (ssh dropped, the
 //! tmux window killed), a full disk. None of these may stop it, so its messages go through
-//! [`line`], which drops what cannot be written instead of panicking as `eprintln!` does.
+//! [`line()`], which drops what cannot be written instead of panicking as `eprintln!` does.
 //! Commands that only print (status, plan, export, …) take the Unix convention instead: a
 //! closed stdout ends them quietly by SIGPIPE ([`quit_on_closed_pipe`]).
 

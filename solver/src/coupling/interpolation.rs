@@ -120,7 +120,7 @@ const PARALLEL_CHUNK: usize = 2048;
 
 /// Writes `R u` at `points` into `out`: the delta-weighted velocity at each marker.
 /// Markers are independent, so the work is split over rayon's threads (in chunks of
-/// [`PARALLEL_CHUNK`]) with the same result for any number of them.
+/// `PARALLEL_CHUNK`) with the same result for any number of them.
 pub fn interpolate<const D: usize>(
     grid: &Grid,
     u: &[Vec<f64>],

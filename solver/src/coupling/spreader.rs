@@ -13,7 +13,7 @@ const SLAB: usize = 4;
 
 /// Parallel spreading in 3D with a result that does not depend on the number of threads.
 ///
-/// Markers are bucketed into slabs of [`SLAB`] planes across one axis (the slab count is
+/// Markers are bucketed into slabs of `SLAB` planes across one axis (the slab count is
 /// even, the last slab taking the remainder). The even slabs are spread first, each by
 /// one task, then the odd ones: within a colour no two slabs touch a common plane, and
 /// every grid value receives its sums in the same order — its even slab's markers in list

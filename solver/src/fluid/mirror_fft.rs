@@ -16,7 +16,7 @@
 //! `−d_m²`, the periodic symbol of wave number `m` on the doubled axis. The fluid's exact
 //! Crank–Nicolson solve and projection therefore carry over mode by mode
 //! ([`crate::fluid`]). Both families are kept unnormalised (the DCT-II and DST-I of
-//! `rustdct`'s conventions, computed here on real FFTs, [`TrigPlans`]), which scales every
+//! `rustdct`'s conventions, computed here on real FFTs, `TrigPlans`), which scales every
 //! mode `m ≥ 1` of both alike, so the symbols act on them unchanged; the inverse divides
 //! by `n/2` per mirror axis.
 //!

@@ -38,7 +38,7 @@ use crate::fluid::planes::{for_planes, tasks_for, PlaneSlices};
 use rustfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
-/// How the convection term `∇·(u u)` is discretised (see [`crate::fluid::momentum_rhs`]). Both are
+/// How the convection term `∇·(u u)` is discretised (see `crate::fluid::momentum_rhs`). Both are
 /// in conservative flux form with the centred average as advecting velocity and
 /// Adams–Bashforth in time, and both conserve the total momentum.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]

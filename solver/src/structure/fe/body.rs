@@ -87,7 +87,7 @@ pub struct FeBody<const D: usize> {
     /// `a`): nodes on a mirror plane of the box stay on it (empty: none).
     plane_nodes: Vec<u8>,
     /// Break ties between equally long edges of the bisection (to a relative 1e-10) by
-    /// where the edge lies, about the vertical axis through this point ([`mirror_longer`]),
+    /// where the edge lies, about the vertical axis through this point (`mirror_longer`),
     /// rather than by its vertices' order, which a reflected cell reverses: a mesh made
     /// of reflected copies then gets reflected rules. `None` (the default) keeps the rule
     /// of every body built before this existed.
