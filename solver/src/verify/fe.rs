@@ -4,7 +4,9 @@
 use super::check::Check;
 use crate::fluid::grid::Grid;
 use crate::structure::fe::body::FeBody;
-use crate::structure::fe::material::{cauchy, ActiveTension, Law, LinearFibres, NeoHookean};
+use crate::structure::fe::material::{
+    cauchy, ActiveForm, ActiveTension, Law, LinearFibres, NeoHookean,
+};
 use crate::structure::fe::mesh::{box_simplices, Mesh};
 use crate::structure::fe::tensor::{det, Mat};
 use crate::structure::Immersed;
@@ -126,7 +128,8 @@ fn neo_hookean_stretch<const D: usize>() -> f64 {
     err
 }
 
-/// Active tension under a sheared, stretched `F`: the Cauchy stress must be `T a aᵀ`.
+/// Active tension under a sheared, stretched `F`: the Cauchy stress must be `T a aᵀ`, or
+/// `T (a aᵀ − I/D)` for its deviator; the net force on a body, zero.
 fn active_cauchy<const D: usize>() -> f64 {
     let t = 3.0;
     let f0: [f64; D] = std::array::from_fn(|i| {
@@ -138,21 +141,28 @@ fn active_cauchy<const D: usize>() -> f64 {
             0.0
         }
     });
-    let law = ActiveTension::<D> {
-        fibres: vec![f0],
-        tension: Box::new(move |_, _| t),
-        max_tension: t,
-    };
     let mut f = stretch::<D>();
     f[0][1] = 0.25;
-    let p = law.pk1(0, &f, 0.0);
-    let s = cauchy(&p, &f);
     let a: [f64; D] = std::array::from_fn(|i| (0..D).map(|j| f[i][j] * f0[j]).sum());
     let n = a.iter().map(|v| v * v).sum::<f64>().sqrt();
     let mut err = 0.0f64;
-    for i in 0..D {
-        for j in 0..D {
-            err = err.max((s[i][j] - t * a[i] * a[j] / (n * n)).abs());
+    // The seed's `T a aᵀ`, and its deviator `T (a aᵀ − I/D)`.
+    for (form, mean) in [
+        (ActiveForm::Seed, 0.0),
+        (ActiveForm::Deviatoric, t / D as f64),
+    ] {
+        let law = ActiveTension::<D> {
+            fibres: vec![f0],
+            tension: Box::new(move |_, _| t),
+            max_tension: t,
+            form,
+        };
+        let s = cauchy(&law.pk1(0, &f, 0.0), &f);
+        for i in 0..D {
+            for j in 0..D {
+                let iso = if i == j { mean } else { 0.0 };
+                err = err.max((s[i][j] - t * a[i] * a[j] / (n * n) + iso).abs());
+            }
         }
     }
     // The body pulls itself together along the fibre: Σ nodal forces is zero.
@@ -164,6 +174,7 @@ fn active_cauchy<const D: usize>() -> f64 {
             fibres: vec![f0; cells],
             tension: Box::new(move |_, _| t),
             max_tension: t,
+            form: ActiveForm::Deviatoric,
         })],
     );
     let mut nf = vec![[0.0; D]; x.len()];
@@ -267,12 +278,12 @@ pub fn fe_forces() -> Vec<Check> {
         1e-14,
     ));
     checks.push(Check::at_most(
-        "2D active tension: |sigma - T a a^T|, net force",
+        "2D active tension: |sigma - T a a^T| (and deviator), net force",
         active_cauchy::<2>(),
         1e-13,
     ));
     checks.push(Check::at_most(
-        "3D active tension: |sigma - T a a^T|, net force",
+        "3D active tension: |sigma - T a a^T| (and deviator), net force",
         active_cauchy::<3>(),
         1e-13,
     ));

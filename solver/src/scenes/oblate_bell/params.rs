@@ -10,7 +10,7 @@ use crate::scenes::oblate_bell::mesh::BellShape;
 use crate::scenes::overrides::{self, OverrideError};
 use crate::scenes::{limits, Frame};
 use crate::structure::fe::dilatation::DilatationPatch;
-use crate::structure::fe::material::ShearForm;
+use crate::structure::fe::material::{ActiveForm, ShearForm};
 use crate::structure::fe::quadratic::Element;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -111,6 +111,11 @@ pub struct OblateBell {
     /// (modified invariants). Left out of the JSON form while `seed`.
     #[serde(skip_serializing_if = "ShearForm::is_seed")]
     pub shear: ShearForm,
+    /// The active tension's stress: `seed` (eq. 4.2.8, all of `T a aᵀ`) or `deviatoric`
+    /// (`T (a aᵀ − I/3)`, the mean left to the pressure; docs/model-notes.md, "The active
+    /// tension's mean stress"). Left out of the JSON form while `seed`.
+    #[serde(skip_serializing_if = "ActiveForm::is_seed")]
+    pub active: ActiveForm,
     /// What one dilatation of the volumetric term `κ` spans: `cell` (each cell or
     /// element) or `column` (each through-thickness column of the bell's block, all its
     /// layers: [`crate::structure::fe::dilatation`]). Left out of the JSON form while `cell`.
@@ -237,6 +242,7 @@ impl Default for OblateBell {
             symmetry: Symmetry::None,
             element: Element::Linear,
             shear: ShearForm::Seed,
+            active: ActiveForm::Seed,
             dilatation: DilatationPatch::Cell,
             cell_dilatation: 0.0,
             thickness_modulus: 0.0,
@@ -507,16 +513,19 @@ mod tests {
             "barrier_modulus",
             "barrier_onset",
             "kernel",
+            "active",
         ] {
             assert!(json.get(key).is_none(), "{key}");
         }
         let set: OblateBell = serde_json::from_value(serde_json::json!({
-            "kernel": "composite_bspline", "thickness_modulus": 100.0
+            "kernel": "composite_bspline", "thickness_modulus": 100.0, "active": "deviatoric"
         }))
         .unwrap();
         assert_eq!(set.kernel, Kernel::CompositeBspline);
+        assert_eq!(set.active, ActiveForm::Deviatoric);
         let json = serde_json::to_value(&set).unwrap();
         assert_eq!(json["kernel"], "composite_bspline");
+        assert_eq!(json["active"], "deviatoric");
         assert_eq!(json["thickness_modulus"], 100.0);
     }
 }

@@ -161,6 +161,7 @@ impl OblateBellRun {
                 }
             }),
             max_tension: p.tension(),
+            form: p.active,
         };
         let mut laws: Vec<Box<dyn Law<3>>> = vec![Box::new(passive), Box::new(active)];
         if p.barrier_modulus > 0.0 {

@@ -168,9 +168,31 @@ impl<const D: usize> Law<D> for NeoHookean {
     }
 }
 
+/// Which part of the active tension's Cauchy stress `T a aᵀ` acts (docs/model-notes.md,
+/// "The active tension's mean stress").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActiveForm {
+    /// Eq. 4.2.8 as printed: all of `T a aᵀ`, whose mean `T/D` is a pressure the solid's
+    /// volumetric term must carry where the fluid cannot.
+    #[default]
+    Seed,
+    /// Its deviator `T (a aᵀ − I/D)`: the same motion for an incompressible body (the
+    /// mean goes into the pressure), and no mean stress for the volumetric term to carry.
+    Deviatoric,
+}
+
+impl ActiveForm {
+    /// Whether this is the default (the seed's), left out of serialised parameters.
+    pub fn is_seed(&self) -> bool {
+        *self == ActiveForm::Seed
+    }
+}
+
 /// Active tension along a fibre field (eq. 4.2.8, the corrected form of 4.2.3):
 /// `P = J T F f₀ f₀ᵀ / |F f₀|²`, whose Cauchy stress `P Fᵀ / J = T a aᵀ` is a tension `T`
-/// along the current fibre direction `a = F f₀ / |F f₀|`. Not hyperelastic for a given `T`.
+/// along the current fibre direction `a = F f₀ / |F f₀|`; with [`ActiveForm::Deviatoric`]
+/// less its mean, `P − J T/D F⁻ᵀ`. Not hyperelastic for a given `T`.
 pub struct ActiveTension<const D: usize> {
     /// Unit fibre direction per cell, in the reference configuration.
     pub fibres: Vec<[f64; D]>,
@@ -178,6 +200,8 @@ pub struct ActiveTension<const D: usize> {
     pub tension: Box<dyn Fn(usize, f64) -> f64 + Send + Sync>,
     /// Largest tension, for the stable-step estimate.
     pub max_tension: f64,
+    /// All of the stress, or its deviator.
+    pub form: ActiveForm,
 }
 
 impl<const D: usize> Law<D> for ActiveTension<D> {
@@ -189,8 +213,20 @@ impl<const D: usize> Law<D> for ActiveTension<D> {
         let f0 = &self.fibres[cell];
         let a = mul_vec(f, f0);
         let a2: f64 = a.iter().map(|v| v * v).sum();
-        let s = det(f) * tension / a2;
-        std::array::from_fn(|i| std::array::from_fn(|j| s * a[i] * f0[j]))
+        let j = det(f);
+        let s = j * tension / a2;
+        let mut p: Mat<D> = std::array::from_fn(|i| std::array::from_fn(|k| s * a[i] * f0[k]));
+        if self.form == ActiveForm::Deviatoric {
+            let mean = j * tension / D as f64;
+            if let Some(f_it) = inverse_transpose(f) {
+                for (row, inv) in p.iter_mut().zip(&f_it) {
+                    for (v, w) in row.iter_mut().zip(inv) {
+                        *v -= mean * w;
+                    }
+                }
+            }
+        }
+        p
     }
     fn energy_density(&self, _: usize, _: &Mat<D>, _: f64) -> Option<f64> {
         None
