@@ -11,7 +11,9 @@
 //! `JELLYBATCH_BENCH_SYMMETRY=none,quarter` the boxes (default: the whole box and the
 //! quarter, on the mirrored mesh both, with the ratio of their steps), and
 //! `JELLYBATCH_BENCH_SCENE=ch6` the turning bell of ch. 6 (its 3 L × 3 L × 5 L box; give it
-//! `none,half`). Every figure is the fastest of 5–9 calls (the machine is shared).
+//! `none,half`), `JELLYBATCH_BENCH_SOLID=cell,column,tet10` the solids (default: all three,
+//! each against the first, today's TET4 with a dilatation per cell). Every figure is the
+//! fastest of 5–9 calls (the machine is shared).
 
 mod common;
 use common::min_ms;
@@ -22,22 +24,40 @@ use solver::fluid::mirror_fft::MirrorFft;
 use solver::scenes::oblate_bell::mesh::BellShape;
 use solver::scenes::oblate_bell::{OblateBell, OblateBellRun, Symmetry};
 use solver::structure::fe::dilatation::DilatationPatch;
+use solver::structure::fe::quadratic::Element;
 use solver::structure::Immersed;
 use solver::{FluidParams, FluidSolver, GuardLimits};
 
 /// The ch. 4 study bell (or ch. 6's with `turning`); `symmetry: None` the default mesh,
 /// else the mirrored mesh in that box.
 fn bell(n: usize, point_density: f64, symmetry: Option<Symmetry>, turning: bool) -> OblateBellRun {
-    bell_with(n, point_density, symmetry, turning, DilatationPatch::Cell)
+    bell_with(n, point_density, symmetry, turning, Solid::CELL)
 }
 
-/// [`bell`] with the volumetric term over `dilatation` patches.
+/// The solid a bell is built of: its element and what one dilatation spans.
+#[derive(Clone, Copy, Debug)]
+struct Solid {
+    name: &'static str,
+    element: Element,
+    dilatation: DilatationPatch,
+}
+
+impl Solid {
+    /// Today's: TET4, the volumetric term per cell (the baseline).
+    const CELL: Solid = Solid {
+        name: "tet4, dilatation per cell",
+        element: Element::Linear,
+        dilatation: DilatationPatch::Cell,
+    };
+}
+
+/// [`bell`] built of `solid`.
 fn bell_with(
     n: usize,
     point_density: f64,
     symmetry: Option<Symmetry>,
     turning: bool,
-    dilatation: DilatationPatch,
+    solid: Solid,
 ) -> OblateBellRun {
     let base = if turning {
         OblateBell::turning()
@@ -51,7 +71,13 @@ fn bell_with(
     let p = OblateBell {
         cells_per_length: n,
         point_density,
-        dilatation,
+        dilatation: solid.dilatation,
+        element: solid.element,
+        cell_dilatation: if solid.dilatation == DilatationPatch::Column {
+            300.0
+        } else {
+            0.0
+        },
         symmetry: symmetry.unwrap_or_default(),
         shape: BellShape {
             mirrored: symmetry.is_some(),
@@ -102,18 +128,13 @@ impl Parts {
 }
 
 /// Measures one bell; returns its one-thread step in ms.
-fn measure(
-    n: usize,
-    density: f64,
-    symmetry: Option<Symmetry>,
-    turning: bool,
-    dilatation: DilatationPatch,
-) -> f64 {
+fn measure(n: usize, density: f64, symmetry: Option<Symmetry>, turning: bool, solid: Solid) -> f64 {
     let t0 = std::time::Instant::now();
-    let mut run = bell_with(n, density, symmetry, turning, dilatation);
+    let mut run = bell_with(n, density, symmetry, turning, solid);
     println!(
-        "\n{} bell, dilatation per {dilatation:?}, box {:?}{}",
+        "\n{} bell, {}, box {:?}{}",
         if turning { "ch. 6" } else { "ch. 4" },
+        solid.name,
         run.params.symmetry,
         if symmetry.is_some() {
             " (mirrored mesh)"
@@ -350,13 +371,23 @@ fn main() {
             _ => None,
         })
         .collect();
-    // The volumetric term per cell (the baseline) and per through-thickness column.
-    let solids: Vec<DilatationPatch> = std::env::var("JELLYBATCH_BENCH_SOLID")
-        .unwrap_or_else(|_| "cell,column".into())
+    // Today's solid (the baseline), the volumetric term per through-thickness column
+    // (k = 300), and TET10 with one dilatation per element.
+    let solids: Vec<Solid> = std::env::var("JELLYBATCH_BENCH_SOLID")
+        .unwrap_or_else(|_| "cell,column,tet10".into())
         .split(',')
         .filter_map(|v| match v.trim() {
-            "cell" => Some(DilatationPatch::Cell),
-            "column" => Some(DilatationPatch::Column),
+            "cell" => Some(Solid::CELL),
+            "column" => Some(Solid {
+                name: "tet4, dilatation per column (k = 300)",
+                dilatation: DilatationPatch::Column,
+                ..Solid::CELL
+            }),
+            "tet10" => Some(Solid {
+                name: "tet10, one dilatation per element",
+                element: Element::Quadratic,
+                ..Solid::CELL
+            }),
             _ => None,
         })
         .collect();
@@ -374,8 +405,10 @@ fn main() {
                 for (solid, steps) in rest {
                     for ((s, a), (_, b)) in first.iter().zip(steps) {
                         println!(
-                            "\nL/{n}, density {d}, box {s:?}: the step with the dilatation per {solid:?} is {:.2}× the step per {base:?} (1 thread, same run)",
-                            b / a
+                            "\nL/{n}, density {d}, box {s:?}: the step of {} is {:.2}× the step of {} (1 thread, same run)",
+                            solid.name,
+                            b / a,
+                            base.name
                         );
                     }
                 }
