@@ -40,6 +40,8 @@ struct Solid {
     name: &'static str,
     element: Element,
     dilatation: DilatationPatch,
+    /// The modulus k holding each cell to its column (`cell_dilatation`).
+    cell_dilatation: f64,
 }
 
 impl Solid {
@@ -48,6 +50,7 @@ impl Solid {
         name: "tet4, dilatation per cell",
         element: Element::Linear,
         dilatation: DilatationPatch::Cell,
+        cell_dilatation: 0.0,
     };
 }
 
@@ -73,11 +76,7 @@ fn bell_with(
         point_density,
         dilatation: solid.dilatation,
         element: solid.element,
-        cell_dilatation: if solid.dilatation == DilatationPatch::Column {
-            300.0
-        } else {
-            0.0
-        },
+        cell_dilatation: solid.cell_dilatation,
         symmetry: symmetry.unwrap_or_default(),
         shape: BellShape {
             mirrored: symmetry.is_some(),
@@ -381,6 +380,7 @@ fn main() {
             "column" => Some(Solid {
                 name: "tet4, dilatation per column (k = 300)",
                 dilatation: DilatationPatch::Column,
+                cell_dilatation: 300.0,
                 ..Solid::CELL
             }),
             "tet10" => Some(Solid {
